@@ -1,0 +1,43 @@
+"""One error tree for ragrasp.
+
+Every error a user can trigger with bad input derives from `RagraspError`, and also from the
+builtin that fits (ValueError, FileNotFoundError, KeyError) so generic handlers keep working.
+Messages name the offending record, file or field and what was expected.
+"""
+
+from __future__ import annotations
+
+
+class RagraspError(Exception):
+    """Root of all ragrasp errors."""
+
+
+class ConfigError(RagraspError, ValueError):
+    """A profile or configuration value is invalid (unknown key, wrong type, out of range)."""
+
+
+class InvalidPoseError(RagraspError, ValueError):
+    """A hand pose vector is malformed: wrong shape, non-finite numbers, zero quaternion."""
+
+
+class ObjectError(RagraspError, ValueError):
+    """An object mesh could not be loaded or normalised (empty, non-finite, zero volume, unreadable)."""
+
+
+class UnknownObjectError(RagraspError, KeyError):
+    """A grasp record refers to an object id that is not in the object set."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable
+        return str(self.args[0]) if self.args else ""
+
+
+class GraspRecordError(RagraspError, ValueError):
+    """A grasp file or record is malformed (missing key, wrong shape, NaN)."""
+
+
+class StoreError(RagraspError, ValueError):
+    """An artifact in storage/ is incomplete, of an unknown schema version, or inconsistent."""
+
+
+class AssetNotFoundError(RagraspError, FileNotFoundError):
+    """A required asset (e.g. the gymnasium-robotics Shadow Hand files) is not installed."""

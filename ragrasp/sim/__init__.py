@@ -1,0 +1,1 @@
+"""MuJoCo simulation: scene building, the DexGraspBench-style grasp evaluator, metrics, rendering."""
