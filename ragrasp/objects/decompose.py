@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.spatial import ConvexHull, QhullError
 
 from ragrasp.errors import ConfigError, ObjectError
 from ragrasp.objects.config import CoacdParams
@@ -41,9 +42,13 @@ def coacd_available() -> bool:
 
 
 def _hull_volume(mesh: trimesh.Trimesh) -> float:
+    """Volume of the hull of the vertices (scipy directly: 5x faster than trimesh's hull mesh)."""
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    if len(v) < 4:
+        return 0.0
     try:
-        return float(mesh.convex_hull.volume)
-    except Exception:  # qhull fails on flat / degenerate point sets
+        return float(ConvexHull(v).volume)
+    except (QhullError, ValueError):  # flat / degenerate point sets
         return 0.0
 
 

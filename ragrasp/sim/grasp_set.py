@@ -51,7 +51,7 @@ class GraspSet:
                 raise GraspRecordError(f"grasp set{where}: field '{key}' has shape {arr.shape}, expected ({n}, {POSE_DIM})")
             try:
                 setattr(self, key, validate_poses(arr, what=f"grasp set{where}, field '{key}'",
-                                                  record_ids=list(self.record_ids)))  # fmt: skip
+                                                  record_ids=self.record_ids.tolist()))  # fmt: skip
             except InvalidPoseError as exc:
                 raise GraspRecordError(str(exc)) from None
         bad = ~np.isfinite(self.scales) | (self.scales <= 0)

@@ -1,0 +1,118 @@
+"""The object manifest: one Parquet row per object x scale, bad objects included with a reason.
+
+Why Parquet via pyarrow alone: the manifest is the index other stages, notebooks and reports
+read without importing ragrasp; a fixed schema makes it comparable across runs. Writes are
+atomic (temp file + os.replace) so a crash never leaves a half-written manifest behind.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ragrasp.errors import StoreError
+from ragrasp.objects.asset import ObjectAsset, scene_id
+from ragrasp.objects.normalize import BadObject
+
+MANIFEST_VERSION = "1"
+STATUS_BAD = "bad"
+
+MANIFEST_SCHEMA = pa.schema(
+    [
+        ("object_id", pa.string()),
+        ("scene_id", pa.string()),
+        ("source", pa.string()),
+        ("kind", pa.string()),
+        ("scale", pa.float64()),
+        ("extent_x", pa.float64()),
+        ("extent_y", pa.float64()),
+        ("extent_z", pa.float64()),
+        ("volume", pa.float64()),
+        ("n_parts", pa.int32()),
+        ("status", pa.string()),
+        ("reason", pa.string()),
+        ("path", pa.string()),
+        ("seed", pa.int64()),
+    ],
+    metadata={"ragrasp.manifest_version": MANIFEST_VERSION},
+)
+
+
+def asset_row(asset: ObjectAsset) -> dict:
+    ext = asset.extents
+    return {
+        "object_id": asset.object_id,
+        "scene_id": asset.scene_id,
+        "source": asset.source,
+        "kind": str(asset.meta.get("kind", "")),
+        "scale": float(asset.scale),
+        "extent_x": float(ext[0]),
+        "extent_y": float(ext[1]),
+        "extent_z": float(ext[2]),
+        "volume": asset.volume,
+        "n_parts": len(asset.parts),
+        "status": str(asset.meta.get("status", "ok")),
+        "reason": str(asset.meta.get("reason", "")),
+        "path": str(asset.meta.get("path", "") or ""),
+        "seed": asset.meta.get("seed"),
+    }
+
+
+def bad_row(bad: BadObject, scale: float) -> dict:
+    return {
+        "object_id": bad.object_id,
+        "scene_id": scene_id(bad.object_id, scale),
+        "source": bad.source,
+        "kind": bad.kind,
+        "scale": float(scale),
+        "extent_x": np.nan,
+        "extent_y": np.nan,
+        "extent_z": np.nan,
+        "volume": np.nan,
+        "n_parts": 0,
+        "status": STATUS_BAD,
+        "reason": bad.reason,
+        "path": bad.path,
+        "seed": bad.seed,
+    }
+
+
+def manifest_table(rows: list[dict]) -> pa.Table:
+    return pa.Table.from_pylist(rows, schema=MANIFEST_SCHEMA)
+
+
+def write_manifest(table: pa.Table, path: str | Path) -> Path:
+    """Write atomically: Parquet to a temp file in the target directory, then os.replace."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_manifest(path: str | Path) -> pa.Table:
+    """Read a manifest; StoreError if missing columns or of an unknown version."""
+    path = Path(path)
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowInvalid) as e:
+        raise StoreError(f"manifest {str(path)!r} could not be read: {e}") from e
+    meta = table.schema.metadata or {}
+    ver = meta.get(b"ragrasp.manifest_version", b"").decode()
+    if ver != MANIFEST_VERSION:
+        raise StoreError(f"manifest {str(path)!r} has version {ver!r}, expected {MANIFEST_VERSION!r}")
+    missing = [n for n in MANIFEST_SCHEMA.names if n not in table.column_names]
+    if missing:
+        raise StoreError(f"manifest {str(path)!r} lacks columns {missing}")
+    return table

@@ -1,0 +1,102 @@
+import mujoco
+import numpy as np
+import pytest
+
+from ragrasp.errors import InvalidPoseError
+from ragrasp.hand import DGB_JOINT_NAMES, JOINT_NAMES, forward_kinematics, hand_only_spec, joint_limits, validate_poses
+from ragrasp.hand.constants import BODEX_URDF_ORDER, OURS_TO_DGB, PALM_OFFSET
+from ragrasp.hand.pose import CTRL_MATRIX, dgb_root_to_palm, joints_to_ctrl, palm_to_dgb_root
+
+
+def identity_pose(joints=None):
+    pose = np.zeros(29)
+    pose[3] = 1.0
+    if joints is not None:
+        pose[7:] = joints
+    return pose
+
+
+def test_model_structure():
+    m = hand_only_spec().compile()
+    assert (m.nq, m.nv, m.nu, m.nmocap) == (22, 22, 18, 1)
+    assert [m.joint(i).name.removeprefix("robot0:") for i in range(m.njnt)] == list(JOINT_NAMES)
+    # stray 1 mm boxes must not collide; hand geoms never collide with each other via bitmasks
+    for name in ("robot0:V_thbase", "robot0:V_thhub"):
+        assert m.geom(name).contype == 0 and m.geom(name).conaffinity == 0
+    assert np.allclose(m.actuator_gainprm[:, 0], 5.0) and np.allclose(m.actuator_forcerange, [-3, 3])
+
+
+def test_name_table_is_a_bijection_in_tree_order():
+    assert len(set(DGB_JOINT_NAMES)) == 22 and OURS_TO_DGB["FFJ0"] == "FFJ1" and OURS_TO_DGB["THJ4"] == "THJ5"
+    assert BODEX_URDF_ORDER[:5] == ("THJ5", "THJ4", "THJ3", "THJ2", "THJ1")
+
+
+def test_ctrl_mapping_couples_distal_pairs():
+    q = np.arange(22, dtype=float)
+    ctrl = joints_to_ctrl(q)
+    assert ctrl.shape == (18,)
+    assert ctrl[7] == q[JOINT_NAMES.index("FFJ1")] + q[JOINT_NAMES.index("FFJ0")]
+    assert ctrl[0] == q[JOINT_NAMES.index("THJ4")]
+    assert CTRL_MATRIX.sum() == 22  # every joint feeds exactly one actuator
+
+
+def test_forward_kinematics_matches_model_and_moves_with_wrist():
+    base = forward_kinematics(identity_pose())
+    assert base.fingertip_pos.shape == (1, 5, 3) and base.body_pos.shape[0] == 1
+    assert np.allclose(base.fingertip_pos[0, 0], [0.033, 0.0, 0.191], atol=1e-9)  # ff tip, straight finger
+    moved = identity_pose()
+    moved[:3] = [0.1, -0.2, 0.3]
+    shifted = forward_kinematics(np.stack([identity_pose(), moved]))
+    assert np.allclose(shifted.fingertip_pos[1] - shifted.fingertip_pos[0], [0.1, -0.2, 0.3])
+    curled = identity_pose()
+    curled[7 + JOINT_NAMES.index("FFJ2")] = 1.5
+    tip = forward_kinematics(curled).fingertip_pos[0, 0]
+    assert tip[1] < -0.05  # fingers curl toward -y (palm side)
+
+
+def test_joint_limits_shape_and_order():
+    lo, hi = joint_limits()
+    assert lo.shape == hi.shape == (22,) and np.all(lo < hi)
+    assert hi[JOINT_NAMES.index("LFJ4")] == pytest.approx(0.785)
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda p: p.__setitem__(0, np.nan), "wrist position"),
+        (lambda p: p.__setitem__(slice(3, 7), 0.0), "zero wrist quaternion"),
+        (lambda p: p.__setitem__(7 + 5, np.inf), "joint MFJ2"),
+    ],
+)
+def test_validate_rejects_bad_poses_with_clear_errors(mutate, message):
+    pose = identity_pose()
+    mutate(pose)
+    with pytest.raises(InvalidPoseError, match=message):
+        validate_poses(np.stack([identity_pose(), pose]), record_ids=["ok", "bad"])
+    with pytest.raises(InvalidPoseError, match="shape"):
+        validate_poses(np.zeros((2, 28)))
+
+
+def test_validate_normalises_quaternion():
+    pose = identity_pose()
+    pose[3:7] = [2.0, 0.0, 0.0, 0.0]
+    assert np.allclose(validate_poses(pose)[0, 3:7], [1, 0, 0, 0])
+
+
+def test_dgb_root_offset_round_trip():
+    rng = np.random.default_rng(0)
+    poses = np.tile(identity_pose(), (5, 1))
+    q = rng.normal(size=(5, 4))
+    poses[:, 3:7] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    ours = dgb_root_to_palm(poses)
+    assert np.allclose(np.linalg.norm(ours[:, :3] - poses[:, :3], axis=1), PALM_OFFSET)
+    assert np.allclose(palm_to_dgb_root(ours), poses)
+    # identity rotation: the palm is 0.034 m above the DGB root along z
+    assert np.allclose(dgb_root_to_palm(identity_pose())[:3], [0, 0, PALM_OFFSET])
+
+
+def test_model_compiles_to_xml_and_back():
+    spec = hand_only_spec()
+    spec.compile()
+    m2 = mujoco.MjModel.from_xml_string(spec.to_xml())
+    assert m2.nu == 18 and m2.nq == 22
