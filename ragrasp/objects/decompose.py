@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import json
+import logging
 import os
 import tempfile
 from dataclasses import dataclass
@@ -33,6 +34,8 @@ STATUS_OK = "ok"
 STATUS_COACD = "ok_coacd"
 STATUS_HULL = "ok_hull_approx"
 _STATUS_RANK = {STATUS_OK: 0, STATUS_COACD: 1, STATUS_HULL: 2}
+
+log = logging.getLogger(__name__)
 
 DEFAULT_CACHE_DIR = Path(__file__).resolve().parents[2] / "storage" / "cache" / "decomposition"
 
@@ -162,7 +165,11 @@ def decompose(
         cached = _load_cached(path)
         if cached is not None:
             return Decomposition(cached, STATUS_COACD, cache_hit=True)
-    parts = _run_coacd(part.vertices, part.faces, params)
+    try:
+        parts = _run_coacd(part.vertices, part.faces, params)
+    except Exception as e:  # a CoACD failure on one mesh must not stop a run: hull it, say so
+        log.warning("CoACD failed (%s: %s); using the convex hull", type(e).__name__, e)
+        return Decomposition((_hull_part(mesh),), STATUS_HULL)
     _save_cached(path, parts)
     return Decomposition(parts, STATUS_COACD)
 

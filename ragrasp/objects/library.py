@@ -30,7 +30,9 @@ log = logging.getLogger(__name__)
 
 _STATUS_REASONS = {
     STATUS_COACD: "non-convex mesh decomposed into convex parts by CoACD",
-    STATUS_HULL: "non-convex mesh approximated by its single convex hull (coacd not installed or decomposition='hull')",
+    STATUS_HULL: (
+        "non-convex mesh approximated by its single convex hull (coacd not installed or decomposition='hull')"
+    ),
 }
 
 
@@ -112,11 +114,17 @@ def build_object_set(cfg: ObjectSetConfig, cache_dir: str | Path | None = None) 
                 parts, status = collision_parts(
                     raw.parts, method=cfg.decomposition, params=cfg.coacd, cache_dir=cache_dir
                 )
-                raw = raw.with_parts(parts, status)
-                raw.meta["reason"] = _STATUS_REASONS.get(status, "")
+                raw = raw.with_parts(parts, status, _STATUS_REASONS.get(status, ""))
                 per_scale = [normalize_object(raw, s, cfg.mass) for s in cfg.scales]
             except ObjectError as e:
-                raw = BadObject(raw.object_id, raw.source, f"{raw.object_id}: {e}", raw.kind, raw.path, raw.seed)
+                raw = BadObject(
+                    object_id=raw.object_id,
+                    source=raw.source,
+                    reason=str(e),
+                    kind=raw.kind,
+                    path=raw.path,
+                    seed=raw.seed,
+                )
             else:
                 assets.extend(per_scale)
                 rows.extend(asset_row(a) for a in per_scale)

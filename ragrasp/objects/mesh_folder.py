@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from ragrasp.errors import ObjectError
+from ragrasp.errors import ConfigError, ObjectError
 from ragrasp.objects.normalize import BadObject, RawObject, RawPart, check_mesh
 
 SOURCE = "mesh_folder"
@@ -113,7 +113,7 @@ def mesh_files(mesh_dir: str | Path, limit: int | None = None) -> list[Path]:
     """Mesh files under `mesh_dir` (recursive), sorted for determinism, at most `limit`."""
     root = Path(mesh_dir)
     if not root.is_dir():
-        raise ObjectError(f"mesh_dir {str(root)!r} is not a directory")
+        raise ConfigError(f"mesh_dir {str(root)!r} is not a directory")
     files = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
     return files if limit is None else files[:limit]
 

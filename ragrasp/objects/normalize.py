@@ -59,8 +59,9 @@ class RawObject:
     status: str = "ok"
     meta: dict = field(default_factory=dict)
 
-    def with_parts(self, parts: tuple[RawPart, ...], status: str) -> "RawObject":
-        return replace(self, parts=tuple(parts), status=status)
+    def with_parts(self, parts: tuple[RawPart, ...], status: str, reason: str = "") -> "RawObject":
+        """A copy with collision parts and their status (meta copied, never shared)."""
+        return replace(self, parts=tuple(parts), status=status, meta={**self.meta, "reason": reason})
 
 
 @dataclass(frozen=True)

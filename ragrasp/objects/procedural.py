@@ -163,7 +163,8 @@ def _superquadric(rng: np.random.Generator) -> tuple[RawPart, ...]:
     def spow(x: np.ndarray, e: float) -> np.ndarray:
         return np.sign(x) * np.abs(x) ** e
 
-    ce, se, co, so = (np.where(np.abs(t) < 1e-12, 0.0, t) for t in (np.cos(eta), np.sin(eta), np.cos(om), np.sin(om)))
+    trig = (np.cos(eta), np.sin(eta), np.cos(om), np.sin(om))
+    ce, se, co, so = (np.where(np.abs(t) < 1e-12, 0.0, t) for t in trig)  # exact 0 at the poles
     pts = np.stack(
         [radii[0] * spow(ce, e1) * spow(co, e2), radii[1] * spow(ce, e1) * spow(so, e2), radii[2] * spow(se, e1)],
         axis=-1,
@@ -192,7 +193,8 @@ def _mallet(rng: np.random.Generator) -> tuple[RawPart, ...]:
     handle = RawPart(cv, cf, Primitive("cylinder", (r, half_len)))
     bv, bf = box_mesh(head)
     z_head = half_len + head[2]
-    head_part = RawPart(bv + [0.0, 0.0, z_head], bf, Primitive("box", tuple(float(h) for h in head), pos=(0, 0, z_head)))
+    head_prim = Primitive("box", tuple(float(h) for h in head), pos=(0.0, 0.0, z_head))
+    head_part = RawPart(bv + [0.0, 0.0, z_head], bf, head_prim)
     return (handle, head_part)
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict
 
 import numpy as np
@@ -44,6 +44,11 @@ def lookup_from(assets: Iterable[ObjectAsset]) -> ObjectLookup:
     return get
 
 
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """A process pool for evaluation; spawn, because callers (Prefect, torch) run threads."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+
+
 def _evaluate_chunk(payload: tuple) -> list[dict]:
     """Worker body: evaluate grasps of one or more scenes (runs in a child process)."""
     assets, pre, grasp, squeeze, index, protocol, branching = payload
@@ -74,8 +79,13 @@ def evaluate_grasp_set(
     workers: int = 2,
     branching: bool = True,
     chunks_per_worker: int = 4,
+    executor: Executor | None = None,
 ) -> pa.Table:
-    """Evaluate every grasp; unknown objects fail fast (before any simulation) naming the record."""
+    """Evaluate every grasp; unknown objects fail fast (before any simulation) naming the record.
+
+    `executor` lets a caller keep one warm process pool across calls (benchmarks, long flows);
+    otherwise a spawn-context pool of `workers` processes lives for this call only.
+    """
     protocol = protocol or EvalProtocol()
     assets: list[ObjectAsset] = []
     for rid, oid, scale in zip(grasps.record_ids, grasps.object_ids, grasps.scales):
@@ -84,10 +94,12 @@ def evaluate_grasp_set(
         except UnknownObjectError as exc:
             raise UnknownObjectError(f"grasp record {rid!r}: {exc}") from None
     payloads = _chunks(grasps, assets, workers * chunks_per_worker if workers > 1 else 1, protocol, branching)
-    if workers <= 1:
+    if executor is not None:
+        rows = [r for chunk in executor.map(_evaluate_chunk, payloads) for r in chunk]
+    elif workers <= 1:
         rows = [r for pl in payloads for r in _evaluate_chunk(pl)]
     else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        with worker_pool(workers) as pool:
             rows = [r for chunk in pool.map(_evaluate_chunk, payloads) for r in chunk]
     rows.sort(key=lambda r: r["index"])
     return _to_table(grasps, rows, protocol)
