@@ -3,4 +3,10 @@
 The package is plain library code (no Prefect import); `tasks/` and `flows/` wrap it.
 """
 
+import os
+
+# MuJoCo picks its GL backend when it first creates a context; headless EGL must be chosen before
+# any ragrasp module imports mujoco. Users can still override it (e.g. MUJOCO_GL=osmesa).
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 __version__ = "0.1.0"

@@ -9,9 +9,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from ragrasp.errors import ConfigError
+from ragrasp.validation import validate_config
 from ragrasp.objects.procedural import ALL_KINDS
 
 _KINDS = ALL_KINDS
@@ -85,14 +85,4 @@ class ObjectSetConfig(BaseModel):
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "ObjectSetConfig":
         """Validate a plain dict (from YAML); errors become ConfigError naming key and allowed keys."""
-        try:
-            return cls.model_validate(data)
-        except ValidationError as e:
-            lines = []
-            for err in e.errors():
-                loc = ".".join(str(x) for x in err["loc"]) or "<root>"
-                if err["type"] == "extra_forbidden":
-                    lines.append(f"unknown key {loc!r}; allowed keys: {sorted(cls.model_fields)}")
-                else:
-                    lines.append(f"{loc}: {err['msg']}")
-            raise ConfigError("invalid object set config: " + "; ".join(lines)) from e
+        return validate_config(cls, data, "object set config")

@@ -1,0 +1,51 @@
+"""Flow `evaluate`: a grasp file or folder against a profile's object set, chunked over 2 processes.
+
+    python -m flows.evaluate --grasps storage/runs/tiny/builtin_grasps.parquet --profile tiny
+    prefect deployment run evaluate/evaluate -p grasps=... -p profile=tiny
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from prefect import flow
+from prefect.task_runners import ProcessPoolTaskRunner
+
+from ragrasp.config import Profile, load_profile
+from tasks.common import with_storage
+from tasks.evaluation import count_grasps, evaluate_chunk, merge_results, report_metrics
+
+
+def evaluate_stage(profile: Profile, grasp_path: Path, out_dir: Path, title: str) -> tuple[Path, dict]:
+    """Fan out evaluate-chunk over the flow's task runner, merge, and report (shared by flows)."""
+    n = count_grasps(grasp_path)
+    step = profile.evaluation.grasps_per_task
+    evaluate = with_storage(evaluate_chunk, profile.root)
+    futures = [
+        evaluate.submit(grasp_path, start, min(n, start + step), profile.objects, profile.evaluation.protocol,
+                        out_dir / "chunks" / f"results_{start:07d}.parquet")  # fmt: skip
+        for start in range(0, n, step)
+    ]
+    merged = with_storage(merge_results, profile.root)([f.result() for f in futures], out_dir / "results.parquet")
+    return merged, report_metrics(merged, title)
+
+
+@flow(name="evaluate", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
+def evaluate(grasps: str, profile: str = "tiny", out_dir: str | None = None) -> dict:
+    """Evaluate `grasps` (a .parquet/.npz file or a folder of them); returns the aggregate metrics."""
+    prof = load_profile(profile)
+    grasp_path = Path(grasps).resolve()
+    out = Path(out_dir) if out_dir else prof.run_dir / "evaluate" / grasp_path.stem
+    results, agg = evaluate_stage(prof, grasp_path, out, f"evaluate {grasp_path.name}")
+    print(f"results: {results}\n" + "\n".join(f"{k}: {v}" for k, v in agg.items()))
+    return agg
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description="Evaluate a grasp file against a profile's object set")
+    ap.add_argument("--grasps", required=True)
+    ap.add_argument("--profile", default="tiny")
+    ap.add_argument("--out-dir", default=None)
+    a = ap.parse_args()
+    evaluate(a.grasps, a.profile, a.out_dir)

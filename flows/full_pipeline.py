@@ -1,0 +1,52 @@
+"""Flow `full-pipeline`: every stage that exists so far, for one profile.
+
+objects -> partial point clouds -> built-in grasp set -> evaluation -> report.
+
+    python -m flows.full_pipeline --profile tiny
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from prefect import flow
+from prefect.task_runners import ProcessPoolTaskRunner
+
+from flows.evaluate import evaluate_stage
+from ragrasp.config import load_profile
+from tasks.common import with_storage
+from tasks.grasps import builtin_grasps
+from tasks.objects import build_objects
+from tasks.perception import render_views
+
+
+def _chunks(items: list[str], size: int) -> list[list[str]]:
+    return [items[i : i + size] for i in range(0, len(items), size)]
+
+
+@flow(name="full-pipeline", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
+def full_pipeline(profile: str = "tiny") -> dict:
+    prof = load_profile(profile)
+    root, run = prof.root, prof.run_dir
+    manifest, scene_ids = with_storage(build_objects, root)(prof.objects, run / "objects_manifest.parquet")
+    print(f"objects: {len(scene_ids)} scenes, manifest {manifest}")
+
+    views = [with_storage(render_views, root).submit(prof.objects, chunk, prof.perception, root / "pointclouds")
+             for chunk in _chunks(scene_ids, 4)]  # fmt: skip
+    grasp_files = [
+        with_storage(builtin_grasps, root).submit(prof.objects, chunk, prof.builtin_grasps,
+                                                  run / "builtin_grasps" / f"part_{k:04d}.parquet")  # fmt: skip
+        for k, chunk in enumerate(_chunks(scene_ids, 4))
+    ]
+    rendered = [v for f in views for v in f.result()]
+    print(f"point clouds: {len(rendered)} scenes in {root / 'pointclouds'}")
+    [f.result() for f in grasp_files]
+    results, agg = evaluate_stage(prof, run / "builtin_grasps", run / "evaluation", f"{prof.name} builtin grasps")
+    print(f"evaluation: {results}\n" + "\n".join(f"  {k}: {v}" for k, v in agg.items()))
+    return agg
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description="Run every ragrasp stage for one profile")
+    ap.add_argument("--profile", default="tiny", help="built-in profile name (tiny, demo, full) or a YAML path")
+    full_pipeline(ap.parse_args().profile)

@@ -1,0 +1,18 @@
+# Deployments of ragrasp's flows on the local process pool 'local-2' (scripts/prefect_local.sh).
+# Each flow is named like its deployment, so runs are `prefect deployment run <name>/<name>`.
+name: ragrasp
+prefect-version: 3.9.4
+build: null
+push: null
+pull:
+- prefect.deployments.steps.set_working_directory:
+    directory: "{{ $PWD }}"
+deployments:
+- name: evaluate
+  entrypoint: flows/evaluate.py:evaluate
+  parameters: {profile: tiny}
+  work_pool: {name: local-2, job_variables: {}}
+- name: full-pipeline
+  entrypoint: flows/full_pipeline.py:full_pipeline
+  parameters: {profile: tiny}
+  work_pool: {name: local-2, job_variables: {}}

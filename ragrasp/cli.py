@@ -1,0 +1,165 @@
+"""The `ragrasp` command. Library calls only (no Prefect); `pipeline` runs the Prefect flow.
+
+    ragrasp objects  --profile tiny                 build the object set, write its manifest
+    ragrasp views    --profile tiny                 render partial point clouds into storage/
+    ragrasp grasps   --profile tiny -o g.parquet    the built-in heuristic grasp set
+    ragrasp evaluate g.parquet --profile tiny       physics test + metrics -> results Parquet
+    ragrasp render   g.parquet --index 0 -o a.png   PNG of a grasp (hand + object)
+    ragrasp pipeline --profile tiny                 python -m flows.full_pipeline
+    ragrasp bench evaluator                         python -m ragrasp.bench.evaluator
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+from ragrasp.errors import RagraspError
+
+
+def _profile(args):
+    from ragrasp.config import load_profile
+
+    return load_profile(args.profile)
+
+
+def cmd_objects(args) -> int:
+    from ragrasp.objects.library import build_object_set
+    from ragrasp.objects.manifest import write_manifest
+
+    prof = _profile(args)
+    objects = build_object_set(prof.objects)
+    out = Path(args.out) if args.out else prof.run_dir / "objects_manifest.parquet"
+    write_manifest(objects.manifest, out)
+    print(f"{len(objects.object_ids)} objects, {len(objects)} scenes, {len(objects.bad)} bad -> {out}")
+    for bad in objects.bad[:10]:
+        print(f"  bad: {bad.object_id}: {bad.reason}")
+    return 0
+
+
+def cmd_views(args) -> int:
+    from ragrasp.objects.library import build_object_set
+    from ragrasp.perception.store import ensure_views
+
+    prof = _profile(args)
+    root = Path(args.out) if args.out else prof.root / "pointclouds"
+    for asset in build_object_set(prof.objects):
+        v = ensure_views(root, asset, n_views=prof.perception.n_views, n_points=prof.perception.n_points,
+                         seed=prof.perception.seed, backend=prof.perception.backend)  # fmt: skip
+        print(f"{asset.scene_id}: {v.points.shape} via {v.backend}")
+    print(f"views in {root}")
+    return 0
+
+
+def cmd_grasps(args) -> int:
+    from ragrasp.objects.library import build_object_set
+    from ragrasp.sim.grasp_set import GraspSet, save_grasp_set
+    from ragrasp.synthesis.heuristic import power_grasps
+
+    prof = _profile(args)
+    cfg = prof.builtin_grasps
+    sets = [power_grasps(a, cfg.per_scene, seed=cfg.seed + k) for k, a in enumerate(build_object_set(prof.objects))]
+    out = save_grasp_set(GraspSet.concatenate(sets), args.out)
+    print(f"{sum(len(s) for s in sets)} grasps -> {out}")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from ragrasp.atomic import write_parquet
+    from ragrasp.objects.library import build_object_set
+    from ragrasp.sim.evaluator import evaluate_grasp_set
+    from ragrasp.sim.grasp_set import load_grasp_set
+    from ragrasp.sim.metrics import aggregate, per_scene
+    from ragrasp.sim.report import metrics_markdown
+
+    prof = _profile(args)
+    grasps = load_grasp_set(args.grasps)
+    results = evaluate_grasp_set(grasps, build_object_set(prof.objects).get, prof.evaluation.protocol,
+                                 workers=args.workers or prof.evaluation.workers)  # fmt: skip
+    out = Path(args.out) if args.out else Path(args.grasps).with_suffix("").with_name(Path(args.grasps).stem + "_results.parquet")
+    write_parquet(results, out)
+    print(metrics_markdown(f"evaluation of {args.grasps}", aggregate(results), per_scene(results)))
+    print(f"per-grasp results -> {out}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from ragrasp.objects.library import build_object_set
+    from ragrasp.sim.grasp_set import load_grasp_set
+    from ragrasp.sim.render import save_grasp_png
+
+    prof = _profile(args)
+    grasps = load_grasp_set(args.grasps)
+    if args.record is not None:
+        matches = [i for i, r in enumerate(grasps.record_ids) if r == args.record]
+        if not matches:
+            raise RagraspError(f"{args.grasps}: no record {args.record!r}; first ids: {grasps.record_ids[:5].tolist()}")
+        index = matches[0]
+    else:
+        index = args.index
+        if not 0 <= index < len(grasps):
+            raise RagraspError(f"{args.grasps}: index {index} out of range (0..{len(grasps) - 1})")
+    asset = build_object_set(prof.objects).get(str(grasps.object_ids[index]), float(grasps.scales[index]))
+    pose = getattr(grasps, args.pose)[index]
+    out = save_grasp_png(asset, pose, args.out, size=(args.size, args.size))
+    print(f"{grasps.record_ids[index]} ({args.pose}) -> {out}")
+    return 0
+
+
+def cmd_pipeline(args) -> int:
+    return subprocess.call([sys.executable, "-m", "flows.full_pipeline", "--profile", args.profile])
+
+
+def cmd_bench(args) -> int:
+    if args.which == "evaluator":
+        from ragrasp.bench.evaluator import main as bench_main
+
+        bench_main(args.rest)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="ragrasp", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def add(name, fn, help_):
+        p = sub.add_parser(name, help=help_)
+        p.set_defaults(fn=fn)
+        if name not in ("bench",):
+            p.add_argument("--profile", default="tiny", help="profile name (tiny, demo, full) or YAML path")
+        return p
+
+    add("objects", cmd_objects, "build the object set and its Parquet manifest").add_argument("--out", "-o")
+    add("views", cmd_views, "render partial point clouds").add_argument("--out", "-o", help="point-cloud root")
+    add("grasps", cmd_grasps, "write the built-in heuristic grasp set").add_argument("--out", "-o", required=True)
+    p = add("evaluate", cmd_evaluate, "evaluate a grasp file/folder in MuJoCo")
+    p.add_argument("grasps")
+    p.add_argument("--out", "-o")
+    p.add_argument("--workers", type=int)
+    p = add("render", cmd_render, "render a grasp to PNG")
+    p.add_argument("grasps")
+    p.add_argument("--index", type=int, default=0)
+    p.add_argument("--record")
+    p.add_argument("--pose", choices=("pregrasp", "grasp", "squeeze"), default="squeeze")
+    p.add_argument("--size", type=int, default=320)
+    p.add_argument("--out", "-o", required=True)
+    add("pipeline", cmd_pipeline, "run the Prefect full pipeline")
+    p = add("bench", cmd_bench, "benchmarks")
+    p.add_argument("which", choices=("evaluator",))
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except RagraspError as exc:
+        print(f"ragrasp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

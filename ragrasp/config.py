@@ -1,0 +1,111 @@
+"""Named run profiles (tiny / demo / full): one validated object per run.
+
+A profile is YAML (`ragrasp/profiles/<name>.yaml`, or any path) validated by `Profile`; unknown
+keys anywhere fail with a ConfigError that lists the allowed keys. Flows and the CLI take the same
+object, and its `version_hash()` goes into every cache key so a changed number recomputes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field
+
+from ragrasp.errors import ConfigError
+from ragrasp.objects.config import ObjectSetConfig
+from ragrasp.sim.protocol import EvalProtocol
+from ragrasp.validation import validate_config
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+
+
+class PerceptionConfig(BaseModel):
+    """Partial point clouds: views per scene, points per view, ray/render backend."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    n_views: int = Field(4, ge=1)
+    n_points: int = Field(4096, ge=1)
+    backend: Literal["auto", "egl", "multiray", "embree"] = "auto"
+    seed: int = 0
+
+
+class BuiltinGraspConfig(BaseModel):
+    """The built-in heuristic grasp set evaluated by the foundation pipeline."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    per_scene: int = Field(4, ge=1)
+    seed: int = 0
+
+
+class EvaluationConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    workers: int = Field(2, ge=1)
+    grasps_per_task: int = Field(16, ge=1)  # cache/resume granularity of the evaluation fan-out
+    protocol: EvalProtocol = Field(default_factory=EvalProtocol)
+
+
+class Profile(BaseModel):
+    """Everything one pipeline run needs."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str
+    storage_root: Path = Path("storage")
+    objects: ObjectSetConfig = Field(default_factory=ObjectSetConfig)
+    perception: PerceptionConfig = Field(default_factory=PerceptionConfig)
+    builtin_grasps: BuiltinGraspConfig = Field(default_factory=BuiltinGraspConfig)
+    evaluation: EvaluationConfig = Field(default_factory=EvaluationConfig)
+
+    def version_hash(self) -> str:
+        blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    @property
+    def root(self) -> Path:
+        """Absolute artifact root (relative roots are taken from the project directory)."""
+        return self.storage_root if self.storage_root.is_absolute() else PROJECT_ROOT / self.storage_root
+
+    @property
+    def run_dir(self) -> Path:
+        return self.root / "runs" / self.name
+
+
+def builtin_profiles() -> list[str]:
+    return sorted(p.name.removesuffix(".yaml") for p in resources.files("ragrasp.profiles").iterdir()
+                  if p.name.endswith(".yaml"))  # fmt: skip
+
+
+def load_profile(name_or_path: str | Path, overrides: dict | None = None) -> Profile:
+    """Load a built-in profile by name or a YAML file by path; `overrides` merge on top (nested)."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") and path.exists():
+        text, where = path.read_text(), str(path)
+    else:
+        res = resources.files("ragrasp.profiles") / f"{name_or_path}.yaml"
+        if not res.is_file():
+            raise ConfigError(f"unknown profile {str(name_or_path)!r}; built-in profiles: {builtin_profiles()} "
+                              "(or pass a path to a .yaml file)")  # fmt: skip
+        text, where = res.read_text(), f"profile '{name_or_path}'"
+    try:
+        data = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{where}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping at the top level, got {type(data).__name__}")
+    data = _merge(data, overrides or {})
+    return validate_config(Profile, data, where)
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for key, value in extra.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out

@@ -1,0 +1,18 @@
+# tiny: the CI / smoke profile. Eight scenes, four built-in grasps each; minutes on 2 cores.
+name: tiny
+objects:
+  source: procedural
+  n_objects: 4
+  seed: 0
+  kinds: [box, cylinder, capsule, rounded_box]
+  scales: [0.06, 0.08]
+perception:
+  n_views: 4
+  n_points: 4096
+  backend: auto
+builtin_grasps:
+  per_scene: 4
+  seed: 0
+evaluation:
+  workers: 2
+  grasps_per_task: 8
