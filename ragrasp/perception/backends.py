@@ -4,21 +4,21 @@ All backends share one contract: `backend.cast(camera) -> (pixel_index (K,) int6
 float64)` for the K pixels (raster order, ascending) whose ray hits the object, points in the world
 (= object) frame. `partial_cloud.render_partial_views` turns that into exactly `n_points` points.
 
-- ``"egl"`` — MuJoCo offscreen depth rendering through EGL (fast path, ~ms per view on llvmpipe).
-  The model is the object alone, built with `add_object_body(free=False)`, so the geometry is the
-  simulator's (primitives are tessellated by MuJoCo's renderer; we raise the tessellation to
-  `_NUM_SLICES` so the error stays ~10 µm). Instead of `mujoco.Renderer` we drive the same public
-  calls it uses (`GLContext`, `MjrContext`, `mjv_updateScene`, `mjr_render`, `mjr_readPixels`)
-  ourselves, because (1) we need a different viewport per view (the virtual crop) without a new
+- ``"egl"`` — MuJoCo offscreen depth rendering through EGL (fast path: ~1–2 ms per view on
+  llvmpipe, plus ~15–25 ms per object to build its render context). The model is the object
+  alone, built with `add_object_body(free=False)`, so the geometry is the simulator's (primitives
+  are tessellated by MuJoCo's renderer; we raise the tessellation to `_NUM_SLICES`, chord error
+  ~0.1 % of the radius). Instead of `mujoco.Renderer` we drive the same public calls it uses
+  (`GLContext`, `MjrContext`, `mjv_updateScene`, `mjr_render`, `mjr_readPixels`) ourselves, because (1) we need a different viewport per view (the virtual crop) without a new
   context each time, (2) we overwrite *both* `scene.camera[0]` and `scene.camera[1]` with the exact
   pinhole (mono mode renders the average of the two stereo eye cameras, each offset by ipd/2), and
   (3) importing `mujoco.egl` directly works even when `mujoco` was imported before MUJOCO_GL was set.
   Multisampling is disabled (a resolved multisample depth buffer is not the depth at the pixel
   centre) and reversed-Z depth is unprojected analytically from our own near/far planes.
 - ``"multiray"`` — `mujoco.mj_multiRay` on the same MuJoCo model: exact analytic primitives and exact
-  mesh triangles, no GL needed (~10–20 ms per view).
+  mesh triangles, no GL needed (~3–10 ms per view at the default 160-pixel crop).
 - ``"embree"`` — trimesh + embreex ray casting on `asset.surface_mesh` (primitives as their meshes),
-  no GL needed (~5 ms per view).
+  no GL needed (~4–10 ms per view).
 
 `backend="auto"` uses EGL when an EGL context can be created in this process and falls back to
 ``"multiray"`` (same geometry as the simulator, no extra dependency) otherwise; it never crashes
@@ -32,6 +32,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # before anything in this process imports mujoco
 
 import logging  # noqa: E402
+import sys  # noqa: E402
 import threading  # noqa: E402
 
 import mujoco  # noqa: E402
@@ -45,7 +46,7 @@ log = logging.getLogger(__name__)
 
 BACKENDS = ("egl", "multiray", "embree")
 AUTO_FALLBACK = "multiray"
-_NUM_SLICES = 96  # renderer tessellation of spheres/cylinders/capsules (MuJoCo default 28/16)
+_NUM_SLICES = 64  # renderer tessellation of spheres/cylinders/capsules (MuJoCo default 28/16)
 
 
 def _object_model(asset: ObjectAsset, *, offscreen: int = 0) -> mujoco.MjModel:
@@ -56,6 +57,7 @@ def _object_model(asset: ObjectAsset, *, offscreen: int = 0) -> mujoco.MjModel:
         spec.visual.global_.offwidth = offscreen
         spec.visual.global_.offheight = offscreen
         spec.visual.quality.offsamples = 0
+        spec.visual.quality.shadowsize = 0  # no shadow map: saves ~40 ms per MjrContext
         spec.visual.quality.numslices = _NUM_SLICES
         spec.visual.quality.numstacks = _NUM_SLICES
     return spec.compile()
@@ -140,8 +142,32 @@ _egl_probe: dict[str, object] = {}
 _egl_probe_lock = threading.Lock()
 
 
+_FORKED_AFTER_EGL = ""  # set in a forked child whose parent had initialised EGL
+
+
+def _after_fork_in_child() -> None:
+    """Mesa's EGL/llvmpipe state does not survive fork() (a child that touches it hangs). Mark EGL
+    unusable in such a child, and drop the inherited display so mujoco.egl's atexit hook does not
+    call eglTerminate on it."""
+    global _FORKED_AFTER_EGL
+    egl_mod = sys.modules.get("mujoco.egl")
+    if egl_mod is not None and getattr(egl_mod, "EGL_DISPLAY", None) is not None:
+        egl_mod.EGL_DISPLAY = None
+        _FORKED_AFTER_EGL = (
+            "EGL was initialised in the parent before this process was forked; EGL cannot be used "
+            "in a forked child (use the 'spawn' start method to render with EGL in workers)"
+        )
+    _gl_state.__dict__.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
 def _gl_context():
-    """This thread's EGL context (created on first use; recreated after a fork)."""
+    """This thread's EGL context (created on first use)."""
+    if _FORKED_AFTER_EGL:
+        raise RuntimeError(_FORKED_AFTER_EGL)
     ctx = getattr(_gl_state, "ctx", None)
     if ctx is None or getattr(_gl_state, "pid", None) != os.getpid():
         from mujoco.egl import GLContext  # ImportError / OSError without EGL
@@ -276,7 +302,11 @@ def available_backends() -> list[str]:
     return out
 
 
-_CLASSES = {"egl": EglBackend, "multiray": MultiRayBackend, "embree": EmbreeBackend}
+_CLASSES = {"egl": "EglBackend", "multiray": "MultiRayBackend", "embree": "EmbreeBackend"}
+
+
+def _backend_class(name: str):
+    return globals()[_CLASSES[name]]  # looked up at call time (patchable in tests)
 
 
 def make_backend(name: str, asset: ObjectAsset) -> _Backend:
@@ -293,7 +323,7 @@ def make_backend(name: str, asset: ObjectAsset) -> _Backend:
             except Exception as exc:  # noqa: BLE001
                 reason = f"{type(exc).__name__}: {exc}"
         log.info("EGL depth rendering unavailable (%s); using %s", reason, AUTO_FALLBACK)
-        return _CLASSES[AUTO_FALLBACK](asset)
+        return _backend_class(AUTO_FALLBACK)(asset)
     if name not in _CLASSES:
         raise ValueError(f"unknown point-cloud backend {name!r}; expected 'auto' or one of {BACKENDS}")
-    return _CLASSES[name](asset)
+    return _backend_class(name)(asset)

@@ -216,10 +216,10 @@ def fit_intrinsics(
         )
     u0, u1 = _tangent_range(c[0], c[2], radius)
     v0, v1 = _tangent_range(c[1], c[2], radius)
-    f = grid / max(u1 - u0, v1 - v0)
-    width = max(1, int(np.ceil((u1 - u0) * f)))
-    height = max(1, int(np.ceil((v1 - v0) * f)))
-    return Intrinsics(fx=f, fy=f, cx=-u0 * f, cy=-v0 * f, width=width, height=height)
+    f = float(grid / max(u1 - u0, v1 - v0))
+    width = max(1, int(np.ceil((u1 - u0) * f - 1e-6)))  # -1e-6: the longer side is exactly `grid`
+    height = max(1, int(np.ceil((v1 - v0) * f - 1e-6)))
+    return Intrinsics(fx=f, fy=f, cx=float(-u0 * f), cy=float(-v0 * f), width=width, height=height)
 
 
 def view_seed_sequences(seed: int, n_views: int) -> tuple[list[np.random.SeedSequence], list[np.random.SeedSequence]]:

@@ -17,6 +17,7 @@ hit pixels agree on the selection). Only if even `MAX_GRID` gives fewer hits tha
 from __future__ import annotations
 
 import hashlib
+import logging
 import time
 from dataclasses import dataclass, field
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from ragrasp.errors import ObjectError
 from ragrasp.objects.asset import ObjectAsset
-from ragrasp.perception.backends import make_backend
+from ragrasp.perception.backends import AUTO_FALLBACK, make_backend
 from ragrasp.perception.cameras import (
     DEFAULT_GRID,
     MAX_GRID,
@@ -34,6 +35,8 @@ from ragrasp.perception.cameras import (
     sample_cameras,
     view_seed_sequences,
 )
+
+log = logging.getLogger(__name__)
 
 N_VIEWS = 4
 N_POINTS = 4096
@@ -129,9 +132,24 @@ def render_partial_views(
 
     Same (asset, seed, n_points, grid, backend) -> bitwise identical points. View k depends only
     on (seed, k), not on `n_views`. Raises ObjectError if a view sees no surface at all.
+    `backend="auto"`: EGL if available; if EGL is unavailable, or fails while rendering, every
+    view is (re-)rendered with the no-GL fallback, so one result never mixes backends.
     """
     if n_points < 1:
         raise ValueError(f"n_points must be >= 1, got {n_points}")
+    if backend == "auto":
+        try:
+            return _render(asset, n_views, n_points, seed, "auto", grid)
+        except ObjectError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a GL failure mid-render: redo all views without GL
+            log.warning("EGL rendering failed for %s (%s: %s); re-rendering with %s",
+                        asset.scene_id, type(exc).__name__, exc, AUTO_FALLBACK)
+            return _render(asset, n_views, n_points, seed, AUTO_FALLBACK, grid)
+    return _render(asset, n_views, n_points, seed, backend, grid)
+
+
+def _render(asset, n_views, n_points, seed, backend, grid) -> PartialViews:
     cameras = sample_cameras(asset, n_views, seed, grid=grid)
     _, sub_seqs = view_seed_sequences(seed, n_views)
     points = np.empty((n_views, n_points, 3), dtype=np.float32)

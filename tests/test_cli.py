@@ -1,0 +1,26 @@
+import pyarrow.parquet as pq
+from PIL import Image
+
+from ragrasp.cli import main
+
+
+def test_cli_grasps_evaluate_render(tmp_path, tiny_profile_yaml, capsys):
+    grasps = tmp_path / "g.parquet"
+    assert main(["grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)]) == 0
+    results = tmp_path / "r.parquet"
+    assert main(["evaluate", str(grasps), "--profile", str(tiny_profile_yaml), "-o", str(results), "--workers", "1"]) == 0
+    table = pq.read_table(results)
+    assert table.num_rows == 4 and "success" in table.column_names
+    assert "GSR" in capsys.readouterr().out
+    png = tmp_path / "a.png"
+    assert main(["render", str(grasps), "--profile", str(tiny_profile_yaml), "--index", "1", "--size", "64", "-o", str(png)]) == 0
+    img = Image.open(png)
+    assert img.size == (4 * 64, 64)  # four viewpoints side by side
+    assert len(set(img.getdata())) > 10  # not a blank image
+
+
+def test_cli_errors_are_clear(tmp_path, tiny_profile_yaml, capsys):
+    assert main(["evaluate", str(tmp_path / "none.parquet"), "--profile", str(tiny_profile_yaml)]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["objects", "--profile", "nope"]) == 2
+    assert "unknown profile" in capsys.readouterr().err
