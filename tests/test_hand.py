@@ -5,7 +5,7 @@ import pytest
 from ragrasp.errors import InvalidPoseError
 from ragrasp.hand import DGB_JOINT_NAMES, JOINT_NAMES, forward_kinematics, hand_only_spec, joint_limits, validate_poses
 from ragrasp.hand.constants import BODEX_URDF_ORDER, OURS_TO_DGB, PALM_OFFSET
-from ragrasp.hand.pose import CTRL_MATRIX, dgb_root_to_palm, joints_to_ctrl, palm_to_dgb_root
+from ragrasp.hand.pose import CTRL_MATRIX, from_dgb_pose, joints_to_ctrl, to_dgb_pose
 
 
 def identity_pose(joints=None):
@@ -88,11 +88,15 @@ def test_dgb_root_offset_round_trip():
     poses = np.tile(identity_pose(), (5, 1))
     q = rng.normal(size=(5, 4))
     poses[:, 3:7] = q / np.linalg.norm(q, axis=1, keepdims=True)
-    ours = dgb_root_to_palm(poses)
+    ours = from_dgb_pose(poses)
     assert np.allclose(np.linalg.norm(ours[:, :3] - poses[:, :3], axis=1), PALM_OFFSET)
-    assert np.allclose(palm_to_dgb_root(ours), poses)
+    assert np.allclose(to_dgb_pose(ours), poses)
+    # flipped-axis joints change sign, the others are copied
+    joints = from_dgb_pose(np.concatenate([identity_pose()[:7], np.arange(1, 23)]))[7:]
+    assert joints[JOINT_NAMES.index("THJ0")] == -22 and joints[JOINT_NAMES.index("FFJ3")] == -1
+    assert joints[JOINT_NAMES.index("FFJ2")] == 2 and joints[JOINT_NAMES.index("RFJ3")] == 9
     # identity rotation: the palm is 0.034 m above the DGB root along z
-    assert np.allclose(dgb_root_to_palm(identity_pose())[:3], [0, 0, PALM_OFFSET])
+    assert np.allclose(from_dgb_pose(identity_pose())[:3], [0, 0, PALM_OFFSET])
 
 
 def test_model_compiles_to_xml_and_back():

@@ -3,7 +3,8 @@
 Pose vector (DexGraspBench layout): [wrist xyz (3), wrist quaternion w-x-y-z (4), 22 joints].
 The wrist frame is the gymnasium-robotics `robot0:palm` body frame: fingers point +z, the palm
 faces -y, origin at the palm base. (DexGraspBench/BODex roots sit 0.034 m below the palm along
-its z axis: t_ours = t_dgb + R @ [0, 0, PALM_OFFSET]; see `dgb_root_to_palm`.)
+its z axis: t_ours = t_dgb + R @ [0, 0, PALM_OFFSET]; see `ragrasp.hand.pose.from_dgb_pose`, which
+also flips the joints listed in `DGB_JOINT_SIGNS`.)
 
 The 22 joints are in MuJoCo tree order, which is the DexGraspBench order; our names come from the
 gymnasium-robotics model, which numbers joints from 0 at the fingertip (FFJ0 = distal) whereas
@@ -30,6 +31,18 @@ DGB_JOINT_NAMES: tuple[str, ...] = (
     "RFJ4", "RFJ3", "RFJ2", "RFJ1",
     "LFJ5", "LFJ4", "LFJ3", "LFJ2", "LFJ1",
     "THJ5", "THJ4", "THJ3", "THJ2", "THJ1",
+)  # fmt: skip
+
+#: Sign of each joint's axis relative to its DexGraspBench/Menagerie twin (q_dgb = sign * q_ours).
+#: Checked against Menagerie `shadow_hand/right_hand.xml`: its FF/MF knuckles (J4) and the thumb
+#: middle/distal joints (THJ2, THJ1) turn about the opposite axis of gymnasium-robotics' FFJ3/MFJ3,
+#: THJ1, THJ0 (e.g. Menagerie THJ1 in [-0.26, 1.57] vs our THJ0 in [-1.57, 0]); all others agree.
+DGB_JOINT_SIGNS: tuple[float, ...] = (
+    -1, 1, 1, 1,
+    -1, 1, 1, 1,
+    1, 1, 1, 1,
+    1, 1, 1, 1, 1,
+    1, 1, 1, -1, -1,
 )  # fmt: skip
 
 OURS_TO_DGB: dict[str, str] = dict(zip(JOINT_NAMES, DGB_JOINT_NAMES))

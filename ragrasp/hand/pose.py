@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ragrasp.errors import InvalidPoseError
-from ragrasp.hand.constants import ACTUATOR_TARGETS, JOINT_NAMES, N_JOINTS, PALM_OFFSET, POSE_DIM
+from ragrasp.hand.constants import ACTUATOR_TARGETS, DGB_JOINT_SIGNS, JOINT_NAMES, N_JOINTS, PALM_OFFSET, POSE_DIM
 from scipy.spatial.transform import Rotation
 
 _JOINT_INDEX = {name: i for i, name in enumerate(JOINT_NAMES)}
@@ -71,14 +71,25 @@ def joints_to_ctrl(joints: np.ndarray) -> np.ndarray:
     return np.asarray(joints) @ CTRL_MATRIX.T
 
 
-def dgb_root_to_palm(poses: np.ndarray) -> np.ndarray:
-    """DexGraspBench/BODex root (0.034 m below the palm) -> our palm-frame wrist: t + R [0,0,0.034]."""
-    return _shift_root(poses, +PALM_OFFSET)
+def from_dgb_pose(poses: np.ndarray) -> np.ndarray:
+    """DexGraspBench/Dexonomy 29-vectors (..., 29) -> ragrasp's.
+
+    The root moves up to the palm (t + R [0, 0, 0.034]) and the joints whose axes are flipped
+    between the Menagerie and gymnasium-robotics models change sign (`DGB_JOINT_SIGNS`).
+    """
+    out = _shift_root(poses, +PALM_OFFSET)
+    out[..., 7:] *= _SIGNS
+    return out
 
 
-def palm_to_dgb_root(poses: np.ndarray) -> np.ndarray:
-    """Inverse of `dgb_root_to_palm`."""
-    return _shift_root(poses, -PALM_OFFSET)
+def to_dgb_pose(poses: np.ndarray) -> np.ndarray:
+    """Inverse of `from_dgb_pose`: ragrasp 29-vectors -> DexGraspBench layout and frame."""
+    out = _shift_root(poses, -PALM_OFFSET)
+    out[..., 7:] *= _SIGNS
+    return out
+
+
+_SIGNS = np.asarray(DGB_JOINT_SIGNS, dtype=np.float64)
 
 
 def _shift_root(poses: np.ndarray, dz: float) -> np.ndarray:

@@ -64,14 +64,20 @@ def _pinned_model(asset: ObjectAsset) -> mujoco.MjModel:
     return w.compile()
 
 
-def close_fingers(asset: ObjectAsset, wrist: np.ndarray, steps: int = 300) -> np.ndarray:
-    """Joint angles after closing from OPEN_JOINTS toward CLOSED_JOINTS around the pinned object."""
+def _pinned_data(asset: ObjectAsset, wrist: np.ndarray, joints: np.ndarray):
+    """Fresh data of the pinned-object model with the hand at (wrist, joints); also the joint qpos addresses."""
     m = _pinned_model(asset)
     d = mujoco.MjData(m)
     mocap = m.body(HAND_BASE).mocapid[0]
     d.mocap_pos[mocap], d.mocap_quat[mocap] = wrist[:3], wrist[3:7]
     qadr = np.array([m.jnt_qposadr[m.joint(PREFIX + n).id] for n in JOINT_NAMES])
-    d.qpos[qadr] = OPEN_JOINTS
+    d.qpos[qadr] = joints
+    return m, d, qadr
+
+
+def close_fingers(asset: ObjectAsset, wrist: np.ndarray, steps: int = 300) -> np.ndarray:
+    """Joint angles after closing from OPEN_JOINTS toward CLOSED_JOINTS around the pinned object."""
+    m, d, qadr = _pinned_data(asset, wrist, OPEN_JOINTS)
     ramp = steps // 2
     for k in range(steps):
         t = min(1.0, (k + 1) / ramp)
@@ -82,12 +88,7 @@ def close_fingers(asset: ObjectAsset, wrist: np.ndarray, steps: int = 300) -> np
 
 def _min_distance(asset: ObjectAsset, wrist: np.ndarray, joints: np.ndarray, margin: float) -> float:
     """Smallest hand-object signed distance (within `margin`) at a pose, +margin if none."""
-    m = _pinned_model(asset)
-    d = mujoco.MjData(m)
-    mocap = m.body(HAND_BASE).mocapid[0]
-    d.mocap_pos[mocap], d.mocap_quat[mocap] = wrist[:3], wrist[3:7]
-    qadr = np.array([m.jnt_qposadr[m.joint(PREFIX + n).id] for n in JOINT_NAMES])
-    d.qpos[qadr] = joints
+    m, d, _ = _pinned_data(asset, wrist, joints)
     obj_geoms = np.flatnonzero(m.geom_bodyid == m.body("object").id)
     saved = m.geom_margin[obj_geoms].copy()
     m.geom_margin[obj_geoms] = margin

@@ -1,0 +1,46 @@
+"""The grasp dataset store (Zarr v3 shards + Parquet manifest), its torch Dataset, and
+importers / exporters for DexGraspBench, Dexonomy and BODex files. Layout: storage/README.md."""
+
+from ragrasp.dataset.exporters import export_dgb, export_shard_dgb
+from ragrasp.dataset.importers import (
+    ImportReport,
+    RecordFormatError,
+    Revalidation,
+    import_bodex,
+    import_dataset,
+    import_dexonomy,
+    import_dgb,
+    revalidate,
+)
+from ragrasp.dataset.manifest import build_manifest, read_manifest, type_success_rates
+from ragrasp.dataset.schema import SCHEMA_VERSION, TYPE_NAMES, parse_type, type_folder, type_name
+from ragrasp.dataset.store import (
+    Rejections,
+    ShardData,
+    is_complete,
+    iter_shards,
+    list_shards,
+    make_shard,
+    read_shard,
+    read_shard_dir,
+    shard_dir,
+    with_evaluation,
+    write_shard,
+)
+
+def __getattr__(name: str):
+    """`GraspDataset` is imported lazily: it pulls in torch, which store-only users do not need."""
+    if name == "GraspDataset":
+        from ragrasp.dataset.torch_dataset import GraspDataset
+
+        return GraspDataset
+    raise AttributeError(f"module 'ragrasp.dataset' has no attribute {name!r}")
+
+
+__all__ = [
+    "SCHEMA_VERSION", "TYPE_NAMES", "GraspDataset", "ImportReport", "RecordFormatError", "Rejections",
+    "Revalidation", "ShardData", "build_manifest", "export_dgb", "export_shard_dgb", "import_bodex",
+    "import_dataset", "import_dexonomy", "import_dgb", "is_complete", "iter_shards", "list_shards", "make_shard",
+    "parse_type", "read_manifest", "read_shard", "read_shard_dir", "revalidate", "shard_dir", "type_folder",
+    "type_name", "type_success_rates", "with_evaluation", "write_shard",
+]  # fmt: skip
