@@ -6,8 +6,10 @@ A crash leaves at most a stray `*.tmp-*` file, never a half-written artifact und
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
-from collections.abc import Iterator
+import uuid
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -42,3 +44,36 @@ def write_text(text: str, path: str | os.PathLike) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
     return Path(path)
+
+
+def tmp_sibling(path: Path, tag: str) -> Path:
+    """A hidden, unique sibling name '.<name>.<tag>-<pid>-<rand>' (readers skip dot-names)."""
+    return path.with_name(f".{path.name}.{tag}-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+
+
+def publish_dir(path: Path, build: Callable[[Path], None], *, overwrite: bool, is_complete: Callable[[], bool]) -> bool:
+    """Build a directory artifact at a temporary sibling, then rename it onto `path`.
+
+    Returns False (touching nothing) when `is_complete()` already holds and not `overwrite`, or when
+    a concurrent writer completed it first; True when this call published it. An incomplete or
+    stale directory at `path` is swapped out and removed.
+    """
+    if not overwrite and is_complete():
+        return False
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = tmp_sibling(path, "tmp")
+    try:
+        build(tmp)
+        try:
+            os.rename(tmp, path)  # atomic; fails when `path` exists as a non-empty directory
+        except OSError:
+            if not overwrite and is_complete():
+                return False
+            trash = tmp_sibling(path, "old")
+            os.rename(path, trash)
+            os.rename(tmp, path)
+            shutil.rmtree(trash, ignore_errors=True)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return True

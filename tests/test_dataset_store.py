@@ -11,6 +11,7 @@ import pytest
 import torch
 import zarr
 
+from ragrasp.atomic import tmp_sibling
 from ragrasp.dataset import manifest as manifest_mod
 from ragrasp.dataset import store
 from ragrasp.dataset.schema import SCHEMA_VERSION, TYPE_NAMES, parse_type, type_folder, type_name
@@ -151,7 +152,7 @@ def test_crash_mid_write_leaves_nothing_valid(tmp_path, monkeypatch):
 def test_killed_writer_leftover_temp_dir_is_never_valid(tmp_path):
     final = shard_dir(tmp_path, "box_000/scale080")
     final.parent.mkdir(parents=True)
-    tmp = store._tmp_sibling(final, "tmp")
+    tmp = tmp_sibling(final, "tmp")
     store._write_group(tmp, shard())  # a fully written group that was never renamed (kill -9)
     assert list_shards(tmp_path, include_incomplete=True) == []
     with pytest.raises(StoreError, match="no grasp shard"):

@@ -24,8 +24,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-import shutil
-import uuid
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +33,7 @@ import pyarrow as pa
 import zarr
 from zarr.storage import LocalStore
 
+from ragrasp.atomic import publish_dir
 from ragrasp.errors import GraspRecordError, InvalidPoseError, StoreError
 from ragrasp.hand.constants import POSE_DIM
 from ragrasp.hand.pose import validate_poses
@@ -244,10 +243,6 @@ def shard_dir(root: str | os.PathLike, scene_id: str) -> Path:
     return Path(root) / SHARDS_DIR / parts[0] / (parts[1] + SUFFIX)
 
 
-def _tmp_sibling(path: Path, tag: str) -> Path:
-    return path.with_name(f".{path.name}.{tag}-{os.getpid()}-{uuid.uuid4().hex[:8]}")
-
-
 # --- reading ---------------------------------------------------------------------------------
 
 
@@ -391,22 +386,5 @@ def write_shard(root: str | os.PathLike, data: ShardData, *, overwrite: bool = F
     """Store `data` atomically. Returns True if written, False if a complete shard was already there
     (then nothing on disk changes) and `overwrite` is False. An incomplete directory is replaced."""
     path = shard_dir(root, data.scene_id)
-    if not overwrite and is_complete(root, data.scene_id):
-        return False
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_sibling(path, "tmp")
-    try:
-        _write_group(tmp, data)
-        try:
-            os.rename(tmp, path)  # atomic; fails when `path` exists as a non-empty directory
-        except OSError:
-            if not overwrite and is_complete(root, data.scene_id):
-                return False  # a concurrent writer finished first
-            trash = _tmp_sibling(path, "old")
-            os.rename(path, trash)
-            os.rename(tmp, path)
-            shutil.rmtree(trash, ignore_errors=True)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-    return True
+    return publish_dir(path, lambda tmp: _write_group(tmp, data), overwrite=overwrite,
+                       is_complete=lambda: is_complete(root, data.scene_id))  # fmt: skip

@@ -25,14 +25,13 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
-import uuid
 from pathlib import Path
 
 import numpy as np
 import zarr
 from zarr.storage import LocalStore
 
+from ragrasp.atomic import publish_dir
 from ragrasp.errors import StoreError
 from ragrasp.objects.asset import ObjectAsset
 from ragrasp.perception.partial_cloud import N_POINTS, N_VIEWS, PartialViews, render_partial_views
@@ -153,10 +152,6 @@ def _write_group(path: Path, views: PartialViews, scene_id: str) -> None:
     group.attrs["complete"] = True  # the marker goes last
 
 
-def _tmp_sibling(path: Path, tag: str) -> Path:
-    return path.with_name(f".{path.name}.{tag}-{os.getpid()}-{uuid.uuid4().hex[:8]}")
-
-
 def write_views(
     root: str | os.PathLike,
     views: PartialViews,
@@ -174,25 +169,8 @@ def write_views(
     if pts.ndim != 3 or pts.shape[2] != 3:
         raise StoreError(f"views.points must be (V, N, 3), got {pts.shape} for scene {sid!r}")
     path = scene_dir(root, sid)
-    if not overwrite and is_complete(root, sid):
-        return False
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_sibling(path, "tmp")
-    try:
-        _write_group(tmp, views, sid)
-        try:
-            os.rename(tmp, path)  # atomic; fails if `path` exists (non-empty dir)
-        except OSError:
-            if path.exists() and not overwrite and is_complete(root, sid):
-                return False  # a concurrent writer finished first
-            trash = _tmp_sibling(path, "old")
-            os.rename(path, trash)
-            os.rename(tmp, path)
-            shutil.rmtree(trash, ignore_errors=True)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-    return True
+    return publish_dir(path, lambda tmp: _write_group(tmp, views, sid), overwrite=overwrite,
+                       is_complete=lambda: is_complete(root, sid))  # fmt: skip
 
 
 def list_scenes(root: str | os.PathLike, *, include_incomplete: bool = False) -> list[str]:
