@@ -5,6 +5,8 @@
     ragrasp grasps   --profile tiny -o g.parquet    the built-in heuristic grasp set
     ragrasp evaluate g.parquet --profile tiny       physics test + metrics -> results Parquet
     ragrasp render   g.parquet --index 0 -o a.png   PNG of a grasp (hand + object)
+    ragrasp import dgb SRC --root R [--revalidate N] DexGraspBench / Dexonomy / BODex files -> store
+    ragrasp export --root R -o OUT                  store -> DexGraspBench layout
     ragrasp pipeline --profile tiny                 python -m flows.full_pipeline
     ragrasp bench evaluator                         python -m ragrasp.bench.evaluator
 """
@@ -108,6 +110,29 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_import(args) -> int:
+    from ragrasp.dataset.importers import import_dataset, revalidate
+
+    report = import_dataset(args.format, args.src, args.root, clip=args.clip, overwrite=args.overwrite)
+    print(report.summary())
+    for rej in report.rejected[:10]:
+        print(f"  rejected: {rej.file}: {rej.reason}" + (f" ({rej.key})" if rej.key else ""))
+    if args.revalidate:
+        from ragrasp.objects.library import build_object_set
+
+        objects = build_object_set(_profile(args).objects)
+        revalidate(report, objects.get, n=args.revalidate, seed=args.seed)
+    return 0
+
+
+def cmd_export(args) -> int:
+    from ragrasp.dataset.exporters import export_dgb
+
+    written = export_dgb(args.root, args.out, only_valid=args.only_valid)
+    print(f"{sum(len(v) for v in written.values())} grasps from {len(written)} shards -> {args.out} (DexGraspBench layout)")
+    return 0
+
+
 def cmd_pipeline(args) -> int:
     return subprocess.call([sys.executable, "-m", "flows.full_pipeline", "--profile", args.profile])
 
@@ -145,6 +170,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pose", choices=("pregrasp", "grasp", "squeeze"), default="squeeze")
     p.add_argument("--size", type=int, default=320)
     p.add_argument("--out", "-o", required=True)
+    p = add("import", cmd_import, "import DexGraspBench / Dexonomy / BODex grasp files into a dataset root")
+    p.add_argument("format", choices=("dgb", "dexonomy", "bodex"))
+    p.add_argument("src")
+    p.add_argument("--root", required=True, help="dataset root (holds shards/ and the manifests)")
+    p.add_argument("--clip", action="store_true", help="clip joints to our limits instead of rejecting")
+    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--revalidate", type=int, default=0, help="re-test N sampled grasps in our evaluator")
+    p.add_argument("--seed", type=int, default=0)
+    p = add("export", cmd_export, "export a dataset root to the DexGraspBench layout")
+    p.add_argument("--root", required=True)
+    p.add_argument("--out", "-o", required=True)
+    p.add_argument("--only-valid", action="store_true")
     add("pipeline", cmd_pipeline, "run the Prefect full pipeline")
     p = add("bench", cmd_bench, "benchmarks")
     p.add_argument("which", choices=("evaluator",))

@@ -24,3 +24,21 @@ def test_cli_errors_are_clear(tmp_path, tiny_profile_yaml, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert main(["objects", "--profile", "nope"]) == 2
     assert "unknown profile" in capsys.readouterr().err
+
+
+def test_cli_export_then_import_round_trip(tmp_path, capsys):
+    import numpy as np
+
+    from ragrasp.dataset.store import make_shard, read_shard, write_shard
+
+    rng = np.random.default_rng(0)
+    poses = np.zeros((3, 29))
+    poses[:, 3] = 1.0
+    poses[:, :3] = rng.normal(scale=0.05, size=(3, 3))
+    poses[:, 7 + 1] = 0.5
+    write_shard(tmp_path / "a", make_shard("mug_1", 0.08, poses, poses, poses, 1, source="synth"))
+    assert main(["export", "--root", str(tmp_path / "a"), "-o", str(tmp_path / "dgb")]) == 0
+    assert main(["import", "dgb", str(tmp_path / "dgb"), "--root", str(tmp_path / "b")]) == 0
+    assert "3 grasps converted" in capsys.readouterr().out
+    back = read_shard(tmp_path / "b", "mug_1/scale080")
+    np.testing.assert_allclose(back.grasp, poses, atol=1e-12)
