@@ -1,0 +1,124 @@
+"""Training loop: configs and presets, data batches, loss decreasing on a tiny overfit set, exact
+resume from checkpoints, loss curves (Parquet + PNG), refusal of a changed config."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import torch
+
+from ragrasp.errors import ConfigError
+from ragrasp.models.grasp_model import GraspFlowModel
+from ragrasp.models.training import (
+    TrainConfig,
+    TrajectoryDataset,
+    batch_indices,
+    load_checkpoint,
+    load_model,
+    split_scenes,
+    synthetic_fixture,
+    train_model,
+    training_cache_key,
+)
+from ragrasp.perception.store import read_views
+
+TINY = dict(batch_size=8, n_points=64, val_every=3, val_batches=1, ckpt_every=4,
+            model={"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,
+                   "encoder": {"out_dim": 16, "n_centres": (8, 4), "k_neighbours": (8, 4), "sa1_widths": (16,),
+                               "sa2_widths": (16,), "global_widths": (16,)}, "diffusion_hidden": (16, 16)})  # fmt: skip
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    root = tmp_path_factory.mktemp("store")
+    scenes = synthetic_fixture(root / "ds", root / "pc", n_objects=4, grasps_per_type=6, n_views=2, n_points_view=128)
+    return root / "ds", root / "pc", scenes
+
+
+def cfg(**kw) -> TrainConfig:
+    return TrainConfig.preset_config("tiny", **{**TINY, **kw})
+
+
+def test_presets_and_strict_keys():
+    for name in ("tiny", "demo", "full"):
+        c = TrainConfig.preset_config(name)
+        assert c.preset == name and c.lr == 1e-3 and c.lr_min == 1e-4 and c.grad_clip == 10.0
+    full = TrainConfig.preset_config("full")
+    assert (full.batch_size, full.max_iter, full.model.flow_layers, full.model.flow_K) == (256, 50000, 24, 32)
+    assert TrainConfig.preset_config("tiny", model={"kind": "diffusion"}).model.kind == "diffusion"
+    with pytest.raises(ConfigError, match="unknown key"):
+        TrainConfig.preset_config("tiny", batchsize=3)
+    with pytest.raises(ConfigError):
+        TrainConfig.preset_config("tiny", model={"flow_layer": 3})
+    with pytest.raises(ValueError):
+        TrainConfig.preset_config("huge")
+    assert cfg().version_hash() != cfg(seed=1).version_hash()
+
+
+def test_dataset_batches(store):
+    ds, pc, scenes = store
+    train, held = split_scenes(ds, 0.25, 0)
+    assert held and not set(train) & set(held) and sorted(train + held) == sorted(scenes)
+    data = TrajectoryDataset(ds, lambda s: read_views(pc, s), n_points=64, scene_ids=train)
+    assert len(data) == len(train) * 12 and sorted(data.groups) == [1, 2]
+    item = data[0]
+    assert item["points"].shape == (64, 3) and item["squeeze"].shape == (29,)
+    rng = np.random.default_rng([0, 5])
+    idx = batch_indices(data, 16, rng)
+    b = data.batch(idx, rng)
+    assert b.points.shape == (16, 64, 3) and b.pregrasp.shape == (16, 29) and b.type_id.dtype == torch.int64
+    rng2 = np.random.default_rng([0, 5])
+    b2 = data.batch(batch_indices(data, 16, rng2), rng2)
+    assert torch.equal(b.points, b2.points)  # a batch is a pure function of its key
+    assert data.fingerprint() == TrajectoryDataset(ds, lambda s: read_views(pc, s), scene_ids=train).fingerprint()
+    key = training_cache_key(cfg(), ds)
+    assert key == training_cache_key(cfg(), ds) != training_cache_key(cfg(seed=1), ds)
+    assert key != training_cache_key(cfg(), ds, scene_ids=train)
+
+
+def test_loss_decreases_on_a_tiny_overfit_set(store, tmp_path):
+    ds, pc, scenes = store
+    c = cfg(max_iter=40, val_every=100, ckpt_every=100, batch_size=16, lr=3e-3)
+    path = train_model(c, ds, pc, tmp_path / "run", train_scenes=scenes[:1], val_scenes=[], progress=False)
+    hist = pq.read_table(tmp_path / "run" / "losses.parquet").to_pylist()
+    train = [r["loss"] for r in hist if r["split"] == "train"]
+    assert len(train) == 40
+    assert np.mean(train[-5:]) < np.mean(train[:5]) - 0.5
+    assert (tmp_path / "run" / "losses.png").stat().st_size > 1000
+    assert hist[0]["grad_norm"] != hist[0]["grad_norm"]  # iteration 0: ActNorm init, no optimiser step
+    model, tc = load_model(path)
+    assert isinstance(model, GraspFlowModel) and not model.training and tc == c
+    assert all(bool(m.initialized) for m in model.flow.actnorm)
+
+
+@pytest.mark.parametrize("kind", ["nflow", "diffusion"])
+def test_resume_gives_identical_losses(store, tmp_path, kind):
+    ds, pc, _ = store
+    c = cfg(max_iter=9, model={**TINY["model"], "kind": kind})
+    a = train_model(c, ds, pc, tmp_path / "a", progress=False)
+    b_dir = tmp_path / "b"
+    train_model(c, ds, pc, b_dir, stop_after=5, progress=False)
+    assert load_checkpoint(b_dir / "checkpoint.pt")["step"] == 5
+    b = train_model(c, ds, pc, b_dir, progress=False)
+    ha, hb = load_checkpoint(a)["history"], load_checkpoint(b)["history"]
+    assert [r["split"] for r in ha] == [r["split"] for r in hb]
+    for ra, rb in zip(ha, hb):
+        assert ra["step"] == rb["step"] and ra["loss"] == rb["loss"] and ra["lr"] == rb["lr"]
+    assert any(r["split"] == "val" for r in ha)
+    sa, sb = load_checkpoint(a)["model"], load_checkpoint(b)["model"]
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    # finished: a further call returns at once; another config on the same directory is refused
+    assert train_model(c, ds, pc, b_dir, progress=False) == b
+    with pytest.raises(ValueError, match="another config"):
+        train_model(cfg(max_iter=10, model={**TINY["model"], "kind": kind}), ds, pc, b_dir, progress=False)
+    table = pq.read_table(b_dir / "losses.parquet")
+    assert {"step", "split", "loss", "trans", "rot", "joint", "lr", "grad_norm"} <= set(table.column_names)
