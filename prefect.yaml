@@ -16,3 +16,11 @@ deployments:
   entrypoint: flows/full_pipeline.py:full_pipeline
   parameters: {profile: tiny}
   work_pool: {name: local-2, job_variables: {}}
+- name: stage0-synthesize
+  entrypoint: flows/stage0.py:stage0_synthesize
+  parameters: {profile: tiny}
+  work_pool: {name: local-2, job_variables: {}}
+- name: train-models
+  entrypoint: flows/learning.py:train_models
+  parameters: {profile: tiny}
+  work_pool: {name: local-2, job_variables: {}}

@@ -1,6 +1,8 @@
 """Flow `full-pipeline`: every stage that exists so far, for one profile.
 
-objects -> partial point clouds -> built-in grasp set -> evaluation -> report.
+objects -> partial point clouds -> built-in grasp set -> evaluation -> Stage 0 (typed grasp
+synthesis -> dataset store -> manifest) -> learning core (train nflow + diffusion, evaluate on
+held-out objects -> Table 3).
 
     python -m flows.full_pipeline --profile tiny
 """
@@ -13,15 +15,13 @@ from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.evaluate import evaluate_stage
+from flows.learning import learning_stage
+from flows.perception import chunks, submit_views
+from flows.stage0 import synthesis_stage
 from ragrasp.config import load_profile
 from tasks.common import with_storage
 from tasks.grasps import builtin_grasps
 from tasks.objects import build_objects
-from tasks.perception import render_views
-
-
-def _chunks(items: list[str], size: int) -> list[list[str]]:
-    return [items[i : i + size] for i in range(0, len(items), size)]
 
 
 @flow(name="full-pipeline", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
@@ -31,19 +31,27 @@ def full_pipeline(profile: str = "tiny") -> dict:
     manifest, scene_ids = with_storage(build_objects, root)(prof.objects, run / "objects_manifest.parquet")
     print(f"objects: {len(scene_ids)} scenes, manifest {manifest}")
 
-    views = [with_storage(render_views, root).submit(prof.objects, chunk, prof.perception, root / "pointclouds")
-             for chunk in _chunks(scene_ids, 4)]  # fmt: skip
+    views = submit_views(prof, scene_ids)
     grasp_files = [
         with_storage(builtin_grasps, root).submit(prof.objects, chunk, prof.builtin_grasps,
                                                   run / "builtin_grasps" / f"part_{k:04d}.parquet")  # fmt: skip
-        for k, chunk in enumerate(_chunks(scene_ids, 4))
+        for k, chunk in enumerate(chunks(scene_ids, 4))
     ]
     rendered = [v for f in views for v in f.result()]
-    print(f"point clouds: {len(rendered)} scenes in {root / 'pointclouds'}")
+    print(f"point clouds: {len(rendered)} scenes in {prof.pointcloud_root}")
     [f.result() for f in grasp_files]
     results, agg = evaluate_stage(prof, run / "builtin_grasps", run / "evaluation", f"{prof.name} builtin grasps")
     print(f"evaluation: {results}\n" + "\n".join(f"  {k}: {v}" for k, v in agg.items()))
-    return agg
+    summary = {"builtin": agg}
+    if prof.synthesis.enabled:
+        summary["stage0"] = synthesis_stage(prof, scene_ids)
+        print(f"stage 0: {summary['stage0']} -> {prof.dataset_root}")
+    if prof.synthesis.enabled and prof.learning.enabled:
+        table = learning_stage(prof)
+        summary["table3"] = str(table) if table else None
+        if table:
+            print(table.read_text())
+    return summary
 
 
 if __name__ == "__main__":

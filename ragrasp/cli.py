@@ -46,7 +46,7 @@ def cmd_views(args) -> int:
     from ragrasp.perception.store import ensure_views
 
     prof = _profile(args)
-    root = Path(args.out) if args.out else prof.root / "pointclouds"
+    root = Path(args.out) if args.out else prof.pointcloud_root
     for asset in build_object_set(prof.objects):
         v = ensure_views(root, asset, n_views=prof.perception.n_views, n_points=prof.perception.n_points,
                          seed=prof.perception.seed, backend=prof.perception.backend)  # fmt: skip

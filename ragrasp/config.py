@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from ragrasp.errors import ConfigError
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
-from ragrasp.validation import validate_config
+from ragrasp.validation import deep_merge, validate_config
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
@@ -52,6 +52,31 @@ class EvaluationConfig(BaseModel):
     protocol: EvalProtocol = Field(default_factory=EvalProtocol)
 
 
+class SynthesisStageConfig(BaseModel):
+    """Stage 0: which grasp types, how many fitted inits per (scene, type), seed."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = True
+    types: tuple[int, ...] | None = None  # None: every type the synthesizer has templates for
+    n_inits: int = Field(8, ge=1)
+    seed: int = 0
+
+
+class LearningConfig(BaseModel):
+    """The learning core: which models, which training preset, how they are sampled and judged."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = True
+    preset: Literal["tiny", "demo", "full"] = "tiny"
+    methods: tuple[Literal["nflow", "diffusion"], ...] = ("nflow", "diffusion")
+    train_overrides: dict = Field(default_factory=dict)  # nested TrainConfig overrides
+    n_candidates: int = Field(100, ge=1)
+    keep: int = Field(10, ge=1)
+    mode: Literal["base", "completion"] = "base"
+
+
 class Profile(BaseModel):
     """Everything one pipeline run needs."""
 
@@ -63,6 +88,8 @@ class Profile(BaseModel):
     perception: PerceptionConfig = Field(default_factory=PerceptionConfig)
     builtin_grasps: BuiltinGraspConfig = Field(default_factory=BuiltinGraspConfig)
     evaluation: EvaluationConfig = Field(default_factory=EvaluationConfig)
+    synthesis: SynthesisStageConfig = Field(default_factory=SynthesisStageConfig)
+    learning: LearningConfig = Field(default_factory=LearningConfig)
 
     def version_hash(self) -> str:
         blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()
@@ -76,6 +103,15 @@ class Profile(BaseModel):
     @property
     def run_dir(self) -> Path:
         return self.root / "runs" / self.name
+
+    @property
+    def dataset_root(self) -> Path:
+        """The profile's own grasp dataset (shards/ + manifests): profiles never share shards."""
+        return self.run_dir / "dataset"
+
+    @property
+    def pointcloud_root(self) -> Path:
+        return self.root / "pointclouds"
 
 
 def builtin_profiles() -> list[str]:
@@ -100,12 +136,5 @@ def load_profile(name_or_path: str | Path, overrides: dict | None = None) -> Pro
         raise ConfigError(f"{where}: not valid YAML ({exc})") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping at the top level, got {type(data).__name__}")
-    data = _merge(data, overrides or {})
+    data = deep_merge(data, overrides or {})
     return validate_config(Profile, data, where)
-
-
-def _merge(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for key, value in extra.items():
-        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
-    return out

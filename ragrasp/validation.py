@@ -39,3 +39,11 @@ def _fields_at(model: type[BaseModel], path: list[str]) -> list[str]:
             return list(getattr(current, "model_fields", {}))
         current = field.annotation
     return list(current.model_fields)
+
+
+def deep_merge(base: dict, extra: dict) -> dict:
+    """`base` with `extra` merged in, recursively for nested dicts (profile / preset overrides)."""
+    out = dict(base)
+    for key, value in extra.items():
+        out[key] = deep_merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out

@@ -50,7 +50,7 @@ from ragrasp.atomic import atomic_path, write_parquet
 from ragrasp.dataset.store import list_shards, read_arrays, shard_dir
 from ragrasp.dataset.torch_dataset import GraspDataset
 from ragrasp.models.grasp_model import GraspBatch, GraspModelBase, GraspModelConfig, build_model
-from ragrasp.validation import validate_config
+from ragrasp.validation import deep_merge, validate_config
 
 __all__ = [
     "CHECKPOINT_NAME",
@@ -93,13 +93,6 @@ PRESETS: dict[str, dict[str, Any]] = {
 }  # fmt: skip
 
 
-def _merge(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for key, value in extra.items():
-        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
-    return out
-
-
 class TrainConfig(BaseModel):
     """Everything that determines a training run (its `version_hash` keys caches and resumes)."""
 
@@ -130,7 +123,7 @@ class TrainConfig(BaseModel):
         ``TrainConfig.preset_config("tiny", max_iter=10, model={"kind": "diffusion"})``."""
         if name not in PRESETS:
             raise ValueError(f"unknown preset {name!r}; presets: {sorted(PRESETS)}")
-        data = _merge(_merge({"preset": name}, PRESETS[name]), overrides)
+        data = deep_merge(deep_merge({"preset": name}, PRESETS[name]), overrides)
         return validate_config(cls, data, f"train preset {name!r}")
 
     def version_hash(self) -> str:

@@ -15,3 +15,9 @@ builtin_grasps:
 evaluation:
   workers: 2
   grasps_per_task: 32
+synthesis:
+  n_inits: 8
+  seed: 0
+learning:
+  preset: demo
+  methods: [nflow, diffusion]

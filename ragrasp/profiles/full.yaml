@@ -11,3 +11,7 @@ builtin_grasps:
 evaluation:
   workers: 2
   grasps_per_task: 64
+synthesis:
+  n_inits: 8
+learning:
+  preset: full

@@ -16,3 +16,11 @@ builtin_grasps:
 evaluation:
   workers: 2
   grasps_per_task: 8
+synthesis:
+  n_inits: 4
+  seed: 0
+learning:
+  preset: tiny
+  methods: [nflow, diffusion]
+  n_candidates: 100
+  keep: 10

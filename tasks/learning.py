@@ -1,0 +1,58 @@
+"""Learning-core tasks: one training task per model (cached on config + dataset content), its
+held-out evaluation, and the Table-3 report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import torch
+from prefect import task
+from prefect.artifacts import create_markdown_artifact, create_table_artifact
+
+from ragrasp.dataset.manifest import read_manifest
+from ragrasp.models.evaluation import evaluate_model, write_table3
+from ragrasp.models.training import TrainConfig, split_scenes, train_model, training_cache_key
+from ragrasp.objects.config import ObjectSetConfig
+from ragrasp.sim.protocol import EvalProtocol
+from tasks.common import cached_options
+from tasks.objects import object_set
+
+
+@task(name="split-dataset")
+def split(dataset_root: Path, held_out_fraction: float, seed: int) -> tuple[list[str], list[str], list[int], str]:
+    """(train scenes, held-out scenes, grasp types with valid training grasps, data fingerprint)."""
+    train, held_out = split_scenes(dataset_root, held_out_fraction, seed)
+    table = read_manifest(dataset_root).to_pylist()
+    train_objects = {s.split("/")[0] for s in train}
+    types = sorted({r["type_id"] for r in table if r["object_id"] in train_objects and r["n_valid"] > 0})
+    return train, held_out, types, training_cache_key(TrainConfig(), dataset_root, train)
+
+
+@task(name="train-model", **cached_options())
+def train(cfg: TrainConfig, data_key: str, dataset_root: Path, pointcloud_root: Path, out_dir: Path,
+          train_scenes: list[str], val_scenes: list[str]) -> Path:  # fmt: skip
+    """Train (or resume) one model; `data_key` (content fingerprint) is part of the cache key."""
+    torch.set_num_threads(1)  # two pool slots share two cores
+    return train_model(cfg, dataset_root, pointcloud_root, out_dir, train_scenes=train_scenes,
+                       val_scenes=val_scenes, progress=False)  # fmt: skip
+
+
+@task(name="evaluate-model", **cached_options())
+def evaluate(checkpoint: Path, data_key: str, held_out: list[str], types: list[int], objects_cfg: ObjectSetConfig,
+             pointcloud_root: Path, out_dir: Path, n: int, keep: int, mode: str, protocol: EvalProtocol) -> Path:  # fmt: skip
+    """Sample top-`keep` of `n` per (held-out scene, type) and judge them; returns the per-type table."""
+    torch.set_num_threads(1)
+    ev = evaluate_model(checkpoint, held_out, object_set(objects_cfg), pointcloud_root, out_dir, type_ids=types,
+                        n=n, keep=keep, mode=mode, protocol=protocol, workers=1, overwrite=True)  # fmt: skip
+    return ev.per_type_path
+
+
+@task(name="report-table3")
+def report_table3(per_type_paths: dict[str, Path], out_dir: Path, title: str) -> Path:
+    per_method = {m: pq.read_table(p) for m, p in per_type_paths.items()}
+    _, md_path = write_table3(per_method, out_dir)
+    key = "".join(c if c.isalnum() else "-" for c in title.lower()).strip("-")
+    create_markdown_artifact(key=f"{key}-table3", markdown=md_path.read_text(), description=title)
+    create_table_artifact(key=f"{key}-per-type", table=[r for t in per_method.values() for r in t.to_pylist()])
+    return md_path
