@@ -4,7 +4,7 @@ objects:
   source: procedural
   n_objects: 4
   seed: 0
-  kinds: [box, cylinder, capsule, rounded_box]
+  kinds: [box, cylinder, capsule, sphere]
   scales: [0.06, 0.08]
 perception:
   n_views: 4
