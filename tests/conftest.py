@@ -30,3 +30,14 @@ evaluation: {{workers: 1, grasps_per_task: 2}}
 """
     )
     return path
+
+
+@pytest.fixture(scope="module")
+def torch_one_thread():
+    """Many small torch ops: intra-op threads only add overhead and contention on 2 cores (restored after)."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

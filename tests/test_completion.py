@@ -23,12 +23,7 @@ from ragrasp.objects.library import build_object_set
 TINY = CompletionConfig(n_coarse=32, fold_grid=2, feat_dim=64, fold_dim=32)
 
 
-@pytest.fixture(autouse=True)
-def _threads():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def _clouds(b=3, n=50, m=70, seed=0):

@@ -24,12 +24,7 @@ SMALL = EncoderConfig(out_dim=32, n_centres=(32, 8), k_neighbours=(8, 4), sa1_wi
                       sa2_widths=(32,), global_widths=(32,))  # fmt: skip
 
 
-@pytest.fixture(autouse=True)
-def _threads():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def _pts(b=3, n=1024, seed=0):

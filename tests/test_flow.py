@@ -43,13 +43,7 @@ CTX = 6  # context width of the test flows
 HYP = settings(max_examples=25, deadline=None, derandomize=True)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """These are many small ops: intra-op threads only add overhead (and contention); restored after."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 @functools.lru_cache(maxsize=None)

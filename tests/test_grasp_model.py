@@ -20,12 +20,7 @@ SMALL = dict(encoder={"out_dim": 32, "n_centres": (16, 4), "k_neighbours": (8, 4
              diffusion_norm_batches=3)  # fmt: skip
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def make_model(kind="nflow", seed=0, perturb=True, **kw) -> torch.nn.Module:

@@ -23,12 +23,7 @@ SMALL = {"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "t
                      "sa2_widths": (16,), "global_widths": (16,)}}  # fmt: skip
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 @pytest.fixture(scope="module")

@@ -29,12 +29,7 @@ TINY = dict(batch_size=8, n_points=64, val_every=3, val_batches=1, ckpt_every=4,
                                "sa2_widths": (16,), "global_widths": (16,)}, "diffusion_hidden": (16, 16)})  # fmt: skip
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 @pytest.fixture(scope="module")

@@ -100,6 +100,22 @@ def _shift_root(poses: np.ndarray, dz: float) -> np.ndarray:
     return arr
 
 
+def rotation_facing(approach: np.ndarray, roll: float) -> np.ndarray:
+    """Wrist rotation (3x3) whose palm normal (-y) points along `approach`, rolled by `roll` about it.
+
+    The palm faces -y and the fingers point +z in the hand frame; this is the natural way to aim
+    the hand at a surface point for grasp initialisation.
+    """
+    a = np.asarray(approach, dtype=float)
+    a = a / np.linalg.norm(a)
+    helper = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    z0 = np.cross(a, helper)
+    z0 /= np.linalg.norm(z0)
+    z = np.cos(roll) * z0 + np.sin(roll) * np.cross(a, z0)
+    y = -a
+    return np.stack([np.cross(y, z), y, z], axis=1)
+
+
 def make_pose(position, quat_wxyz, joints) -> np.ndarray:
     """Assemble one 29-vector from its parts (convenience for tests and templates)."""
     return np.concatenate([np.asarray(position, float), np.asarray(quat_wxyz, float), np.asarray(joints, float)])

@@ -49,6 +49,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from ragrasp.atomic import atomic_path, write_parquet
 from ragrasp.dataset.store import list_shards, read_arrays, shard_dir
 from ragrasp.dataset.torch_dataset import GraspDataset
+from ragrasp.hand.pose import rotation_facing
 from ragrasp.models.grasp_model import GraspBatch, GraspModelBase, GraspModelConfig, build_model
 from ragrasp.validation import deep_merge, validate_config
 
@@ -525,17 +526,6 @@ def train_model(
 # a synthetic fixture (tests, smoke runs): no simulation, structured and learnable
 
 
-def _facing_rotation(approach: np.ndarray, roll: float) -> np.ndarray:
-    """Wrist rotation whose palm normal (-y) points along `approach`, rolled about it."""
-    a = approach / np.linalg.norm(approach)
-    helper = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    z0 = np.cross(a, helper)
-    z0 /= np.linalg.norm(z0)
-    z = np.cos(roll) * z0 + np.sin(roll) * np.cross(a, z0)
-    y = -a
-    return np.stack([np.cross(y, z), y, z], axis=1)
-
-
 def synthetic_fixture(
     dataset_root: str | os.PathLike,
     pointcloud_root: str | os.PathLike,
@@ -600,7 +590,7 @@ def synthetic_fixture(
                     approach[ax] = rng.choice([-1.0, 1.0])
                     approach += rng.normal(scale=0.05, size=3)
                     approach /= np.linalg.norm(approach)
-                    R = _facing_rotation(approach, t * np.pi / 4 + rng.normal(scale=0.05))
+                    R = rotation_facing(approach, t * np.pi / 4 + rng.normal(scale=0.05))
                     reach = float(np.abs(half) @ np.abs(approach))
                     wrist_t = -R @ np.array([0.01, -(0.0111 + reach + 0.002), 0.07])
                     from scipy.spatial.transform import Rotation

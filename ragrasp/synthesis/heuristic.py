@@ -16,7 +16,7 @@ import numpy as np
 
 from ragrasp.hand.builder import HAND_BASE, add_floating_hand
 from ragrasp.hand.constants import JOINT_NAMES, PREFIX
-from ragrasp.hand.pose import joints_to_ctrl
+from ragrasp.hand.pose import joints_to_ctrl, rotation_facing
 from ragrasp.objects.asset import ObjectAsset
 from ragrasp.sim.grasp_set import GraspSet
 from ragrasp.sim.object_spec import add_object_body
@@ -39,18 +39,6 @@ CLOSED_JOINTS = _joints(
     LFJ2=1.4, LFJ1=1.4, LFJ0=1.2, THJ4=1.0, THJ3=1.2, THJ0=-0.5,
 )  # fmt: skip
 SQUEEZE_JOINTS = ("FFJ2", "FFJ1", "MFJ2", "MFJ1", "RFJ2", "RFJ1", "LFJ2", "LFJ1", "THJ3")
-
-
-def _rotation_facing(approach: np.ndarray, roll: float) -> np.ndarray:
-    """Hand rotation whose palm normal (-y) points along `approach`, rolled by `roll` about it."""
-    a = approach / np.linalg.norm(approach)
-    helper = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    z0 = np.cross(a, helper)
-    z0 /= np.linalg.norm(z0)
-    z = np.cos(roll) * z0 + np.sin(roll) * np.cross(a, z0)
-    y = -a
-    x = np.cross(y, z)
-    return np.stack([x, y, z], axis=1)
 
 
 @lru_cache(maxsize=8)
@@ -125,7 +113,7 @@ def power_grasps(
         approach[rng.integers(3)] = rng.choice([-1.0, 1.0])
         approach += rng.normal(scale=jitter, size=3)
         approach /= np.linalg.norm(approach)
-        rot = _rotation_facing(approach, rng.integers(4) * np.pi / 2 + rng.normal(scale=jitter))
+        rot = rotation_facing(approach, rng.integers(4) * np.pi / 2 + rng.normal(scale=jitter))
         reach = float(np.max(verts @ -approach))  # centre-to-surface distance toward the palm
         centre_in_palm = np.array([0.01, -(PALM_HALF_THICKNESS + reach + 0.002), 0.07])
         quat = np.empty(4)
