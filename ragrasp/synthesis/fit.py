@@ -32,7 +32,7 @@ MAX_DN2 = 0.3  # ||n_obj + R m||^2 (32 deg)
 
 @dataclass(frozen=True)
 class FitConfig:
-    n_points: int = 96  # surface points per type
+    n_points: int = 64  # surface points per type
     n_rolls: int = 8
     iterations: int = 25
     prune_after: int = 6  # keep the best `prune_keep` fraction after this many iterations
@@ -40,7 +40,14 @@ class FitConfig:
     max_step_t: float = 0.01  # [m] per GN step
     max_step_r: float = 0.25  # [rad] per GN step
     damping: float = 1e-6
-    skeleton_tol: float = 0.003  # [m] allowed skeleton penetration beyond the radius
+    max_d2: float = MAX_D2  # every contact within 3.2 cm of the surface
+    # Dexonomy's filters are soft (they pad with failures); here the 32 deg bound applies to the
+    # mean normal error and the worst contact may be off by 60 deg, since a fixed template
+    # wrapping a box edge has normals turning through 90 deg that the springs then adapt
+    mean_dn2: float = MAX_DN2
+    max_dn2: float = 1.0
+    skeleton_tol: float = 0.01  # [m] skeleton points may sink this far beyond their radius (Dexonomy
+    # tests the bare skeleton segments, i.e. allows up to a full link radius; contacts resolve it)
     qp_mu: float = 0.2  # Dexonomy's init QP filter: error < qp_tol at mu = [0.2, 0.001]
     qp_mu_t: float = 0.001
     qp_tol: float = 0.05
@@ -57,6 +64,7 @@ class FitResult:
     loss: np.ndarray  # (N,)
     max_d2: np.ndarray  # (N,)
     max_dn2: np.ndarray  # (N,)
+    mean_dn2: np.ndarray  # (N,)
     penetration: np.ndarray  # (N,) skeleton penetration [m]; nan where not checked
     qp_error: np.ndarray  # (N,) init QP error on the fitted object contacts; nan where not checked
     contacts: np.ndarray  # (N, C, 3) contact points in the object frame
@@ -64,8 +72,10 @@ class FitResult:
     n_pruned: int  # dropped by the early pruning
 
     def passed(self, cfg: FitConfig) -> np.ndarray:
-        return ((self.max_d2 < MAX_D2) & (self.max_dn2 < MAX_DN2) & (self.penetration <= cfg.skeleton_tol)
-                & (self.qp_error < cfg.qp_tol))  # fmt: skip
+        return self.loss_ok(cfg) & (self.penetration <= cfg.skeleton_tol) & (self.qp_error < cfg.qp_tol)
+
+    def loss_ok(self, cfg: FitConfig) -> np.ndarray:
+        return (self.max_d2 < cfg.max_d2) & (self.max_dn2 < cfg.max_dn2) & (self.mean_dn2 < cfg.mean_dn2)
 
 
 def _frame(n: np.ndarray) -> np.ndarray:
@@ -100,37 +110,45 @@ def initial_poses(points, normals, anchor_h, anchor_m, rolls) -> tuple[np.ndarra
 
 def _residuals(sdf: ObjectSDF, rot, t, h, m):
     """Per-init contact world points, sdf query, rotated pad normals."""
-    x = np.einsum("nij,cj->nci", rot, h) + t[:, None, :]
+    rt = np.transpose(rot, (0, 2, 1))
+    x = np.matmul(h[None], rt) + t[:, None, :]
     q = sdf.query(x.reshape(-1, 3))
     n_init, n_c = x.shape[:2]
     d = q.dist.reshape(n_init, n_c)
     nrm = q.normal.reshape(n_init, n_c, 3)
-    rm = np.einsum("nij,cj->nci", rot, m)
+    rm = np.matmul(m[None], rt)
     return x, d, nrm, rm
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    z = np.zeros(v.shape[:-1])
-    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1), np.stack([v[..., 2], z, -v[..., 0]], -1),
-                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)  # fmt: skip
-
-
 def gauss_newton(sdf: ObjectSDF, rot, t, h, m, cfg: FitConfig, iterations: int):
-    """Vectorized damped Gauss-Newton on the fit loss; returns updated (rot, t)."""
+    """Vectorized damped Gauss-Newton on the fit loss; returns the best (rot, t) seen per init
+    (so the loss never increases; a plain GN step can overshoot on curved or edged surfaces)."""
     rot, t = rot.copy(), t.copy()
+    best_rot, best_t = rot.copy(), t.copy()
+    best = np.full(len(rot), np.inf)
     sw = np.sqrt(W_DIST)
-    for _ in range(iterations):
+    for it in range(iterations + 1):
         x, d, nrm, rm = _residuals(sdf, rot, t, h, m)
+        r_n = nrm + rm  # (N, C, 3)
+        loss = np.mean(W_DIST * d**2 + np.sum(r_n**2, axis=2), axis=1)
+        better = loss < best
+        best[better] = loss[better]
+        best_rot[better] = rot[better]
+        best_t[better] = t[better]
+        if it == iterations:
+            break
         o = x.mean(axis=1, keepdims=True)
         arm = x - o
         # distance rows: sw * [ (arm x n)^T , n^T ]
         j_d = sw * np.concatenate([np.cross(arm, nrm), nrm], axis=2)  # (N, C, 6)
         r_d = sw * d  # (N, C)
-        # normal rows: r = n + R m, d(Rm)/dw = -[Rm]x
-        j_n = np.concatenate([-_skew(rm), np.zeros(rm.shape + (3,))], axis=3)  # (N, C, 3, 6)
-        r_n = nrm + rm  # (N, C, 3)
-        hess = np.einsum("nci,ncj->nij", j_d, j_d) + np.einsum("ncki,nckj->nij", j_n, j_n)
-        grad = np.einsum("nci,nc->ni", j_d, r_d) + np.einsum("ncki,nck->ni", j_n, r_n)
+        # normal rows: r = n + R m, d(Rm)/dw = -[Rm]x, so (J^T J)_ww = sum |Rm|^2 I - Rm Rm^T
+        # and (J^T r)_w = sum Rm x r (closed forms of the stacked rows)
+        j_dt = np.transpose(j_d, (0, 2, 1))
+        hess = np.matmul(j_dt, j_d)
+        hess[:, :3, :3] += rm.shape[1] * np.eye(3) - np.matmul(np.transpose(rm, (0, 2, 1)), rm)
+        grad = np.matmul(j_dt, r_d[..., None])[..., 0]
+        grad[:, :3] += np.cross(rm, r_n).sum(axis=1)
         hess += (cfg.damping + 1e-3 * np.trace(hess, axis1=1, axis2=2)[:, None, None] / 6) * np.eye(6)
         step = -np.linalg.solve(hess, grad[..., None])[..., 0]
         w, dt = step[:, :3], step[:, 3:]
@@ -142,7 +160,7 @@ def gauss_newton(sdf: ObjectSDF, rot, t, h, m, cfg: FitConfig, iterations: int):
         oc = o[:, 0, :]
         t = oc + np.einsum("nij,nj->ni", dr, t - oc) + dt
         rot = dr @ rot
-    return rot, t
+    return best_rot, best_t
 
 
 def fit_type(sdf: ObjectSDF, variants: tuple[GraspTemplate, ...], points: np.ndarray, normals: np.ndarray,
@@ -185,6 +203,7 @@ def fit_type(sdf: ObjectSDF, variants: tuple[GraspTemplate, ...], points: np.nda
     loss = np.empty(len(rot))
     md2 = np.empty(len(rot))
     mdn2 = np.empty(len(rot))
+    adn2 = np.empty(len(rot))
     cpts = np.empty((len(rot), n_c, 3))
     for vi, tmpl in enumerate(variants):
         sel = var == vi
@@ -196,12 +215,13 @@ def fit_type(sdf: ObjectSDF, variants: tuple[GraspTemplate, ...], points: np.nda
         loss[sel] = np.mean(W_DIST * d**2 + dn2, axis=1)
         md2[sel] = np.max(d**2, axis=1)
         mdn2[sel] = np.max(dn2, axis=1)
+        adn2[sel] = np.mean(dn2, axis=1)
         cpts[sel] = x
     order = np.argsort(loss, kind="stable")
-    rot, t, var, loss, md2, mdn2, cpts = (a[order] for a in (rot, t, var, loss, md2, mdn2, cpts))
+    rot, t, var, loss, md2, mdn2, adn2, cpts = (a[order] for a in (rot, t, var, loss, md2, mdn2, adn2, cpts))
     pen = np.full(len(rot), np.nan)
     qpe = np.full(len(rot), np.nan)
-    ok_loss = np.flatnonzero((md2 < MAX_D2) & (mdn2 < MAX_DN2))
+    ok_loss = np.flatnonzero((md2 < cfg.max_d2) & (mdn2 < cfg.max_dn2) & (adn2 < cfg.mean_dn2))
     n_ok = 0
     for s in range(0, len(ok_loss), cfg.check_batch):
         idx = ok_loss[s : s + cfg.check_batch]
@@ -212,7 +232,7 @@ def fit_type(sdf: ObjectSDF, variants: tuple[GraspTemplate, ...], points: np.nda
         n_ok += int(np.sum(qpe[idx] < cfg.qp_tol))
         if n_ok >= want:
             break
-    return FitResult(rot, t, var, loss, md2, mdn2, pen, qpe, cpts, n_inits, n_pruned)
+    return FitResult(rot, t, var, loss, md2, mdn2, adn2, pen, qpe, cpts, n_inits, n_pruned)
 
 
 def skeleton_penetration(sdf: ObjectSDF, variants, var, rot, t) -> np.ndarray:
@@ -221,7 +241,7 @@ def skeleton_penetration(sdf: ObjectSDF, variants, var, rot, t) -> np.ndarray:
     for vi in np.unique(var):
         sel = np.flatnonzero(var == vi)
         pts, rad, _ = variants[vi].hand_skeleton
-        x = np.einsum("nij,sj->nsi", rot[sel], pts) + t[sel, None, :]
+        x = np.matmul(pts[None], np.transpose(rot[sel], (0, 2, 1))) + t[sel, None, :]
         d = sdf.query(x.reshape(-1, 3)).dist.reshape(len(sel), len(pts))
         out[sel] = np.max(rad[None, :] - d, axis=1)
     return out
@@ -230,7 +250,7 @@ def skeleton_penetration(sdf: ObjectSDF, variants, var, rot, t) -> np.ndarray:
 def _empty(variants, n_inits, n_pruned) -> FitResult:
     n_c = len(variants[0].contacts)
     z = np.zeros(0)
-    return FitResult(np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0, int), z, z, z, z, z,
+    return FitResult(np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0, int), z, z, z, z, z, z,
                      np.zeros((0, n_c, 3)), n_inits, n_pruned)  # fmt: skip
 
 

@@ -108,25 +108,36 @@ def sdf_capsule(x: np.ndarray, radius: float, half_length: float) -> SDFQuery:
     return SDFQuery(r - radius, seg + radius * n, n)
 
 
-def sdf_ellipsoid(x: np.ndarray, radii, iterations: int = 60) -> SDFQuery:
-    """Exact closest point: p_i = a_i^2 x_i / (a_i^2 + t), with the unique root t > -min a^2."""
+def sdf_ellipsoid(x: np.ndarray, radii, bisections: int = 14, newton: int = 8) -> SDFQuery:
+    """Exact closest point: p_i = a_i^2 x_i / (a_i^2 + t), with the unique root t > -min a^2 of
+    g(t) = sum (a_i x_i / (a_i^2 + t))^2 - 1 (decreasing there); bracketed bisection, then
+    Newton steps kept inside the bracket."""
     a = np.asarray(radii, dtype=float)
     a2 = a * a
     # nudge points off the principal planes (the root search needs x_i != 0 on the smallest axis)
     y = np.where(np.abs(x) < 1e-9, 1e-9, x)
+    ay2 = (a * y) ** 2
     lo = np.full(len(x), -a2.min() + 1e-15)
     hi = np.maximum(np.linalg.norm(y, axis=1) * a.max(), a2.max())
 
     def g(t):
-        return np.sum((a * y / (a2 + t[:, None])) ** 2, axis=1) - 1.0
+        return np.sum(ay2 / (a2 + t[:, None]) ** 2, axis=1) - 1.0
 
-    # bisection in a transformed variable is robust; 60 halvings reach machine precision
-    for _ in range(iterations):
+    for _ in range(bisections):
         mid = 0.5 * (lo + hi)
         pos = g(mid) > 0
         lo = np.where(pos, mid, lo)
         hi = np.where(pos, hi, mid)
     t = 0.5 * (lo + hi)
+    for _ in range(newton):
+        den = a2 + t[:, None]
+        gv = np.sum(ay2 / den**2, axis=1) - 1.0
+        dg = -2.0 * np.sum(ay2 / den**3, axis=1)
+        tn = t - gv / np.where(dg < 0, dg, -1e-300)
+        t = np.where((tn > lo) & (tn < hi), tn, 0.5 * (lo + hi))
+        pos = g(t) > 0
+        lo = np.where(pos, t, lo)
+        hi = np.where(pos, hi, t)
     p = a2 * y / (a2 + t[:, None])
     inside = np.sum((x / a) ** 2, axis=1) < 1.0
     d = np.linalg.norm(x - p, axis=1)

@@ -36,7 +36,7 @@ from ragrasp.sim.evaluator import evaluate_grasp_set, lookup_from
 from ragrasp.sim.grasp_set import GraspSet
 from ragrasp.sim.protocol import EvalProtocol
 from ragrasp.sim.scene import GraspScene
-from ragrasp.synthesis.fit import MAX_D2, MAX_DN2, FitConfig, farthest_point_selection, fit_type
+from ragrasp.synthesis.fit import FitConfig, farthest_point_selection, fit_type
 from ragrasp.synthesis.labels import missing_groups, query_contacts
 from ragrasp.synthesis.pregrasp import PregraspConfig, inflate_pregrasp
 from ragrasp.synthesis.qp import solve_contact_qp
@@ -61,7 +61,7 @@ class SynthesisConfig:
     qp_mu: float = 0.6
     qp_mu_t: float = 0.02
     qp_tol: float = 0.02
-    squeeze_force: float = 10.0
+    squeeze_force: float = 20.0  # QP force scale: ~20 N total (see squeeze.py on kp = 5 and the 1 mm gap)
 
 
 @dataclass
@@ -77,6 +77,9 @@ class SynthesisResult:
     attempts: dict[int, int]  # type -> attempts
     passed: dict[int, dict[str, int]]  # type -> stage -> attempts that passed it
     seconds: dict[str, float]  # wall time per stage
+    evaluated: GraspSet | None = None  # every candidate that reached the evaluator
+    evaluated_types: np.ndarray | None = None  # (M,) their type ids
+    evaluated_metrics: pa.Table | None = None  # the full evaluator table (successes and failures)
 
     def __len__(self) -> int:
         return len(self.type_ids)
@@ -219,13 +222,18 @@ def synthesize_scene(
         type_ids = np.zeros(0, dtype=np.int64)
         variants = np.zeros(0, dtype=str)
     seconds["evaluator"] += time.perf_counter() - t0
+    evaluated = evaluated_types = evaluated_metrics = None
+    if survivors:
+        evaluated, evaluated_metrics = cand, table
+        evaluated_types = np.array([c.type_id for c in survivors], dtype=np.int64)
     if metrics is None:
         metrics = pa.table({"record_id": pa.array([], pa.string()), "success": pa.array([], pa.bool_()),
                             "type_id": pa.array([], pa.int64())})  # fmt: skip
     rej = pa.table({name: pa.array([r[i] for r in rejections],
                                    pa.int64() if name in ("type_id", "attempt") else pa.string())
                     for i, name in enumerate(REJECTION_COLUMNS)})  # fmt: skip
-    return SynthesisResult(sid, grasps, type_ids, variants, metrics, rej, attempts, passed, seconds)
+    return SynthesisResult(sid, grasps, type_ids, variants, metrics, rej, attempts, passed, seconds,
+                           evaluated, evaluated_types, evaluated_metrics)
 
 
 def _fit_reason(fit, cfg: FitConfig) -> str:
@@ -233,11 +241,11 @@ def _fit_reason(fit, cfg: FitConfig) -> str:
     if len(fit.loss) == 0:
         return "no init survived the fit"
     why = Counter()
-    d_bad = fit.max_d2 >= MAX_D2
-    n_bad = ~d_bad & (fit.max_dn2 >= MAX_DN2)
+    d_bad = fit.max_d2 >= cfg.max_d2
+    n_bad = ~d_bad & ~fit.loss_ok(cfg)
     checked = ~d_bad & ~n_bad & np.isfinite(fit.penetration)
     why["contact distance > 3.2 cm"] = int(d_bad.sum())
-    why["normal error > 32 deg"] = int(n_bad.sum())
+    why["normal error > 32 deg mean / 60 deg max"] = int(n_bad.sum())
     why["hand skeleton penetrates the object"] = int((checked & (fit.penetration > cfg.skeleton_tol)).sum())
     why[f"init QP error > {cfg.qp_tol:g}"] = int((checked & (fit.penetration <= cfg.skeleton_tol) & ~(fit.qp_error < cfg.qp_tol)).sum())
     reason, n = why.most_common(1)[0]
