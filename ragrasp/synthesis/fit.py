@@ -120,9 +120,10 @@ def _residuals(sdf: ObjectSDF, rot, t, h, m):
     return x, d, nrm, rm
 
 
-def gauss_newton(sdf: ObjectSDF, rot, t, h, m, cfg: FitConfig, iterations: int):
-    """Vectorized damped Gauss-Newton on the fit loss; returns the best (rot, t) seen per init
-    (so the loss never increases; a plain GN step can overshoot on curved or edged surfaces)."""
+def gauss_newton(sdf: ObjectSDF, rot, t, h, m, cfg: FitConfig, iterations: int, keep_best: bool = False):
+    """Vectorized damped Gauss-Newton on the fit loss; returns the final (rot, t), or with
+    `keep_best` the lowest-loss pose seen per init (a plain GN step can overshoot on edged or
+    curved surfaces; the synthesizer keeps the final iterate, which measured better downstream)."""
     rot, t = rot.copy(), t.copy()
     best_rot, best_t = rot.copy(), t.copy()
     best = np.full(len(rot), np.inf)
@@ -160,7 +161,7 @@ def gauss_newton(sdf: ObjectSDF, rot, t, h, m, cfg: FitConfig, iterations: int):
         oc = o[:, 0, :]
         t = oc + np.einsum("nij,nj->ni", dr, t - oc) + dt
         rot = dr @ rot
-    return best_rot, best_t
+    return (best_rot, best_t) if keep_best else (rot, t)
 
 
 def fit_type(sdf: ObjectSDF, variants: tuple[GraspTemplate, ...], points: np.ndarray, normals: np.ndarray,

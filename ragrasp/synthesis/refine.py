@@ -77,7 +77,6 @@ class SynthesisScene:
         obj = m.body("object").id
         self.object_geoms = np.flatnonzero(m.geom_bodyid == obj)
         self.body_id = {m.body(i).name.removeprefix(PREFIX): i for i in range(m.nbody)}
-        self.hand_geom = np.array([m.geom(g).name.startswith(PREFIX + "C_") for g in range(m.ngeom)])
         lin, ang = self.cfg.wrist_damping
         m.dof_damping[self.root_dadr : self.root_dadr + 6] = [lin, lin, lin, ang, ang, ang]
 

@@ -187,13 +187,10 @@ class ConvexMeshSDF:
             dirs = fibonacci_sphere(max_planes)
             cos = n @ dirs.T
             bin_of = np.argmax(cos, axis=1)
-            best = np.full(max_planes, -1)
-            best_cos = np.full(max_planes, -np.inf)
             c = cos[np.arange(len(n)), bin_of]
-            for f in np.argsort(c):  # ascending: the last write per bin is its closest face
-                best[bin_of[f]] = f
-                best_cos[bin_of[f]] = c[f]
-            keep = best[best >= 0]
+            order = np.lexsort((c, bin_of))  # by bin, then by closeness to the bin direction
+            last = np.flatnonzero(np.diff(np.append(bin_of[order], -1)) != 0)
+            keep = np.sort(order[last])  # per bin, the face nearest its direction
             n, d = n[keep], d[keep]
         self.normals = n
         self.offsets = d

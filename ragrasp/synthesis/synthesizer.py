@@ -111,6 +111,9 @@ def synthesize_scene(
     """Synthesize and validate typed grasps for one object x scale scene (module docstring)."""
     protocol = protocol or EvalProtocol()
     cfg = config or SynthesisConfig()
+    types = tuple(dict.fromkeys(int(t) for t in types))
+    for tid in types:
+        templates_for(tid)  # unknown types fail before any work, naming the authored ones
     sid = asset.scene_id
     sdf = ObjectSDF.from_asset(asset)
     syn = SynthesisScene(asset, sdf, cfg.refine)
@@ -126,7 +129,7 @@ def synthesize_scene(
         rejections.append((sid, tid, k, stage, reason))
 
     for tid in types:
-        variants = templates_for(int(tid))
+        variants = templates_for(tid)
         attempts[tid] = n_inits
         counts = passed[tid] = dict.fromkeys(STAGES, 0)
         rng = _rng(seed, sid, tid)

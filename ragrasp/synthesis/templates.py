@@ -177,8 +177,8 @@ def hand_frame_contacts(q: np.ndarray, contacts: tuple[TemplateContact, ...]) ->
 
 def skeleton(q: np.ndarray, spacing: float = 0.008) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points inside the hand's collision geoms at joints `q` (wrist frame), their clearance radii
-    and body index into `HAND_GEOM_BODIES`: capsule axes, and the palm boxes' mid-planes with
-    the half-thickness as radius. A point with object distance < radius means penetration."""
+    and the index of their geom in `sorted(collision_shapes())`: capsule axes, and the box
+    mid-planes with the half-thickness as radius. Object distance < radius means penetration."""
     m, d = _model(), _fk(q)
     pts, rad, body = [], [], []
     for k, (key, s) in enumerate(sorted(collision_shapes().items())):
@@ -202,9 +202,6 @@ def skeleton(q: np.ndarray, spacing: float = 0.008) -> tuple[np.ndarray, np.ndar
             rad.append(np.full(len(local), hy))
         body.append(np.full(len(local), k))
     return np.concatenate(pts), np.concatenate(rad), np.concatenate(body)
-
-
-HAND_GEOM_KEYS: tuple[str, ...] = ()  # filled lazily by skeleton users via sorted(collision_shapes())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -360,3 +357,60 @@ def templates_for(type_id: int) -> tuple[GraspTemplate, ...]:
         GraspTemplate(type_id, f"s{int(round(size * 1000)):03d}", np.array(q, dtype=float), cs, groups, size)
         for size, q in _VARIANTS[type_id]
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# authoring (offline; the frozen numbers above came from it)
+
+
+def author_preshape(q0: np.ndarray, contacts: tuple[TemplateContact, ...], kind: str, size, shape0,
+                    w_reg: float = 0.3, pen_w: float = 30.0, max_nfev: int = 3000) -> dict:
+    """Least-squares preshape for a nominal primitive (how the variants above were authored).
+
+    Unknowns: all 22 joints (within limits, 0.02 rad inside) and the nominal object's pose in
+    the wrist frame (rotation vector, position: `shape0`, 6 values). Residuals: the fit loss of
+    the contacts (sqrt(1000) * signed distance, normal mismatch), hand skeleton penetration
+    (weight `pen_w`) and a pull toward the hand-written guess `q0` (weight `w_reg`).
+    kind: "cylinder" (size = radius, long axis), "sphere" (radius) or "slab" (size =
+    (half-width, half-extent a, half-extent b), a box whose thin axis is its local y).
+    Returns q, shape, per-contact distance [m] and normal error [deg], max penetration [m].
+    """
+    from scipy.optimize import least_squares
+    from scipy.spatial.transform import Rotation
+
+    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.objects.asset import Primitive
+    from ragrasp.synthesis.sdf import PrimitiveSDF
+
+    lo, hi = joint_limits()
+
+    def shape_sdf(params):
+        quat = tuple(Rotation.from_rotvec(params[:3]).as_quat(scalar_first=True))
+        pos = tuple(params[3:6])
+        if kind == "cylinder":
+            return PrimitiveSDF(Primitive("cylinder", (float(size), 0.15), pos, quat))
+        if kind == "sphere":
+            return PrimitiveSDF(Primitive("sphere", (float(size),), pos))
+        return PrimitiveSDF(Primitive("box", (size[1], size[0], size[2]), pos, quat))
+
+    n = len(JOINT_NAMES)
+    x0 = np.concatenate([np.clip(q0, lo + 0.02 + 1e-6, hi - 0.02 - 1e-6), np.asarray(shape0, dtype=float)])
+    bounds = (np.concatenate([lo + 0.02, np.full(6, -np.inf)]), np.concatenate([hi - 0.02, np.full(6, np.inf)]))
+
+    def residuals(x):
+        q, sdf = x[:n], shape_sdf(x[n:])
+        p, m = hand_frame_contacts(q, contacts)
+        r = sdf.query(p)
+        sp, sr, _ = skeleton(q)
+        pen = np.maximum(sr - sdf.query(sp).dist, 0.0)
+        return np.concatenate([np.sqrt(1000.0) * r.dist, (r.normal + m).ravel(), np.sqrt(1000.0 * pen_w) * pen,
+                               np.sqrt(w_reg) * (q - q0)])  # fmt: skip
+
+    sol = least_squares(residuals, x0, bounds=bounds, diff_step=1e-4, max_nfev=max_nfev)
+    q, sdf = sol.x[:n], shape_sdf(sol.x[n:])
+    p, m = hand_frame_contacts(q, contacts)
+    r = sdf.query(p)
+    sp, sr, _ = skeleton(q)
+    ang = np.degrees(np.arccos(np.clip(-np.sum(r.normal * m, axis=1), -1.0, 1.0)))
+    return {"q": q, "shape": sol.x[n:], "dist": r.dist, "normal_deg": ang,
+            "penetration": float(np.max(sr - sdf.query(sp).dist))}  # fmt: skip
