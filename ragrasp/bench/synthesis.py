@@ -54,7 +54,7 @@ def _short(reason: str) -> str:
     """Group reasons with numbers in them (keep the words)."""
     words = [w for w in reason.replace("(", " ").replace(")", " ").replace(",", " ").split()
              if not any(ch.isdigit() for ch in w)]  # fmt: skip
-    return " ".join(words)[:70]
+    return " ".join(words)[:96]
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -134,6 +134,9 @@ def _report(results: list[dict], types: list[int], wall: float) -> dict:
     print("\nCPU seconds per stage: " + ", ".join(f"{s} {stage_s[s]:.0f}" for s in cols) + f" (total {cpu:.0f})")
     n_val = sum(per_type.values())
     with_grasp = sum(1 for r in results if r["validated"])
+    empty = [r["scene_id"] for r in results if not r["validated"]]
+    if empty:
+        print(f"scenes without a validated grasp ({len(empty)}): " + ", ".join(empty[:12]) + (" ..." if len(empty) > 12 else ""))
     summary = {
         "scenes": len(results),
         "scenes_with_grasp_fraction": round(with_grasp / max(1, len(results)), 4),

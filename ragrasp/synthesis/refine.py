@@ -14,8 +14,8 @@ The synthesis scene is not the test scene:
 
 Loop: `outer` x `inner` steps; at each template contact a spring pulls the hand pad point toward
 its closest object surface point (recomputed every outer step), 500 N/m along the surface
-normal and 100 N/m tangentially; stop early once the mean contact residual stops improving and
-nothing penetrates.
+normal and 100 N/m tangentially (x `palm_gain` for palm contacts, which move the whole wrist);
+stop early once the contact residual (mean + max) stops improving and nothing penetrates.
 """
 
 from __future__ import annotations

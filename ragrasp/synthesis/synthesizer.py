@@ -13,8 +13,9 @@ Per object x scale scene and grasp type, `n_inits` attempts run through the stag
 3. contact_groups: the actual MuJoCo contacts (|dist| < 2 mm) at the grasp pose in the test
    scene must cover every required group of the type (`labels.py`), else the label is dropped;
 4. qp: the contact-force QP on those contacts (mu 0.6 / 0.02) must close (`qp.py`);
-5. squeeze = grasp + J^T (10 f_QP) / (kp rowsum) (`squeeze.py`); pregrasp by inflated margin
-   with >= 2 cm clearance (`pregrasp.py`);
+5. squeeze = grasp + J^T (s f_QP) / (kp rowsum) + the gap-closing offset (`squeeze.py`; s = 20,
+   measured: s = 10 validated 87 of 193 evaluated candidates on a 10-scene subset, s = 20 142);
+   pregrasp by inflated margin with >= 2 cm clearance (`pregrasp.py`);
 6. evaluator: the foundation's judge (`evaluate_grasp_set`, 1 worker); only successes are kept.
 
 Every rejected attempt is a row (type_id, stage, reason); the result is deterministic per seed.
