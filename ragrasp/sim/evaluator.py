@@ -7,7 +7,9 @@ pyarrow Table (Parquet-ready, readable without ragrasp).
 
 from __future__ import annotations
 
+import hashlib
 import multiprocessing as mp
+from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict
@@ -49,15 +51,27 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
 
 
+_SCENES: OrderedDict[tuple[str, str, str], GraspScene] = OrderedDict()
+_MAX_SCENES = 16
+
+
+def _scene_for(asset: ObjectAsset, protocol: EvalProtocol) -> GraspScene:
+    """A per-process LRU of compiled scenes: a worker compiles each scene once across chunks."""
+    geometry = hashlib.sha1(b"".join(np.ascontiguousarray(p.vertices).tobytes() for p in asset.parts)).hexdigest()
+    key = (asset.scene_id, geometry, protocol.version_hash())
+    scene = _SCENES.pop(key, None) or GraspScene.build(asset, protocol)
+    _SCENES[key] = scene
+    while len(_SCENES) > _MAX_SCENES:
+        _SCENES.popitem(last=False)
+    return scene
+
+
 def _evaluate_chunk(payload: tuple) -> list[dict]:
     """Worker body: evaluate grasps of one or more scenes (runs in a child process)."""
     assets, pre, grasp, squeeze, index, protocol, branching = payload
     rows: list[dict] = []
-    scenes: dict[str, GraspScene] = {}
     for asset, p, g, s, i in zip(assets, pre, grasp, squeeze, index):
-        scene = scenes.get(asset.scene_id)
-        if scene is None:
-            scene = scenes[asset.scene_id] = GraspScene.build(asset, protocol)
+        scene = _scene_for(asset, protocol)
         cm = contact_metrics(scene, g)
         out = simulate_grasp(scene, p, g, s, branching=branching)
         rows.append({"index": int(i), **asdict(cm), **asdict(out)})
