@@ -31,16 +31,8 @@ from ragrasp.hand.constants import JOINT_NAMES, PREFIX
 # ---------------------------------------------------------------------------------------------
 # the taxonomy
 
-#: Dexonomy / Feix type ids and names (33 types).
-TYPE_NAMES: dict[int, str] = {
-    1: "Large_Diameter", 2: "Small_Diameter", 3: "Medium_Wrap", 4: "Adducted_Thumb", 5: "Light_Tool",
-    6: "Prismatic_4_Finger", 7: "Prismatic_3_Finger", 8: "Prismatic_2_Finger", 9: "Palmar_Pinch",
-    10: "Power_Disk", 11: "Power_Sphere", 12: "Precision_Disk", 13: "Precision_Sphere", 14: "Tripod",
-    15: "Fixed_Hook", 16: "Lateral", 17: "Index_Finger_Extension", 18: "Extension_Type", 19: "Distal",
-    20: "Writing_Tripod", 21: "Tripod_Variation", 22: "Parallel_Extension", 23: "Adduction_Grip",
-    24: "Tip_Pinch", 25: "Lateral_Tripod", 26: "Sphere_4_Finger", 27: "Quadpod", 28: "Sphere_3_Finger",
-    29: "Stick", 30: "Palmar", 31: "Ring", 32: "Ventral", 33: "Inferior_Pincer",
-}  # fmt: skip
+#: Dexonomy / Feix type ids and names (33 types): one table, the dataset schema's.
+from ragrasp.dataset.schema import TYPE_NAMES  # noqa: E402
 
 #: Feix class (power / precision / intermediate) of the types authored here.
 TYPE_CLASS: dict[int, str] = {
