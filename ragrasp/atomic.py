@@ -77,3 +77,20 @@ def publish_dir(path: Path, build: Callable[[Path], None], *, overwrite: bool, i
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return True
+
+
+def open_group_readonly(path: Path, what: str) -> tuple["zarr.Group", dict]:
+    """Open a Zarr v3 directory read-only and read its attributes; any failure is a StoreError.
+
+    Both stores (grasp shards, point-cloud views) check schema and completeness on top of this.
+    """
+    import zarr
+    from zarr.storage import LocalStore
+
+    from ragrasp.errors import StoreError
+
+    try:
+        group = zarr.open_group(store=LocalStore(path, read_only=True), mode="r", zarr_format=3)
+        return group, dict(group.attrs)
+    except Exception as exc:  # noqa: BLE001 - any zarr failure means the directory is unreadable
+        raise StoreError(f"{what} at {path} is unreadable or half-written: {type(exc).__name__}: {exc}") from exc

@@ -33,7 +33,7 @@ import pyarrow as pa
 import zarr
 from zarr.storage import LocalStore
 
-from ragrasp.atomic import publish_dir
+from ragrasp.atomic import open_group_readonly, publish_dir
 from ragrasp.errors import GraspRecordError, InvalidPoseError, StoreError
 from ragrasp.hand.constants import POSE_DIM
 from ragrasp.hand.pose import validate_poses
@@ -253,11 +253,7 @@ def open_shard(path: str | os.PathLike) -> tuple[zarr.Group, dict]:
         raise StoreError(f"{path} is a temporary directory of an unfinished write, not a shard")
     if not path.is_dir():
         raise StoreError(f"no grasp shard at {path}")
-    try:
-        group = zarr.open_group(store=LocalStore(path, read_only=True), mode="r", zarr_format=3)
-        attrs = dict(group.attrs)
-    except Exception as exc:  # noqa: BLE001 - any zarr failure means the shard is unreadable
-        raise StoreError(f"grasp shard at {path} is unreadable or half-written: {type(exc).__name__}: {exc}") from exc
+    group, attrs = open_group_readonly(path, "grasp shard")
     version = attrs.get("schema_version")
     if version is None:
         raise StoreError(f"grasp shard at {path} has no schema_version attribute: half-written or not a ragrasp shard")

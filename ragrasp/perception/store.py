@@ -31,7 +31,7 @@ import numpy as np
 import zarr
 from zarr.storage import LocalStore
 
-from ragrasp.atomic import publish_dir
+from ragrasp.atomic import open_group_readonly, publish_dir
 from ragrasp.errors import StoreError
 from ragrasp.objects.asset import ObjectAsset
 from ragrasp.perception.partial_cloud import N_POINTS, N_VIEWS, PartialViews, render_partial_views
@@ -55,12 +55,7 @@ def scene_dir(root: str | os.PathLike, scene_id: str) -> Path:
 def _open_attrs(path: Path) -> tuple[zarr.Group, dict]:
     if not path.is_dir():
         raise StoreError(f"no stored views at {path}")
-    try:
-        group = zarr.open_group(store=LocalStore(path, read_only=True), mode="r", zarr_format=3)
-        attrs = dict(group.attrs)
-    except Exception as exc:  # noqa: BLE001 - any zarr failure means the scene is unreadable
-        raise StoreError(f"incomplete or unreadable views store at {path}: {type(exc).__name__}: {exc}") from exc
-    return group, attrs
+    return open_group_readonly(path, "views store")
 
 
 def _check_attrs(path: Path, attrs: dict) -> None:
