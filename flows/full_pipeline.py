@@ -1,8 +1,9 @@
 """Flow `full-pipeline`: every stage that exists so far, for one profile.
 
 objects -> partial point clouds -> built-in grasp set -> evaluation -> Stage 0 (typed grasp
-synthesis -> dataset store -> manifest) -> learning core (train nflow + diffusion, evaluate on
-held-out objects -> Table 3).
+synthesis -> dataset store -> manifest) -> training (completion on the training split, nflow +
+diffusion on raw views, the +Comp nflow on completed clouds; held-out Table 3) -> Stage I (D^succ,
+attempt ledger, retrieval index) -> Stage III (GAI sampling, the Table-4 ablation, Fig. 5).
 
     python -m flows.full_pipeline --profile tiny
 """
@@ -10,12 +11,14 @@ held-out objects -> Table 3).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.evaluate import evaluate_stage
-from flows.learning import learning_stage
+from flows.gai import stage1_stage, stage3_stage
+from flows.learning import COMP_METHOD, learning_stage
 from flows.perception import chunks, submit_views
 from flows.stage0 import synthesis_stage
 from ragrasp.config import load_profile
@@ -47,10 +50,16 @@ def full_pipeline(profile: str = "tiny") -> dict:
         summary["stage0"] = synthesis_stage(prof, scene_ids)
         print(f"stage 0: {summary['stage0']} -> {prof.dataset_root}")
     if prof.synthesis.enabled and prof.learning.enabled:
-        table = learning_stage(prof)
-        summary["table3"] = str(table) if table else None
-        if table:
-            print(table.read_text())
+        run = learning_stage(prof)
+        summary["table3"] = str(run.table3) if run else None
+        if run:
+            print(run.table3.read_text())
+        if run and COMP_METHOD in run.checkpoints and prof.stage1.enabled:
+            s1 = stage1_stage(prof, run)
+            summary["stage1"] = {"succ_root": str(s1.succ_root), "ledger": str(s1.ledger)}
+            if prof.stage3.enabled:
+                summary["stage3"] = stage3_stage(prof, run, s1)
+                print(Path(summary["stage3"]["table4"]).read_text())
     return summary
 
 

@@ -1,4 +1,4 @@
-"""Flow `train-models`: train the profile's models on its dataset, judge them on held-out objects.
+"""Flow `train-models`: completion on the training split, the profile's models, held-out Table 3.
 
     python -m flows.learning --profile tiny
 """
@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from prefect import flow
@@ -16,38 +17,77 @@ from ragrasp.config import Profile, load_profile
 from ragrasp.dataset.store import list_shards
 from ragrasp.models.training import TrainConfig
 from tasks.common import with_storage
+from tasks.gai import train_completion_task
 from tasks.learning import evaluate, report_table3, split, train
 
+#: The +Comp model: the nflow trained and sampled on completed clouds (the paper's "Base+Comp").
+COMP_METHOD = "nflow+comp"
 
-def learning_stage(prof: Profile) -> Path | None:
-    """Split by object, train every method (in parallel), evaluate each, write the Table-3 report."""
+
+@dataclass
+class LearningRun:
+    """What the later stages need from training: the split, the checkpoints and held-out results."""
+
+    train_scenes: list[str]
+    held_out: list[str]
+    types: list[int]
+    data_key: str
+    checkpoints: dict[str, Path] = field(default_factory=dict)
+    results: dict[str, Path] = field(default_factory=dict)  # per-grasp held-out results per method
+    completion: Path | None = None
+    table3: Path | None = None
+
+
+def train_configs(prof: Profile) -> dict[str, TrainConfig]:
     cfg = prof.learning
-    configs = {m: TrainConfig.preset_config(cfg.preset, **{**cfg.train_overrides, "model": {
+    return {m: TrainConfig.preset_config(cfg.preset, **{**cfg.train_overrides, "model": {
         **cfg.train_overrides.get("model", {}), "kind": m}}) for m in cfg.methods}  # fmt: skip
+
+
+def learning_stage(prof: Profile) -> LearningRun | None:
+    """Split by object; train the completion net on the training split, every method (raw views) and,
+    with completion, the +Comp nflow; evaluate each on the held-out objects; write Table 3."""
+    cfg = prof.learning
+    configs = train_configs(prof)
     base = next(iter(configs.values()))
     train_scenes, held_out, types, data_key = split(prof.dataset_root, base.held_out_fraction, base.split_seed)
     if not train_scenes or not held_out or not types:
         print(f"learning: skipped (train scenes {len(train_scenes)}, held-out {len(held_out)}, types {types})")
         return None
+    run = LearningRun(train_scenes, held_out, types, data_key)
     out = prof.run_dir / "models"
-    ckpts = {m: with_storage(train, prof.root).submit(c, data_key, prof.dataset_root, prof.pointcloud_root, out / m,
-                                                      train_scenes, held_out)  # fmt: skip
-             for m, c in configs.items()}
-    evals = {m: with_storage(evaluate, prof.root).submit(f, data_key, held_out, types, prof.objects,
-                                                         prof.pointcloud_root, out / m / "eval", cfg.n_candidates,
-                                                         cfg.keep, cfg.mode, prof.evaluation.protocol)  # fmt: skip
+    train_task, eval_task = with_storage(train, prof.root), with_storage(evaluate, prof.root)
+    completion = None
+    if prof.completion.enabled and "nflow" in configs:
+        completion = with_storage(train_completion_task, prof.root).submit(
+            prof.objects, train_scenes, prof.pointcloud_root, prof.completion, out / "completion")  # fmt: skip
+    ckpts = {m: train_task.submit(c, data_key, prof.dataset_root, prof.pointcloud_root, out / m, train_scenes, held_out)
+             for m, c in configs.items()}  # fmt: skip
+    modes = {m: cfg.mode for m in configs}
+    if completion is not None:
+        ckpts[COMP_METHOD] = train_task.submit(configs["nflow"], data_key, prof.dataset_root, prof.pointcloud_root,
+                                               out / "nflow_comp", train_scenes, held_out, completion=completion)  # fmt: skip
+        modes[COMP_METHOD] = "completion"
+    evals = {m: eval_task.submit(f, data_key, held_out, types, prof.objects, prof.pointcloud_root,
+                                 out / m.replace("+", "_") / "eval", cfg.n_candidates, cfg.keep, modes[m],
+                                 prof.evaluation.protocol)  # fmt: skip
              for m, f in ckpts.items()}
-    return report_table3({m: f.result() for m, f in evals.items()}, out, f"{prof.name} models")
+    done = {m: f.result() for m, f in evals.items()}
+    run.checkpoints = {m: f.result() for m, f in ckpts.items()}
+    run.results = {m: r[1] for m, r in done.items()}
+    run.completion = completion.result() if completion is not None else None
+    run.table3 = report_table3({m: r[0] for m, r in done.items()}, out, f"{prof.name} models")
+    return run
 
 
 @flow(name="train-models", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
 def train_models(profile: str = "tiny") -> str | None:
     prof = load_profile(profile)
     [f.result() for f in submit_views(prof, list_shards(prof.dataset_root))]
-    md = learning_stage(prof)
-    if md:
-        print(md.read_text())
-    return str(md) if md else None
+    run = learning_stage(prof)
+    if run and run.table3:
+        print(run.table3.read_text())
+    return str(run.table3) if run and run.table3 else None
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
 from ragrasp.errors import ConfigError
+from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage3Config
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
 from ragrasp.validation import deep_merge, validate_config
@@ -90,6 +91,9 @@ class Profile(BaseModel):
     evaluation: EvaluationConfig = Field(default_factory=EvaluationConfig)
     synthesis: SynthesisStageConfig = Field(default_factory=SynthesisStageConfig)
     learning: LearningConfig = Field(default_factory=LearningConfig)
+    completion: CompletionStageConfig = Field(default_factory=CompletionStageConfig)
+    stage1: Stage1Config = Field(default_factory=Stage1Config)
+    stage3: Stage3Config = Field(default_factory=Stage3Config)
 
     def version_hash(self) -> str:
         blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()

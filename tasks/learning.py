@@ -31,21 +31,24 @@ def split(dataset_root: Path, held_out_fraction: float, seed: int) -> tuple[list
 
 @task(name="train-model", **cached_options())
 def train(cfg: TrainConfig, data_key: str, dataset_root: Path, pointcloud_root: Path, out_dir: Path,
-          train_scenes: list[str], val_scenes: list[str]) -> Path:  # fmt: skip
-    """Train (or resume) one model; `data_key` (content fingerprint) is part of the cache key."""
+          train_scenes: list[str], val_scenes: list[str], completion: Path | None = None) -> Path:  # fmt: skip
+    """Train (or resume) one model; `data_key` (content fingerprint) is part of the cache key.
+    ``completion``: a completion checkpoint (often an upstream task's future): train on completed clouds."""
     torch.set_num_threads(1)  # two pool slots share two cores
+    if completion is not None:
+        cfg = cfg.model_copy(update={"completion_checkpoint": str(completion)})
     return train_model(cfg, dataset_root, pointcloud_root, out_dir, train_scenes=train_scenes,
                        val_scenes=val_scenes, progress=False)  # fmt: skip
 
 
 @task(name="evaluate-model", **cached_options())
 def evaluate(checkpoint: Path, data_key: str, held_out: list[str], types: list[int], objects_cfg: ObjectSetConfig,
-             pointcloud_root: Path, out_dir: Path, n: int, keep: int, mode: str, protocol: EvalProtocol) -> Path:  # fmt: skip
-    """Sample top-`keep` of `n` per (held-out scene, type) and judge them; returns the per-type table."""
+             pointcloud_root: Path, out_dir: Path, n: int, keep: int, mode: str, protocol: EvalProtocol) -> tuple[Path, Path]:  # fmt: skip
+    """Sample top-`keep` of `n` per (held-out scene, type) and judge them; (per-type table, per-grasp results)."""
     torch.set_num_threads(1)
     ev = evaluate_model(checkpoint, held_out, object_set(objects_cfg), pointcloud_root, out_dir, type_ids=types,
                         n=n, keep=keep, mode=mode, protocol=protocol, workers=1, overwrite=True)  # fmt: skip
-    return ev.per_type_path
+    return ev.per_type_path, ev.results_path
 
 
 @task(name="report-table3")

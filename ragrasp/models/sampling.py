@@ -28,11 +28,11 @@ import numpy as np
 import torch
 
 from ragrasp.dataset.schema import type_folder
-from ragrasp.dataset.store import is_complete, make_shard, write_shard
+from ragrasp.dataset.store import ShardData, is_complete, make_shard, write_shard
 from ragrasp.models.grasp_model import GraspModelBase
 from ragrasp.perception.partial_cloud import derive_seed
 
-__all__ = ["SampleReport", "load_scene_points", "parse_scene_id", "resolve_model", "sample_to_store"]
+__all__ = ["SampleReport", "load_scene_points", "parse_scene_id", "resolve_model", "sample_to_store", "samples_shard"]
 
 Mode = Literal["base", "completion"]
 MODES: tuple[str, ...] = ("base", "completion")
@@ -78,6 +78,20 @@ def load_scene_points(views: np.ndarray, scene_id: str, n_points: int, seed: int
     rng = np.random.default_rng(derive_seed(seed, scene_id))
     view = views[rng.integers(len(views))]
     return view[rng.integers(len(view), size=n_points)]
+
+
+def samples_shard(scene_id: str, types: tuple[int, ...], arrays: Mapping[str, np.ndarray], tag: str,
+                  attrs: Mapping[str, Any]) -> ShardData:  # fmt: skip
+    """One scene's kept samples as a ``model`` shard: ``arrays`` holds (T, keep, ...) pregrasp / grasp /
+    squeeze / log_prob for ``types`` (in order); record ids ``<tag>:<type folder>:<rank>``."""
+    oid, scale = parse_scene_id(scene_id)
+    keep = int(np.asarray(arrays["log_prob"]).shape[-1])
+    flat = lambda k: np.asarray(arrays[k]).reshape(len(types) * keep, -1)  # noqa: E731
+    rids = np.asarray([f"{tag}:{type_folder(t)}:{r:02d}" for t in types for r in range(keep)])
+    return make_shard(oid, scale, flat("pregrasp"), flat("grasp"), flat("squeeze"), np.repeat(np.asarray(types), keep),
+                      source="model", record_id=rids,
+                      attrs={"model": tag, **attrs, "keep": keep,
+                             "log_prob": [float(x) for x in np.asarray(arrays["log_prob"]).reshape(-1)]})  # fmt: skip
 
 
 def _types_for(type_ids: Iterable[int] | Mapping[str, Iterable[int]], scene_id: str) -> tuple[int, ...]:
@@ -144,17 +158,9 @@ def sample_to_store(
                 out = net.sample(pts, tid, n=n, keep=keep, generator=gens, complete=(mode == "completion"))
                 arrays = out.numpy()  # (B, T, keep, ...)
                 for b, sid in enumerate(chunk):
-                    oid, scale = parse_scene_id(sid)
-                    flat = lambda k: arrays[k][b].reshape(len(types) * keep, -1)  # noqa: E731
-                    tids = np.repeat(np.asarray(types), keep)
-                    rids = [f"{tag}:{type_folder(t)}:{r:02d}" for t in types for r in range(keep)]
-                    shard = make_shard(
-                        oid, scale, flat("pregrasp"), flat("grasp"), flat("squeeze"), tids, source="model",
-                        record_id=np.asarray(rids),
-                        attrs={"model": tag, "model_kind": net.cfg.kind, "mode": mode, "seed": int(seed),
-                               "n_candidates": int(n), "keep": int(keep), "n_points": int(n_pts),
-                               "log_prob": [float(x) for x in arrays["log_prob"][b].reshape(-1)]},
-                    )  # fmt: skip
+                    shard = samples_shard(sid, types, {k: v[b] for k, v in arrays.items()}, tag,
+                                          {"model_kind": net.cfg.kind, "mode": mode, "seed": int(seed),
+                                           "n_candidates": int(n), "n_points": int(n_pts)})  # fmt: skip
                     write_shard(out_root, shard, overwrite=True)
                     report.scene_ids.append(sid)
                     report.n_grasps += len(shard)

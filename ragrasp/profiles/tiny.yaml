@@ -24,3 +24,13 @@ learning:
   methods: [nflow, diffusion]
   n_candidates: 100
   keep: 10
+completion:
+  steps: 60
+  batch_size: 8
+  n_partial: 256
+stage1:
+  n_pred: 4
+  candidates_factor: 5
+stage3:
+  n_retr: 100
+  bootstrap: 200

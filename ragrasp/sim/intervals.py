@@ -13,9 +13,9 @@ from collections.abc import Callable
 import numpy as np
 import pyarrow as pa
 
-from ragrasp.sim.metrics import aggregate
+from ragrasp.sim.metrics import diversity
 
-__all__ = ["object_bootstrap", "metric_intervals", "paired_difference"]
+__all__ = ["METRICS", "metric_intervals", "object_bootstrap", "paired_difference"]
 
 MetricFn = Callable[[pa.Table], float]
 
@@ -47,15 +47,28 @@ def object_bootstrap(results: pa.Table, metric: MetricFn, *, n_boot: int = 1000,
     return point, float(np.quantile(reps, alpha)), float(np.quantile(reps, 1.0 - alpha))
 
 
-def _agg(key: str, scale: float = 1.0) -> MetricFn:
-    return lambda t: scale * float(aggregate(t)[key])
+def _gsr(t: pa.Table) -> float:
+    return 100.0 * float(np.mean(t.column("success").to_numpy(zero_copy_only=False))) if t.num_rows else float("nan")
 
 
-#: The paper's pooled metrics: rates in %, distances in mm, D in %.
-METRICS: dict[str, MetricFn] = {
-    "gsr": _agg("gsr", 100.0), "osr": _agg("osr", 100.0), "cdc_mm": _agg("mean_cdc", 1000.0),
-    "pd_mm": _agg("mean_pd", 1000.0), "spd_mm": _agg("mean_spd", 1000.0), "d": _agg("diversity", 100.0),
-}  # fmt: skip
+def _osr(t: pa.Table) -> float:
+    scenes = np.asarray(t.column("scene_id").to_pylist())
+    ok = t.column("success").to_numpy(zero_copy_only=False).astype(bool)
+    return 100.0 * len(np.unique(scenes[ok])) / len(np.unique(scenes)) if t.num_rows else float("nan")
+
+
+def _mean_mm(column: str) -> MetricFn:
+    return lambda t: 1000.0 * float(np.mean(t.column(column).to_numpy(zero_copy_only=False))) if t.num_rows else float("nan")
+
+
+def _d(t: pa.Table) -> float:
+    return 100.0 * float(diversity(np.asarray(t.column("grasp").to_pylist()))[0])
+
+
+#: The paper's pooled metrics (the definitions of `ragrasp.sim.metrics.aggregate`, computed one at a
+#: time so a bootstrap replicate pays only for its metric): rates in %, distances in mm, D in %.
+METRICS: dict[str, MetricFn] = {"gsr": _gsr, "osr": _osr, "cdc_mm": _mean_mm("cdc"), "pd_mm": _mean_mm("pd"),
+                                "spd_mm": _mean_mm("spd"), "d": _d}  # fmt: skip
 
 
 def metric_intervals(results: pa.Table, *, n_boot: int = 1000, seed: int = 0,

@@ -1,0 +1,146 @@
+"""Stage I (`stage1-collect`) and Stage III (`stage3-sample`) of RAGrasp, and the GAI ablation.
+
+    python -m flows.gai stage1 --profile tiny      # D^succ + attempt ledger for the training scenes
+    python -m flows.gai stage3 --profile tiny      # GAI samples (+ evaluation) for held-out scenes
+    prefect deployment run stage1-collect/stage1-collect -p profile=demo
+    prefect deployment run stage3-sample/stage3-sample -p profile=demo
+
+Both flows (re)use the training stage's cached outputs (`flows.learning.learning_stage`): the split,
+the +Comp nflow and its completion network.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+
+from prefect import flow
+from prefect.task_runners import ProcessPoolTaskRunner
+
+from flows.learning import COMP_METHOD, LearningRun, learning_stage
+from ragrasp.config import Profile, load_profile
+from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
+from tasks.common import with_storage
+from tasks.gai import (collect_scene_task, evaluate_samples_task, fig5_task, gai_sample_task, index_task, ledger_task,
+                       random_sample_task, table4_task)  # fmt: skip
+
+
+@dataclass
+class Stage1Outputs:
+    succ_root: Path
+    ledger: Path
+    index: Path
+
+
+def gai_dir(prof: Profile) -> Path:
+    return prof.run_dir / "gai"
+
+
+def budget(prof: Profile) -> tuple[int, int]:
+    """(candidates, kept) per (scene, type): the learning stage's, shared by every ablation row."""
+    return prof.learning.n_candidates, prof.learning.keep
+
+
+def stage1_stage(prof: Profile, run: LearningRun) -> Stage1Outputs:
+    """One cached, resumable collect task per training scene (+Comp flow -> evaluator -> D^succ), the
+    ledger, and the retrieval index of the training scenes."""
+    out = gai_dir(prof)
+    ckpt = run.checkpoints[COMP_METHOD]
+    succ_root = out / "dsucc"
+    collect = with_storage(collect_scene_task, prof.root)
+    futures = [collect.submit(ckpt, prof.objects, sid, run.types, prof.stage1, prof.pointcloud_root, succ_root,
+                              prof.evaluation.protocol) for sid in run.train_scenes]  # fmt: skip
+    index = with_storage(index_task, prof.root).submit(ckpt, run.train_scenes, prof.pointcloud_root, out / "index")
+    ledger = ledger_task([f.result() for f in futures], out / "stage1_ledger.parquet", prof.name)
+    return Stage1Outputs(succ_root, ledger, index.result())
+
+
+def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
+    """The GAI ablation on the held-out scenes (Table 4) and, with training snapshots, Fig. 5."""
+    out = gai_dir(prof)
+    cfg = prof.stage3
+    ckpt = run.checkpoints[COMP_METHOD]
+    gai_sample, evaluate = with_storage(gai_sample_task, prof.root), with_storage(evaluate_samples_task, prof.root)
+    samples = {
+        GT_RET: gai_sample.submit(ckpt, s1.index, prof.dataset_root, run.held_out, run.types, prof.pointcloud_root,
+                                  out / "samples_gt_ret", budget(prof), cfg, "stage0"),
+        GAI: gai_sample.submit(ckpt, s1.index, s1.succ_root, run.held_out, run.types, prof.pointcloud_root,
+                               out / "samples_gai", budget(prof), cfg, "dsucc"),
+    }  # fmt: skip
+    evals = {m: evaluate.submit(f, run.held_out, prof.objects, prof.evaluation.protocol,
+                                out / f"results_{m.replace('+', '_').lower()}.parquet") for m, f in samples.items()}  # fmt: skip
+    results = {BASE: run.results["nflow"], BASE_COMP: run.results[COMP_METHOD]}
+    results.update({m: f.result() for m, f in evals.items()})
+    fractions = {m: f.result()[1] for m, f in samples.items()}
+    table = table4_task(results, out, cfg, f"{prof.name} GAI ablation (paper Table 4)")
+    summary = {"table4": str(table["markdown"]), "paired": table["paired"], "retrieved_fraction": fractions,
+               "rows": {r["method"]: r["gsr"] for r in table["summary"]}}  # fmt: skip
+    if cfg.fig5:
+        summary["fig5"] = fig5_stage(prof, run, s1)
+    return summary
+
+
+def fig5_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> str | None:
+    """+Comp with and without GAI at every training snapshot of the +Comp run (same evaluation each)."""
+    try:
+        from ragrasp.models.training import list_snapshots
+    except ImportError:  # snapshot checkpoints land with the models reshape
+        print("fig5: skipped (this build keeps no training snapshots)")
+        return None
+    snaps = list_snapshots(run.checkpoints[COMP_METHOD].parent)
+    if len(snaps) < 2:
+        print(f"fig5: skipped ({len(snaps)} training snapshots)")
+        return None
+    out, cfg = gai_dir(prof) / "fig5", prof.stage3
+    types = list(cfg.fig5_types) or run.types[:2]
+    gai_sample, random_sample = with_storage(gai_sample_task, prof.root), with_storage(random_sample_task, prof.root)
+    evaluate = with_storage(evaluate_samples_task, prof.root)
+    points = []
+    for step, path in snaps:
+        index = with_storage(index_task, prof.root).submit(path, run.train_scenes, prof.pointcloud_root,
+                                                           out / f"index_{step:06d}")  # fmt: skip
+        s_gai = gai_sample.submit(path, index, s1.succ_root, run.held_out, types, prof.pointcloud_root,
+                                  out / f"gai_{step:06d}", budget(prof), cfg, "dsucc")  # fmt: skip
+        s_rand = random_sample.submit(path, run.held_out, types, prof.pointcloud_root, out / f"comp_{step:06d}",
+                                      budget(prof), cfg, "completion")  # fmt: skip
+        for method, fut in ((GAI, s_gai), (BASE_COMP, s_rand)):
+            tag = method.replace("+", "_").lower()
+            points.append((step, method, evaluate.submit(fut, run.held_out, prof.objects, prof.evaluation.protocol,
+                                                         out / f"results_{tag}_{step:06d}.parquet")))  # fmt: skip
+    return str(fig5_task([(s, m, f.result()) for s, m, f in points], out, cfg))
+
+
+def _trained(prof: Profile) -> LearningRun:
+    run = learning_stage(prof)
+    if run is None or COMP_METHOD not in run.checkpoints:
+        raise RuntimeError(f"profile {prof.name!r}: no +Comp model (needs Stage 0 data, learning.methods with nflow "
+                           "and completion.enabled)")  # fmt: skip
+    return run
+
+
+@flow(name="stage1-collect", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
+def stage1_collect(profile: str = "tiny") -> dict:
+    """Stage I: D^succ, its ledger and the retrieval index (training reused from the cache)."""
+    prof = load_profile(profile)
+    s1 = stage1_stage(prof, _trained(prof))
+    print(f"stage 1: D^succ {s1.succ_root}, ledger {s1.ledger}, index {s1.index}")
+    return {"succ_root": str(s1.succ_root), "ledger": str(s1.ledger), "index": str(s1.index)}
+
+
+@flow(name="stage3-sample", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
+def stage3_sample(profile: str = "tiny") -> dict:
+    """Stage III: GAI sampling of the held-out scenes, their evaluation, Table 4 and Fig. 5."""
+    prof = load_profile(profile)
+    run = _trained(prof)
+    summary = stage3_stage(prof, run, stage1_stage(prof, run))
+    print(Path(summary["table4"]).read_text())
+    return summary
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description="RAGrasp Stage I (collect) or Stage III (GAI sampling + ablation)")
+    ap.add_argument("stage", choices=("stage1", "stage3"))
+    ap.add_argument("--profile", default="tiny")
+    a = ap.parse_args()
+    (stage1_collect if a.stage == "stage1" else stage3_sample)(a.profile)

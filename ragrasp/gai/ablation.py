@@ -1,0 +1,113 @@
+"""The paper's GAI ablation (Table 4) and success-over-training curve (Fig. 5), from per-grasp results.
+
+Rows (same held-out scenes, types and candidate budget for every row):
+``Base`` -- the nflow trained and sampled on raw partial views, random latents;
+``Base+Comp`` -- the nflow trained and sampled on completed clouds, random latents;
+``Base+Comp+Ret`` -- the +Comp model initialised from retrieved Stage 0 dataset grasps;
+``Base+Comp+Data+Ret`` -- the +Comp model initialised from retrieved D^succ grasps (RAGrasp's GAI).
+Intervals are 95 % bootstrap intervals over held-out objects (`ragrasp.sim.intervals`); the paired
+per-object GSR difference GAI - Base is reported with its own interval.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from ragrasp.atomic import atomic_path, write_parquet, write_text
+from ragrasp.models.evaluation import per_type_table, table3
+from ragrasp.sim.intervals import metric_intervals, paired_difference
+
+__all__ = ["ROWS", "ablation_summary", "ablation_markdown", "write_ablation", "write_fig5"]
+
+BASE, BASE_COMP, GT_RET, GAI = "Base", "Base+Comp", "Base+Comp+Ret", "Base+Comp+Data+Ret"
+ROWS = (BASE, BASE_COMP, GT_RET, GAI)
+POOLED = ("gsr", "osr", "cdc_mm", "pd_mm", "spd_mm", "d")
+
+
+def ablation_summary(results: Mapping[str, pa.Table], *, n_boot: int = 1000, seed: int = 0) -> pa.Table:
+    """One row per method: pooled metrics with intervals, per-type GSRs (%) and their mean."""
+    wide = {r["method"]: r for r in table3({m: per_type_table(t, m) for m, t in results.items()}).to_pylist()}
+    rows = []
+    for method, t in results.items():
+        row = {"method": method, "n_grasps": t.num_rows,
+               "n_objects": len(set(t.column("object_id").to_pylist()))}  # fmt: skip
+        row.update(metric_intervals(t, n_boot=n_boot, seed=seed))
+        row.update({k: v for k, v in wide[method].items() if k != "method"})
+        rows.append(row)
+    return pa.Table.from_pylist(rows)
+
+
+def _fmt(x, lo=None, hi=None) -> str:
+    if x is None or not np.isfinite(x):
+        return "–"
+    if lo is None or not np.isfinite(lo):
+        return f"{x:.1f}"
+    return f"{x:.1f} [{lo:.1f}, {hi:.1f}]"
+
+
+def ablation_markdown(summary: pa.Table, paired: Mapping[str, float] | None, title: str) -> str:
+    rows = summary.to_pylist()
+    type_cols = [c for c in summary.column_names if c not in ("method", "n_grasps", "n_objects", "avg_success")
+                 and not any(c == p or c.startswith(p + "_") for p in POOLED)]  # fmt: skip
+    lines = [f"## {title}", "", "Per-type grasp success rate (%), held-out objects", "",
+             "| Method | Avg. Success↑ | " + " | ".join(type_cols) + " |", "|" + "---|" * (2 + len(type_cols))]  # fmt: skip
+    for r in rows:
+        lines.append(f"| {r['method']} | {_fmt(r['avg_success'])} | " + " | ".join(_fmt(r[c]) for c in type_cols) + " |")
+    lines += ["", "Pooled over types, with 95 % bootstrap intervals over held-out objects", "",
+              "| Method | GSR↑ % | OSR↑ % | CDC↓ mm | PD↓ mm | SPD↓ mm | D↓ % | grasps | objects |",
+              "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        cells = [_fmt(r[p], r[f"{p}_lo"], r[f"{p}_hi"]) for p in POOLED]
+        lines.append(f"| {r['method']} | " + " | ".join(cells) + f" | {r['n_grasps']} | {r['n_objects']} |")
+    if paired:
+        lines += ["", f"Paired per-object GSR difference {paired['label']}: **{paired['mean']:+.1f} points** "
+                  f"(95 % interval [{paired['lo']:+.1f}, {paired['hi']:+.1f}], {paired['n_objects']} objects)."]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def write_ablation(results: Mapping[str, pa.Table], out_dir: str | os.PathLike, *, n_boot: int = 1000, seed: int = 0,
+                   title: str = "GAI ablation (paper Table 4)") -> dict:  # fmt: skip
+    """``table4.parquet`` / ``table4.md`` (+ ``table4_paired.parquet``) in ``out_dir``; returns the figures."""
+    out_dir = Path(out_dir)
+    summary = ablation_summary(results, n_boot=n_boot, seed=seed)
+    paired = None
+    if BASE in results and GAI in results:
+        paired = {"label": f"{GAI} − {BASE}", **paired_difference(results[GAI], results[BASE], n_boot=max(n_boot, 2000),
+                                                                  seed=seed)}  # fmt: skip
+        write_parquet(pa.Table.from_pylist([paired]), out_dir / "table4_paired.parquet")
+    write_parquet(summary, out_dir / "table4.parquet")
+    md = write_text(ablation_markdown(summary, paired, title), out_dir / "table4.md")
+    return {"summary": summary, "paired": paired, "markdown": md}
+
+
+def write_fig5(rows: list[dict], out_dir: str | os.PathLike) -> tuple[Path, Path]:
+    """Fig. 5: GSR (with intervals) against training iteration, one line per method; PNG + Parquet.
+    rows: {step, method, gsr, gsr_lo, gsr_hi, n_grasps}."""
+    out_dir = Path(out_dir)
+    pq_path = write_parquet(pa.Table.from_pylist(rows), out_dir / "fig5.parquet")
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for method in dict.fromkeys(r["method"] for r in rows):
+        pts = sorted((r for r in rows if r["method"] == method), key=lambda r: r["step"])
+        steps = [r["step"] for r in pts]
+        ax.plot(steps, [r["gsr"] for r in pts], "o-", label=method)
+        ax.fill_between(steps, [r["gsr_lo"] for r in pts], [r["gsr_hi"] for r in pts], alpha=0.2)
+    ax.set_xlabel("training iteration")
+    ax.set_ylabel("grasp success rate (%)")
+    ax.set_title("Success over training, with and without GAI")
+    ax.legend()
+    fig.tight_layout()
+    png = out_dir / "fig5.png"
+    with atomic_path(png) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
+    return png, pq_path

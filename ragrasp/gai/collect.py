@@ -1,0 +1,89 @@
+"""Stage I (paper eqs. 6-8): the model-generated success set D^succ and its attempt ledger.
+
+For one training scene: the +Comp flow generates ``n_pred`` grasps per grasp type (each the top
+``n_pred`` of ``n_pred * candidates_factor`` candidates by likelihood: the same way the deployed model
+samples, so D^succ holds what the inference model actually produces), *every* one is simulated with
+the MuJoCo evaluator, and the successes become the scene's shard in the D^succ dataset root
+(source ``model``, in the model's rank order). The failures are kept as the shard's rejected attempts
+(stage = the evaluator's failing stage), and the shard's ``ledger`` attribute holds, per type,
+``n_generated`` / ``n_evaluated`` / ``n_success``: the denominators the type selector (Stage II)
+needs are *all evaluated attempts*, not only the stored successes.
+
+A scene whose shard is complete is left alone (a rerun resumes); `read_ledger` gathers the ledger rows
+of every shard into one table (the contract of `ragrasp.das`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import torch
+
+from ragrasp.dataset.schema import type_folder
+from ragrasp.dataset.store import is_complete, list_shards, make_shard, read_shard, write_shard
+from ragrasp.gai.conditioning import SceneClouds
+from ragrasp.gai.config import Stage1Config
+from ragrasp.perception.partial_cloud import derive_seed
+from ragrasp.sim.grasp_set import GraspSet
+
+__all__ = ["LEDGER_COLUMNS", "collect_scene", "ledger_table", "read_ledger"]
+
+LEDGER_COLUMNS = ("scene_id", "object_id", "scale", "type_id", "n_generated", "n_evaluated", "n_success")
+
+
+def collect_scene(model, tag: str, clouds: SceneClouds, asset, type_ids: Iterable[int], cfg: Stage1Config,
+                  succ_root: str | os.PathLike, protocol=None, *, workers: int = 1, overwrite: bool = False) -> list[dict]:  # fmt: skip
+    """Generate, evaluate and store one training scene; returns its ledger rows (one per type)."""
+    from ragrasp.sim.evaluator import evaluate_grasp_set, lookup_from
+
+    sid = asset.scene_id
+    if not overwrite and is_complete(succ_root, sid):
+        return list(read_shard(succ_root, sid).attrs["ledger"])
+    types = tuple(int(t) for t in type_ids)
+    if not types:
+        raise ValueError(f"collect_scene {sid}: no grasp types to generate")
+    gen = [torch.Generator().manual_seed(derive_seed(cfg.seed + 1, sid))]
+    out = model.sample(clouds(sid)[None], torch.tensor([types]), n=cfg.n_pred * cfg.candidates_factor, keep=cfg.n_pred,
+                       generator=gen, complete=False)  # fmt: skip
+    arrays = out.numpy()  # (1, T, n_pred, ...)
+    flat = lambda k: arrays[k][0].reshape(len(types) * cfg.n_pred, -1)  # noqa: E731
+    tids = np.repeat(np.asarray(types), cfg.n_pred)
+    rids = np.asarray([f"{tag}:{type_folder(t)}:{r:03d}" for t in types for r in range(cfg.n_pred)])
+    n = len(tids)
+    grasps = GraspSet(np.repeat(asset.object_id, n), np.full(n, asset.scale), flat("pregrasp"), flat("grasp"),
+                      flat("squeeze"), rids, source=sid)  # fmt: skip
+    table = evaluate_grasp_set(grasps, lookup_from([asset]), protocol, workers=workers)
+    ok = table.column("success").to_numpy(zero_copy_only=False).astype(bool)
+    stages = [s or "" for s in table.column("fail_stage").to_pylist()]
+    ledger = [{"scene_id": sid, "object_id": asset.object_id, "scale": float(asset.scale), "type_id": t,
+               "n_generated": cfg.n_pred, "n_evaluated": int((tids == t).sum()),
+               "n_success": int(ok[tids == t].sum())} for t in types]  # fmt: skip
+    keep = np.flatnonzero(ok)
+    rejected = [{"record_id": rids[i], "type_id": int(tids[i]), "stage": "eval", "reason": stages[i] or "failed"}
+                for i in np.flatnonzero(~ok)]  # fmt: skip
+    log_prob = arrays["log_prob"][0].reshape(-1)
+    shard = make_shard(asset.object_id, asset.scale, flat("pregrasp")[keep], flat("grasp")[keep], flat("squeeze")[keep],
+                       tids[keep], source="model", record_id=rids[keep], evaluation=table.take(keep),
+                       rejected=rejected,
+                       attrs={"model": tag, "stage": "stage1", "ledger": ledger, "seed": int(cfg.seed),
+                              "n_pred": int(cfg.n_pred), "n_candidates": int(cfg.n_pred * cfg.candidates_factor),
+                              "log_prob": [float(log_prob[i]) for i in keep]})  # fmt: skip
+    write_shard(succ_root, shard, overwrite=True)
+    return ledger
+
+
+def ledger_table(rows: Iterable[dict]) -> pa.Table:
+    """The attempt ledger as a table (columns `LEDGER_COLUMNS`), sorted by scene and type."""
+    rows = sorted(rows, key=lambda r: (r["scene_id"], r["type_id"]))
+    types = {"scale": pa.float64(), "scene_id": pa.string(), "object_id": pa.string()}
+    return pa.table({c: pa.array([r[c] for r in rows], type=types.get(c, pa.int64())) for c in LEDGER_COLUMNS})
+
+
+def read_ledger(succ_root: str | os.PathLike) -> pa.Table:
+    """Ledger rows of every complete shard of a D^succ root."""
+    rows = [r for sid in list_shards(Path(succ_root)) for r in read_shard(succ_root, sid).attrs.get("ledger", [])]
+    return ledger_table(rows)

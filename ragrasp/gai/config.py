@@ -1,0 +1,57 @@
+"""Settings of the GAI stages, reachable from a profile (``completion``, ``stage1``, ``stage3`` keys)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["CompletionStageConfig", "Stage1Config", "Stage3Config"]
+
+
+class CompletionStageConfig(BaseModel):
+    """Completion network trained on the training split's views (PCN-style, `ragrasp.models.completion`).
+
+    ``net``: keyword arguments of `CompletionConfig` (empty: its defaults). ``n_partial``: points per
+    input view (use the grasp model's ``n_points``, the size it will see at sampling time)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = True
+    steps: int = Field(1500, ge=1)
+    batch_size: int = Field(16, ge=1)
+    lr: float = Field(1e-3, gt=0)
+    n_partial: int = Field(1024, ge=16)
+    n_complete: int = Field(2048, ge=16)
+    seed: int = 0
+    net: dict[str, Any] = Field(default_factory=dict)
+
+
+class Stage1Config(BaseModel):
+    """Stage I: per training scene x type, ``n_pred`` grasps from the +Comp flow (each the top
+    ``n_pred`` of ``n_pred * candidates_factor`` by likelihood, exactly how the deployed model samples),
+    all evaluated; successes form D^succ."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = True
+    n_pred: int = Field(20, ge=1)
+    candidates_factor: int = Field(10, ge=1)
+    seed: int = 0
+
+
+class Stage3Config(BaseModel):
+    """Stage III (GAI sampling) and the ablation. The candidate budget is the learning section's
+    (``n_candidates``, ``keep``), so every ablation row ranks the same number of candidates;
+    ``n_retr``: retrieved successes per (test scene, type), capped at the budget (the rest are random
+    latents); ``fig5_types``: types evaluated at every training snapshot for Fig. 5 (empty: the first
+    two training types)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = True
+    n_retr: int = Field(100, ge=0)
+    seed: int = 0
+    fig5: bool = True
+    fig5_types: tuple[int, ...] = ()
+    bootstrap: int = Field(1000, ge=10)

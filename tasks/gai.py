@@ -1,0 +1,123 @@
+"""GAI tasks (Stages I and III): completion on the training split, per-scene D^succ collection,
+the retrieval index, GAI / random sampling of held-out scenes, their evaluation and the reports."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import torch
+from prefect import task
+from prefect.artifacts import create_markdown_artifact, create_table_artifact
+
+from ragrasp.atomic import write_parquet
+from ragrasp.gai.ablation import write_ablation, write_fig5
+from ragrasp.gai.collect import collect_scene, ledger_table
+from ragrasp.gai.completion_stage import train_scene_completion
+from ragrasp.gai.conditioning import model_and_clouds, scene_features
+from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage3Config
+from ragrasp.gai.retrieve import GraspBank
+from ragrasp.gai.sampler import gai_sample_to_store
+from ragrasp.models.evaluation import evaluate_store
+from ragrasp.models.sampling import parse_scene_id, sample_to_store
+from ragrasp.objects.config import ObjectSetConfig
+from ragrasp.retrieval.index import RetrievalIndex
+from ragrasp.sim.intervals import METRICS, metric_intervals
+from ragrasp.sim.protocol import EvalProtocol
+from tasks.common import cached_options
+from tasks.objects import object_set
+
+
+@task(name="train-completion", **cached_options())
+def train_completion_task(objects_cfg: ObjectSetConfig, train_scenes: list[str], pointcloud_root: Path,
+                          cfg: CompletionStageConfig, out_dir: Path) -> Path:  # fmt: skip
+    torch.set_num_threads(1)
+    return train_scene_completion(object_set(objects_cfg), train_scenes, pointcloud_root, cfg, out_dir)
+
+
+@task(name="stage1-collect-scene", retries=1, **cached_options())
+def collect_scene_task(checkpoint: Path, objects_cfg: ObjectSetConfig, scene_id: str, types: list[int],
+                       cfg: Stage1Config, pointcloud_root: Path, succ_root: Path, protocol: EvalProtocol) -> list[dict]:  # fmt: skip
+    """Generate -> evaluate -> keep successes for one training scene; its ledger rows."""
+    torch.set_num_threads(1)
+    net, tag, clouds = model_and_clouds(checkpoint, pointcloud_root)
+    return collect_scene(net, tag, clouds, object_set(objects_cfg).by_scene_id(scene_id), types, cfg, succ_root, protocol)
+
+
+@task(name="stage1-ledger")
+def ledger_task(rows: list[list[dict]], out_path: Path, title: str) -> Path:
+    table = ledger_table([r for scene in rows for r in scene])
+    path = write_parquet(table, out_path)
+    per_type = table.group_by("type_id").aggregate([("n_evaluated", "sum"), ("n_success", "sum")]).sort_by("type_id")
+    rows_out = [{"type_id": r["type_id"], "evaluated": r["n_evaluated_sum"], "successes": r["n_success_sum"],
+                 "success_rate": r["n_success_sum"] / max(r["n_evaluated_sum"], 1)} for r in per_type.to_pylist()]  # fmt: skip
+    create_table_artifact(key=_key(title) + "-stage1-yield", table=rows_out, description=f"{title}: Stage I yield per type")
+    return path
+
+
+@task(name="build-retrieval-index", **cached_options())
+def index_task(checkpoint: Path, train_scenes: list[str], pointcloud_root: Path, out_dir: Path) -> Path:
+    """Global features of every training scene's completed cloud (the +Comp model's encoder)."""
+    torch.set_num_threads(1)
+    net, _, clouds = model_and_clouds(checkpoint, pointcloud_root)
+    sids = sorted(train_scenes)
+    index = RetrievalIndex(tuple(sids), tuple(parse_scene_id(s)[0] for s in sids), scene_features(net, clouds, sids))
+    return index.save(out_dir)
+
+
+@task(name="stage3-gai-sample", **cached_options())
+def gai_sample_task(checkpoint: Path, index_dir: Path, bank_root: Path, test_scenes: list[str], types: list[int],
+                    pointcloud_root: Path, out_root: Path, budget: tuple[int, int], cfg: Stage3Config,
+                    source_name: str) -> tuple[Path, float]:  # fmt: skip
+    """GAI samples of every test scene x type into ``out_root``; (out_root, retrieved fraction)."""
+    torch.set_num_threads(1)
+    net, tag, clouds = model_and_clouds(checkpoint, pointcloud_root)
+    bank = GraspBank(bank_root, RetrievalIndex.load(index_dir))
+    feats = scene_features(net, clouds, test_scenes)
+    report = gai_sample_to_store(net, tag, clouds, bank, dict(zip(test_scenes, feats)), types, out_root,
+                                 n=budget[0], keep=budget[1], n_retr=cfg.n_retr, seed=cfg.seed,
+                                 source_name=source_name, overwrite=True)  # fmt: skip
+    return out_root, report.retrieved_fraction
+
+
+@task(name="stage3-random-sample", **cached_options())
+def random_sample_task(checkpoint: Path, test_scenes: list[str], types: list[int], pointcloud_root: Path,
+                       out_root: Path, budget: tuple[int, int], cfg: Stage3Config, mode: str) -> Path:  # fmt: skip
+    """Base / +Comp samples (random latents) with the same budget (n candidates, keep) as GAI."""
+    torch.set_num_threads(1)
+    sample_to_store(checkpoint, test_scenes, out_root, pointcloud_root, type_ids=types, n=budget[0], keep=budget[1],
+                    mode=mode, seed=cfg.seed, overwrite=True)  # fmt: skip
+    return out_root
+
+
+@task(name="evaluate-samples", **cached_options())
+def evaluate_samples_task(samples: Path | tuple, test_scenes: list[str], objects_cfg: ObjectSetConfig,
+                          protocol: EvalProtocol, out_path: Path) -> Path:  # fmt: skip
+    """Evaluate every grasp of a samples store (verdicts written back); per-grasp results Parquet."""
+    root = samples[0] if isinstance(samples, tuple) else samples
+    table = evaluate_store(root, test_scenes, object_set(objects_cfg), protocol=protocol, workers=1)
+    return write_parquet(table, out_path)
+
+
+@task(name="report-table4")
+def table4_task(result_paths: dict[str, Path], out_dir: Path, cfg: Stage3Config, title: str) -> dict:
+    out = write_ablation({m: pq.read_table(p) for m, p in result_paths.items()}, out_dir, n_boot=cfg.bootstrap,
+                         seed=cfg.seed, title=title)  # fmt: skip
+    create_markdown_artifact(key=_key(title) + "-table4", markdown=out["markdown"].read_text(), description=title)
+    return {"summary": out["summary"].to_pylist(), "paired": out["paired"], "markdown": out["markdown"]}
+
+
+@task(name="report-fig5")
+def fig5_task(points: list[tuple[int, str, Path]], out_dir: Path, cfg: Stage3Config) -> Path:
+    rows = []
+    for step, method, path in points:
+        t = pq.read_table(path)
+        m = metric_intervals(t, n_boot=cfg.bootstrap, seed=cfg.seed, metrics={"gsr": METRICS["gsr"]})
+        rows.append({"step": step, "method": method, "gsr": m["gsr"], "gsr_lo": m["gsr_lo"], "gsr_hi": m["gsr_hi"],
+                     "n_grasps": t.num_rows})  # fmt: skip
+    png, _ = write_fig5(rows, out_dir)
+    return png
+
+
+def _key(title: str) -> str:
+    return "".join(c if c.isalnum() else "-" for c in title.lower()).strip("-")

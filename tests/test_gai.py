@@ -1,0 +1,151 @@
+"""GAI library: the retrieval index, retrieval from a grasp bank, exact re-conditioning in GAI
+sampling (retrieved latents decoded under the same scene give the retrieved grasps back), the
+budget-filling rule, and the object-level bootstrap intervals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import torch
+
+from ragrasp.dataset.store import list_shards, read_shard
+from ragrasp.gai.conditioning import SceneClouds, scene_features
+from ragrasp.gai.retrieve import GraspBank, retrieve
+from ragrasp.gai.sampler import gai_candidates, gai_sample_to_store
+from ragrasp.models.completion import CompletionConfig, CompletionNet
+from ragrasp.models.grasp_model import GraspModelConfig, build_model
+from ragrasp.models.sampling import parse_scene_id
+from ragrasp.models.training import synthetic_fixture
+from ragrasp.perception.store import read_views
+from ragrasp.retrieval.index import RetrievalIndex
+from ragrasp.sim.intervals import metric_intervals, object_bootstrap, paired_difference
+
+SMALL = {"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,
+         "encoder": {"out_dim": 16, "n_centres": (8, 4), "k_neighbours": (8, 4), "sa1_widths": (16,),
+                     "sa2_widths": (16,), "global_widths": (16,)}}  # fmt: skip
+
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
+
+
+# ------------------------------------------------------------------ index
+
+
+def test_index_distances_rank_and_exclude(tmp_path):
+    rng = np.random.default_rng(0)
+    feats = rng.normal(size=(6, 4)).astype(np.float32)
+    idx = RetrievalIndex(tuple(f"o{i // 2}/scale060" if i % 2 == 0 else f"o{i // 2}/scale080" for i in range(6)),
+                         tuple(f"o{i // 2}" for i in range(6)), feats)  # fmt: skip
+    q = rng.normal(size=4)
+    brute = ((feats.astype(np.float64) - q) ** 2).sum(1)
+    np.testing.assert_allclose(idx.distances(q), brute, rtol=1e-10, atol=1e-12)
+    assert idx.ranking(q).tolist() == np.argsort(brute, kind="stable").tolist()
+    ranked = idx.ranking(q, exclude_objects=("o1",))
+    assert len(ranked) == 4 and not {2, 3} & set(ranked.tolist())
+    back = RetrievalIndex.load(idx.save(tmp_path / "ix"))
+    assert back.scene_ids == idx.scene_ids and np.array_equal(back.features, idx.features)
+    with pytest.raises(ValueError, match="dimension"):
+        idx.distances(np.zeros(3))
+    with pytest.raises(ValueError, match="NaN"):
+        RetrievalIndex(("a/scale060",), ("a",), np.array([[np.nan, 0.0]]))
+
+
+# ------------------------------------------------------------------ a tiny model over a synthetic store
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    root = tmp_path_factory.mktemp("gai")
+    scenes = synthetic_fixture(root / "ds", root / "pc", n_objects=4, grasps_per_type=5, n_views=2, n_points_view=128)
+    torch.manual_seed(0)
+    model = build_model(GraspModelConfig(**SMALL))
+    model.set_completion(CompletionNet(CompletionConfig(n_coarse=32, fold_grid=2, feat_dim=32, fold_dim=8)))
+    model.eval()
+    clouds = SceneClouds(model, lambda s: read_views(root / "pc", s), n_points=64)
+    train = scenes[:3]
+    index = RetrievalIndex(tuple(train), tuple(parse_scene_id(s)[0] for s in train), scene_features(model, clouds, train))
+    return root, scenes, model, clouds, index
+
+
+def test_clouds_are_completed_and_cached(world):
+    _, scenes, model, clouds, _ = world
+    a = clouds(scenes[:2])
+    assert a.shape == (2, 128, 3) and a.dtype == torch.float64  # n_dense = 32 * 2^2
+    assert clouds(scenes[:1]) is not None and torch.equal(clouds(scenes[:1])[0], a[0])
+
+
+def test_retrieve_walks_the_ranking_by_type(world):
+    root, scenes, _, _, index = world
+    bank = GraspBank(root / "ds", index)
+    q = index.features[1]
+    got = retrieve(bank, q, 2, n_retr=7)
+    assert len(got) == 7 and got.type_id == 2
+    assert got.scene_ids[0] == index.scene_ids[1]  # the query's own feature is nearest
+    assert (np.diff(got.distances) >= 0).all()
+    assert retrieve(bank, q, 2, n_retr=7, exclude_objects=(parse_scene_id(index.scene_ids[1])[0],)).scene_ids[0] != index.scene_ids[1]
+    assert len(retrieve(bank, q, 2, n_retr=1000)) == 15  # 3 indexed scenes x 5 grasps of the type
+    assert len(retrieve(bank, q, 99, n_retr=5)) == 0
+
+
+def test_gai_round_trip_under_the_same_scene_returns_the_retrieved_grasps(world):
+    """Inverting a grasp under scene s and decoding under s again is the identity on the wrist pose:
+    so with the test scene = the retrieved scene, GAI returns the retrieved squeeze wrist poses."""
+    root, _, model, clouds, index = world
+    bank = GraspBank(root / "ds", index)
+    sid = index.scene_ids[0]
+    got = retrieve(bank, index.features[0], 1, n_retr=5)
+    got = type(got)(got.type_id, got.squeeze[got.scene_ids == sid], got.scene_ids[got.scene_ids == sid],
+                    got.distances[got.scene_ids == sid])  # fmt: skip
+    arrays, k = gai_candidates(model, clouds, sid, got, n=len(got), keep=len(got))
+    assert k == len(got)
+    # match each output to a retrieved pose (the order is by likelihood)
+    out_t = arrays["squeeze"][:, :3]
+    for t in got.squeeze[:, :3]:
+        assert np.min(np.linalg.norm(out_t - t, axis=1)) < 1e-8
+    assert (np.diff(arrays["log_prob"]) <= 0).all()
+
+
+def test_gai_fills_the_budget_with_random_latents_and_records_it(world, tmp_path):
+    root, scenes, model, clouds, index = world
+    bank = GraspBank(root / "ds", index)
+    test = scenes[3]
+    feats = dict(zip([test], scene_features(model, clouds, [test])))
+    rep = gai_sample_to_store(model, "m", clouds, bank, feats, (1, 2), tmp_path / "s", n=20, keep=4, n_retr=6)
+    assert rep.n_candidates == 40 and rep.n_from_retrieval == 12 and rep.retrieved_fraction == pytest.approx(0.3)
+    shard = read_shard(tmp_path / "s", test)
+    assert len(shard) == 8 and shard.attrs["mode"] == "gai" and shard.attrs["n_from_retrieval"] == {"1": 6, "2": 6}
+    assert list_shards(tmp_path / "s") == [test]
+    again = gai_sample_to_store(model, "m", clouds, bank, feats, (1, 2), tmp_path / "s", n=20, keep=4, n_retr=6)
+    assert again.skipped == [test]
+    # 20 retrieved > 15 available: all 15 come from retrieval, 5 random
+    arrays, k = gai_candidates(model, clouds, test, retrieve(bank, feats[test], 1, 20), n=20, keep=20)
+    assert k == 15 and arrays["squeeze"].shape == (20, 29)
+
+
+# ------------------------------------------------------------------ intervals
+
+
+def _results(success_by_object: dict[str, list[bool]]) -> pa.Table:
+    rows = [{"object_id": o, "scene_id": f"{o}/scale060", "success": s, "grasp": [0.0, 0.0, 0.01 * k, 1.0, 0.0, 0.0, 0.0] + [0.1 * k] * 22,
+             "cdc": 0.01, "pd": 0.002, "spd": 0.001} for o, ss in success_by_object.items() for k, s in enumerate(ss)]  # fmt: skip
+    return pa.Table.from_pylist(rows)
+
+
+def test_object_bootstrap_interval_brackets_and_is_seeded():
+    t = _results({f"o{i}": [True] * i + [False] * (10 - i) for i in range(10)})
+    point, lo, hi = object_bootstrap(t, lambda x: 100 * np.mean(x.column("success").to_numpy(zero_copy_only=False)),
+                                     n_boot=300, seed=1)  # fmt: skip
+    assert point == pytest.approx(45.0) and lo < point < hi and hi - lo > 5
+    assert object_bootstrap(t, lambda x: float(x.num_rows), n_boot=50, seed=1) == object_bootstrap(
+        t, lambda x: float(x.num_rows), n_boot=50, seed=1)  # fmt: skip
+    m = metric_intervals(t, n_boot=100)
+    assert m["gsr"] == pytest.approx(45.0) and m["osr"] == pytest.approx(90.0) and m["cdc_mm"] == pytest.approx(10.0)
+
+
+def test_paired_difference_uses_shared_objects_only():
+    a = _results({"o1": [True, True], "o2": [True, False], "o3": [True]})
+    b = _results({"o1": [False, False], "o2": [False, False]})
+    d = paired_difference(a, b, n_boot=200)
+    assert d["n_objects"] == 2 and d["mean"] == pytest.approx(75.0) and d["lo"] <= 75.0 <= d["hi"]
+    with pytest.raises(ValueError, match="share no object"):
+        paired_difference(a, _results({"zz": [True]}))
