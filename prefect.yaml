@@ -24,3 +24,11 @@ deployments:
   entrypoint: flows/learning.py:train_models
   parameters: {profile: tiny}
   work_pool: {name: local-2, job_variables: {}}
+- name: stage1-collect
+  entrypoint: flows/gai.py:stage1_collect
+  parameters: {profile: tiny}
+  work_pool: {name: local-2, job_variables: {}}
+- name: stage3-sample
+  entrypoint: flows/gai.py:stage3_sample
+  parameters: {profile: tiny}
+  work_pool: {name: local-2, job_variables: {}}

@@ -23,43 +23,55 @@ from flows.perception import chunks, submit_views
 from flows.stage0 import synthesis_stage
 from ragrasp.config import load_profile
 from tasks.common import with_storage
+from ragrasp.reports.timings import StageClock
 from tasks.grasps import builtin_grasps
+from tasks.reports import report_run
 from tasks.objects import build_objects
 
 
 @flow(name="full-pipeline", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
 def full_pipeline(profile: str = "tiny") -> dict:
     prof = load_profile(profile)
-    root, run = prof.root, prof.run_dir
-    manifest, scene_ids = with_storage(build_objects, root)(prof.objects, run / "objects_manifest.parquet")
-    print(f"objects: {len(scene_ids)} scenes, manifest {manifest}")
-
-    views = submit_views(prof, scene_ids)
-    grasp_files = [
-        with_storage(builtin_grasps, root).submit(prof.objects, chunk, prof.builtin_grasps,
-                                                  run / "builtin_grasps" / f"part_{k:04d}.parquet")  # fmt: skip
-        for k, chunk in enumerate(chunks(scene_ids, 4))
-    ]
-    rendered = [v for f in views for v in f.result()]
-    print(f"point clouds: {len(rendered)} scenes in {prof.pointcloud_root}")
-    [f.result() for f in grasp_files]
-    results, agg = evaluate_stage(prof, run / "builtin_grasps", run / "evaluation", f"{prof.name} builtin grasps")
-    print(f"evaluation: {results}\n" + "\n".join(f"  {k}: {v}" for k, v in agg.items()))
+    root, run_dir = prof.root, prof.run_dir
+    clock = StageClock(run_dir, prof.name)
+    with clock.stage("objects + views"):
+        manifest, scene_ids = with_storage(build_objects, root)(prof.objects, run_dir / "objects_manifest.parquet")
+        print(f"objects: {len(scene_ids)} scenes, manifest {manifest}")
+        views = submit_views(prof, scene_ids)
+        grasp_files = [
+            with_storage(builtin_grasps, root).submit(prof.objects, chunk, prof.builtin_grasps,
+                                                      run_dir / "builtin_grasps" / f"part_{k:04d}.parquet")  # fmt: skip
+            for k, chunk in enumerate(chunks(scene_ids, 4))
+        ]
+        rendered = [v for f in views for v in f.result()]
+        print(f"point clouds: {len(rendered)} scenes in {prof.pointcloud_root}")
+    with clock.stage("built-in grasps"):
+        [f.result() for f in grasp_files]
+        results, agg = evaluate_stage(prof, run_dir / "builtin_grasps", run_dir / "evaluation",
+                                      f"{prof.name} builtin grasps")  # fmt: skip
+        print(f"evaluation: {results}\n" + "\n".join(f"  {k}: {v}" for k, v in agg.items()))
     summary = {"builtin": agg}
     if prof.synthesis.enabled:
-        summary["stage0"] = synthesis_stage(prof, scene_ids)
+        with clock.stage("stage 0"):
+            summary["stage0"] = synthesis_stage(prof, scene_ids)
         print(f"stage 0: {summary['stage0']} -> {prof.dataset_root}")
     if prof.synthesis.enabled and prof.learning.enabled:
-        run = learning_stage(prof)
-        summary["table3"] = str(run.table3) if run else None
-        if run:
-            print(run.table3.read_text())
-        if run and COMP_METHOD in run.checkpoints and prof.stage1.enabled:
-            s1 = stage1_stage(prof, run)
+        with clock.stage("training + table 3"):
+            trained = learning_stage(prof)
+        summary["table3"] = str(trained.table3) if trained else None
+        if trained:
+            print(trained.table3.read_text())
+        if trained and COMP_METHOD in trained.checkpoints and prof.stage1.enabled:
+            with clock.stage("stage I"):
+                s1 = stage1_stage(prof, trained)
             summary["stage1"] = {"succ_root": str(s1.succ_root), "ledger": str(s1.ledger)}
             if prof.stage3.enabled:
-                summary["stage3"] = stage3_stage(prof, run, s1)
+                with clock.stage("stage III + ablation"):
+                    summary["stage3"] = stage3_stage(prof, trained, s1)
                 print(Path(summary["stage3"]["table4"]).read_text())
+    clock.save()
+    summary["report"] = str(report_run(run_dir, run_dir / "report", f"ragrasp run report: profile {prof.name}"))
+    print(f"report: {summary['report']}")
     return summary
 
 

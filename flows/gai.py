@@ -2,6 +2,7 @@
 
     python -m flows.gai stage1 --profile tiny      # D^succ + attempt ledger for the training scenes
     python -m flows.gai stage3 --profile tiny      # GAI samples (+ evaluation) for held-out scenes
+    python -m flows.gai stage3 --profile tiny --objects my_meshes.yaml   # ... for another object set
     prefect deployment run stage1-collect/stage1-collect -p profile=demo
     prefect deployment run stage3-sample/stage3-sample -p profile=demo
 
@@ -19,9 +20,11 @@ from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.learning import COMP_METHOD, LearningRun, learning_stage
+from flows.perception import submit_views
 from ragrasp.config import Profile, load_profile
 from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
 from tasks.common import with_storage
+from tasks.objects import build_objects
 from tasks.gai import (collect_scene_task, evaluate_samples_task, fig5_task, gai_sample_task, index_task, ledger_task,
                        random_sample_task, table4_task)  # fmt: skip
 
@@ -128,12 +131,36 @@ def stage1_collect(profile: str = "tiny") -> dict:
     return {"succ_root": str(s1.succ_root), "ledger": str(s1.ledger), "index": str(s1.index)}
 
 
+def sample_object_set(prof: Profile, run: LearningRun, s1: Stage1Outputs, target: Profile, evaluate: bool) -> dict:
+    """GAI samples (and, with ``evaluate``, verdicts) for every scene of another profile's object set,
+    e.g. a folder of the user's meshes, with this run's +Comp model, index and D^succ."""
+    _, scenes = with_storage(build_objects, target.root)(target.objects, target.run_dir / "objects_manifest.parquet")
+    [f.result() for f in submit_views(target, scenes)]
+    out = gai_dir(prof) / "stage3" / target.name
+    samples = with_storage(gai_sample_task, prof.root)(run.checkpoints[COMP_METHOD], s1.index, s1.succ_root, scenes,
+                                                       run.types, target.pointcloud_root, out / "samples", budget(prof),
+                                                       prof.stage3, "dsucc")  # fmt: skip
+    summary = {"samples": str(samples[0]), "scenes": len(scenes), "retrieved_fraction": samples[1]}
+    if evaluate:
+        results = with_storage(evaluate_samples_task, prof.root)(samples, scenes, target.objects,
+                                                                 prof.evaluation.protocol, out / "results.parquet")  # fmt: skip
+        summary["results"] = str(results)
+    return summary
+
+
 @flow(name="stage3-sample", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def stage3_sample(profile: str = "tiny") -> dict:
-    """Stage III: GAI sampling of the held-out scenes, their evaluation, Table 4 and Fig. 5."""
+def stage3_sample(profile: str = "tiny", objects: str | None = None, evaluate: bool = True) -> dict:
+    """Stage III with the profile's trained run. Without ``objects``: GAI sampling of the held-out
+    scenes, their evaluation, Table 4 and Fig. 5. With ``objects`` (a profile name or YAML path, e.g.
+    a mesh-folder object set): GAI samples for every scene of that object set."""
     prof = load_profile(profile)
     run = _trained(prof)
-    summary = stage3_stage(prof, run, stage1_stage(prof, run))
+    s1 = stage1_stage(prof, run)
+    if objects is not None:
+        summary = sample_object_set(prof, run, s1, load_profile(objects), evaluate)
+        print(f"stage 3: {summary}")
+        return summary
+    summary = stage3_stage(prof, run, s1)
     print(Path(summary["table4"]).read_text())
     return summary
 
@@ -142,5 +169,10 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="RAGrasp Stage I (collect) or Stage III (GAI sampling + ablation)")
     ap.add_argument("stage", choices=("stage1", "stage3"))
     ap.add_argument("--profile", default="tiny")
+    ap.add_argument("--objects", default=None, help="stage3: sample this profile's object set instead of held-out scenes")
+    ap.add_argument("--no-evaluate", action="store_true", help="stage3 --objects: sample only")
     a = ap.parse_args()
-    (stage1_collect if a.stage == "stage1" else stage3_sample)(a.profile)
+    if a.stage == "stage1":
+        stage1_collect(a.profile)
+    else:
+        stage3_sample(a.profile, a.objects, not a.no_evaluate)

@@ -16,6 +16,9 @@ OVERRIDES = {
     "synthesis": {"types": [6, 9, 11], "n_inits": 2},
     "learning": {"preset": "tiny", "methods": ["nflow"], "n_candidates": 8, "keep": 2,
                  "train_overrides": {"max_iter": 6, "val_every": 3, "ckpt_every": 3, "held_out_fraction": 0.34}},
+    "completion": {"steps": 8, "batch_size": 4, "n_partial": 64, "net": {"n_coarse": 32, "feat_dim": 64}},
+    "stage1": {"n_pred": 2, "candidates_factor": 2},
+    "stage3": {"bootstrap": 20},
 }
 
 
@@ -42,10 +45,19 @@ def test_synthesize_task_writes_a_synth_shard_and_yield(stage_profile):
 
 
 @pytest.mark.slow
-def test_stage0_then_learning_in_one_flow(prefect_harness, stage_profile):
-    from flows.learning import learning_stage
+def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_profile):
+    """The whole RAGrasp chain on 3 objects, then the leakage guards: no held-out object in D^succ,
+    the retrieval index, the completion training scenes or the Stage I ledger (the statistics Stage II
+    reads), and held-out verdicts written back by evaluation never land in a store retrieval reads."""
+    import json
+
+    from flows.gai import stage1_stage, stage3_stage
+    from flows.learning import COMP_METHOD, learning_stage
     from flows.perception import submit_views
     from flows.stage0 import synthesis_stage
+    from ragrasp.gai.collect import read_ledger
+    from ragrasp.models.sampling import parse_scene_id
+    from ragrasp.retrieval.index import RetrievalIndex
 
     prof = stage_profile
 
@@ -54,12 +66,49 @@ def test_stage0_then_learning_in_one_flow(prefect_harness, stage_profile):
         _, scenes = build_objects(prof.objects, prof.run_dir / "m.parquet")
         [f.result() for f in submit_views(prof, scenes)]
         summary = synthesis_stage(prof, scenes)
-        return summary, learning_stage(prof)
+        run = learning_stage(prof)
+        s1 = stage1_stage(prof, run)
+        return summary, run, s1, stage3_stage(prof, run, s1)
 
-    summary, table = stages()
+    summary, run, s1, s3 = stages()
     assert summary["scenes"] == 3 and len(list_shards(prof.dataset_root)) == 3
     assert summary["validated"] > 0, "stage 0 validated no grasp on 3 simple objects"
-    assert table is not None, "the object split left no typed training grasps (seeded: should not happen)"
-    text = table.read_text()
-    assert "nflow" in text and "Avg. Success" in text
-    assert (prof.run_dir / "models" / "nflow" / "checkpoint.pt").exists()
+    assert run is not None, "the object split left no typed training grasps (seeded: should not happen)"
+    assert set(run.checkpoints) == {"nflow", COMP_METHOD}
+    table3 = pq.read_table(run.table3.with_suffix(".parquet")).to_pylist()
+    assert [r["method"] for r in table3] == ["nflow", COMP_METHOD]
+    held = {parse_scene_id(s)[0] for s in run.held_out}
+    train = {parse_scene_id(s)[0] for s in run.train_scenes}
+    assert held and train and not held & train
+
+    # leakage guards
+    succ_objects = {parse_scene_id(s)[0] for s in list_shards(s1.succ_root)}
+    assert succ_objects == train, "D^succ must hold every training scene and nothing else"
+    assert not held & set(RetrievalIndex.load(s1.index).object_ids)
+    comp = json.loads((run.completion.parent / "completion_scenes.json").read_text())["scene_ids"]
+    assert sorted(comp) == sorted(run.train_scenes)
+    ledger = read_ledger(s1.succ_root)
+    assert not held & set(ledger.column("object_id").to_pylist())
+    assert sorted(ledger.column("object_id").to_pylist()) == sorted(parse_scene_id(s)[0] for s in run.train_scenes
+                                                                     for _ in run.types)  # fmt: skip
+    # the ledger's denominators are every evaluated attempt; numerators match the stored successes
+    for r in ledger.to_pylist():
+        shard = read_shard(s1.succ_root, r["scene_id"])
+        assert r["n_evaluated"] == r["n_generated"] == prof.stage1.n_pred
+        assert r["n_success"] == int((shard.type_id == r["type_id"]).sum())
+        assert shard.success.all() and set(shard.source) == {"model"}
+        assert len(shard) + len(shard.rejected) == prof.stage1.n_pred * len(run.types)
+
+    # Table 4: four rows, same candidate budget; verdicts were written to the samples stores only
+    t4 = {r["method"]: r for r in pq.read_table(prof.run_dir / "gai" / "table4.parquet").to_pylist()}
+    assert list(t4) == ["Base", "Base+Comp", "Base+Comp+Ret", "Base+Comp+Data+Ret"]
+    n_rows = {m: r["n_grasps"] for m, r in t4.items()}
+    assert len(set(n_rows.values())) == 1 and n_rows["Base"] == len(run.held_out) * len(run.types) * prof.learning.keep
+    for m, r in t4.items():
+        assert 0.0 <= r["gsr"] <= 100.0 and (r["gsr_lo"] <= r["gsr"] <= r["gsr_hi"] or r["gsr_lo"] != r["gsr_lo"])
+    gai_store = prof.run_dir / "gai" / "samples_gai"
+    assert sorted(list_shards(gai_store)) == sorted(run.held_out)
+    assert all(read_shard(gai_store, s).evaluated.all() for s in run.held_out)
+    assert {parse_scene_id(s)[0] for s in list_shards(s1.succ_root)} == train  # unchanged by Stage III
+    assert 0.0 < s3["retrieved_fraction"]["Base+Comp+Data+Ret"] <= 1.0
+    assert s3.get("fig5") and (prof.run_dir / "gai" / "fig5" / "fig5.png").stat().st_size > 1000

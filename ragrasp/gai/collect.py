@@ -47,7 +47,7 @@ def collect_scene(model, tag: str, clouds: SceneClouds, asset, type_ids: Iterabl
     if not types:
         raise ValueError(f"collect_scene {sid}: no grasp types to generate")
     gen = [torch.Generator().manual_seed(derive_seed(cfg.seed + 1, sid))]
-    out = model.sample(clouds(sid)[None], torch.tensor([types]), n=cfg.n_pred * cfg.candidates_factor, keep=cfg.n_pred,
+    out = model.sample(clouds([sid]), torch.tensor([types]), n=cfg.n_pred * cfg.candidates_factor, keep=cfg.n_pred,
                        generator=gen, complete=False)  # fmt: skip
     arrays = out.numpy()  # (1, T, n_pred, ...)
     flat = lambda k: arrays[k][0].reshape(len(types) * cfg.n_pred, -1)  # noqa: E731

@@ -39,6 +39,8 @@ class SceneClouds:
 
     def __call__(self, scene_ids: Iterable[str]) -> torch.Tensor:
         """(B, N', 3) float64 conditioning clouds (completed if the model has a completion net)."""
+        if isinstance(scene_ids, str):
+            raise TypeError("SceneClouds takes a list of scene ids, not one id")
         sids = list(scene_ids)
         todo = [s for s in dict.fromkeys(sids) if s not in self._cache]
         if todo:

@@ -1,0 +1,82 @@
+"""GAI benchmark (a command, not a test): `python -m ragrasp.bench.gai [--profile gai]`.
+
+Runs the whole chain for the profile -- objects, views, Stage 0, completion, Base and +Comp nflow,
+Stage I, Stage III and the four Table-4 rows -- as `python -m flows.full_pipeline` in a subprocess
+(ragrasp itself never imports Prefect), or reuses its cache, then reads the ablation's own outputs
+and prints, as the last line, one JSON object: base_gsr, base_comp_gsr, gt_ret_gsr, gai_gsr (GSR %
+on held-out objects), gain_rel (= gai / base), paired_ci_low / paired_ci_high (95 % interval of the
+per-object GSR difference GAI - Base, points), n_heldout_scenes, retrieved_fraction (share of GAI
+candidates that came from retrieval), minutes (this call's wall time; a cached rerun is fast) and
+first_run_minutes (the pipeline's wall time in its first, from-empty run, `timings.json`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from ragrasp.config import PROJECT_ROOT, load_profile
+from ragrasp.dataset.store import list_shards, read_shard
+from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
+from ragrasp.reports.timings import read_timings
+
+
+def _retrieved_fraction(samples_root: Path) -> float:
+    got = total = 0
+    for sid in list_shards(samples_root):
+        attrs = read_shard(samples_root, sid).attrs
+        counts = attrs.get("n_from_retrieval", {})
+        got += sum(counts.values())
+        total += attrs["n_candidates"] * len(counts)
+    return got / total if total else float("nan")
+
+
+def summarize(run_dir: Path) -> dict:
+    """The benchmark's figures from a finished run directory."""
+    gai = run_dir / "gai"
+    rows = {r["method"]: r for r in pq.read_table(gai / "table4.parquet").to_pylist()}
+    paired = pq.read_table(gai / "table4_paired.parquet").to_pylist()[0]
+    res = pq.read_table(gai / "results_base_comp_data_ret.parquet")
+    gsr = {m: rows[m]["gsr"] if m in rows else float("nan") for m in (BASE, BASE_COMP, GT_RET, GAI)}
+    return {"base_gsr": gsr[BASE], "base_comp_gsr": gsr[BASE_COMP], "gt_ret_gsr": gsr[GT_RET], "gai_gsr": gsr[GAI],
+            "gain_rel": gsr[GAI] / gsr[BASE] if gsr[BASE] > 0 else float("nan"),
+            "paired_diff": paired["mean"], "paired_ci_low": paired["lo"], "paired_ci_high": paired["hi"],
+            "n_heldout_objects": int(paired["n_objects"]),
+            "n_heldout_scenes": len(set(res.column("scene_id").to_pylist())),
+            "retrieved_fraction": _retrieved_fraction(gai / "samples_gai")}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", default="gai")
+    ap.add_argument("--summary-only", action="store_true", help="only read an existing run's outputs")
+    a = ap.parse_args(argv)
+    prof = load_profile(a.profile)
+    t0 = time.perf_counter()
+    if not a.summary_only:
+        env = dict(os.environ)
+        env.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180")
+        proc = subprocess.run([sys.executable, "-m", "flows.full_pipeline", "--profile", a.profile], cwd=PROJECT_ROOT,
+                              env=env)  # fmt: skip
+        if proc.returncode != 0:
+            print(f"bench.gai: the pipeline failed (exit {proc.returncode})", file=sys.stderr)
+            return proc.returncode
+    out = summarize(prof.run_dir)
+    out["minutes"] = round((time.perf_counter() - t0) / 60.0, 2)
+    runs = read_timings(prof.run_dir)
+    out["first_run_minutes"] = round(runs[0]["total_s"] / 60.0, 2) if runs else float("nan")
+    for k, v in out.items():
+        print(f"{k:>20}: {v}")
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,66 @@
+"""Wall time per stage of every pipeline run, kept in ``<run_dir>/timings.json`` (a list of runs).
+
+Why a history and not one record: a resumed or fully cached run takes seconds per stage; keeping
+each run's record (with its start time and code commit) lets the report show the from-empty run next
+to later cached ones instead of overwriting it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+from ragrasp.atomic import write_text
+
+__all__ = ["StageClock", "git_commit", "read_timings"]
+
+FILE = "timings.json"
+
+
+def git_commit(path: str | os.PathLike | None = None) -> str:
+    """The checkout's HEAD commit (+ '-dirty' with uncommitted changes), or 'unknown'."""
+    cwd = Path(path or Path(__file__).resolve().parents[2])
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=cwd, capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd, capture_output=True,
+                               text=True, timeout=10).stdout.strip()  # fmt: skip
+        return head + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def read_timings(run_dir: str | os.PathLike) -> list[dict]:
+    path = Path(run_dir) / FILE
+    return json.loads(path.read_text()) if path.exists() else []
+
+
+class StageClock:
+    """Times named stages of one run; `save` appends this run to the run directory's history."""
+
+    def __init__(self, run_dir: str | os.PathLike, profile: str):
+        self.run_dir, self.profile = Path(run_dir), profile
+        self.started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        self.commit = git_commit()
+        self.stages: dict[str, float] = {}
+        self._t0 = time.perf_counter()
+
+    @contextmanager
+    def stage(self, name: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.stages[name] = round(time.perf_counter() - t0, 2)
+
+    def record(self) -> dict:
+        return {"profile": self.profile, "started": self.started, "commit": self.commit, "stages_s": dict(self.stages),
+                "total_s": round(time.perf_counter() - self._t0, 2)}  # fmt: skip
+
+    def save(self) -> Path:
+        history = read_timings(self.run_dir) + [self.record()]
+        return write_text(json.dumps(history, indent=1), self.run_dir / FILE)
