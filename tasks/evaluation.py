@@ -17,7 +17,7 @@ from ragrasp.sim.grasp_set import load_grasp_set
 from ragrasp.sim.metrics import aggregate, per_scene
 from ragrasp.sim.protocol import EvalProtocol
 from ragrasp.sim.report import metrics_markdown
-from tasks.common import cached_options
+from tasks.common import EVALUATION, cached_options
 from tasks.objects import object_set
 
 
@@ -26,7 +26,7 @@ def count_grasps(grasp_path: Path) -> int:
     return len(load_grasp_set(grasp_path))
 
 
-@task(name="evaluate-chunk", retries=1, **cached_options())
+@task(name="evaluate-chunk", retries=1, **cached_options(code=EVALUATION))
 def evaluate_chunk(grasp_path: Path, start: int, stop: int, objects_cfg: ObjectSetConfig,
                    protocol: EvalProtocol, out_path: Path) -> Path:  # fmt: skip
     """Evaluate records [start, stop) of a grasp file on one core; write their results."""
@@ -35,7 +35,7 @@ def evaluate_chunk(grasp_path: Path, start: int, stop: int, objects_cfg: ObjectS
     return write_parquet(results, out_path)
 
 
-@task(name="merge-results", **cached_options())
+@task(name="merge-results", **cached_options(code=EVALUATION))
 def merge_results(chunk_paths: list[Path], out_path: Path) -> Path:
     tables = [pq.read_table(p) for p in chunk_paths]
     merged = pa.concat_tables(tables).replace_schema_metadata(tables[0].schema.metadata)

@@ -10,11 +10,11 @@ from ragrasp.config import BuiltinGraspConfig
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.grasp_set import GraspSet, save_grasp_set
 from ragrasp.synthesis.heuristic import power_grasps
-from tasks.common import cached_options
+from tasks.common import SYNTHESIS, cached_options
 from tasks.objects import object_set
 
 
-@task(name="builtin-grasps", **cached_options())
+@task(name="builtin-grasps", **cached_options(code=SYNTHESIS))
 def builtin_grasps(objects_cfg: ObjectSetConfig, scene_ids: list[str], cfg: BuiltinGraspConfig, out_path: Path) -> Path:
     """Heuristic power grasps for `scene_ids`, written to one Parquet grasp file."""
     objects = object_set(objects_cfg)

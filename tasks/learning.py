@@ -15,7 +15,7 @@ from ragrasp.models.evaluation import evaluate_model, write_table3
 from ragrasp.models.training import TrainConfig, split_scenes, train_model, training_cache_key
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
-from tasks.common import cached_options
+from tasks.common import LEARNING, cached_options
 from tasks.objects import object_set
 
 
@@ -29,7 +29,7 @@ def split(dataset_root: Path, held_out_fraction: float, seed: int) -> tuple[list
     return train, held_out, types, training_cache_key(TrainConfig(), dataset_root, train)
 
 
-@task(name="train-model", **cached_options())
+@task(name="train-model", **cached_options(code=LEARNING))
 def train(cfg: TrainConfig, data_key: str, dataset_root: Path, pointcloud_root: Path, out_dir: Path,
           train_scenes: list[str], val_scenes: list[str]) -> Path:  # fmt: skip
     """Train (or resume) one model; `data_key` (content fingerprint) is part of the cache key."""
@@ -38,7 +38,7 @@ def train(cfg: TrainConfig, data_key: str, dataset_root: Path, pointcloud_root: 
                        val_scenes=val_scenes, progress=False)  # fmt: skip
 
 
-@task(name="evaluate-model", **cached_options())
+@task(name="evaluate-model", **cached_options(code=LEARNING))
 def evaluate(checkpoint: Path, data_key: str, held_out: list[str], types: list[int], objects_cfg: ObjectSetConfig,
              pointcloud_root: Path, out_dir: Path, n: int, keep: int, mode: str, protocol: EvalProtocol) -> Path:  # fmt: skip
     """Sample top-`keep` of `n` per (held-out scene, type) and judge them; returns the per-type table."""

@@ -10,7 +10,7 @@ from prefect import task
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.objects.library import ObjectSet, build_object_set
 from ragrasp.objects.manifest import write_manifest
-from tasks.common import cached_options
+from tasks.common import OBJECTS, cached_options
 
 
 @lru_cache(maxsize=4)
@@ -19,7 +19,7 @@ def object_set(cfg: ObjectSetConfig) -> ObjectSet:
     return build_object_set(cfg)
 
 
-@task(name="build-objects", **cached_options())
+@task(name="build-objects", **cached_options(code=OBJECTS))
 def build_objects(cfg: ObjectSetConfig, manifest_path: Path) -> tuple[Path, list[str]]:
     """Normalise the object set and write its Parquet manifest; return it and the good scene ids."""
     objects = object_set(cfg)

@@ -9,11 +9,11 @@ from prefect import task
 from ragrasp.config import PerceptionConfig
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.perception.store import ensure_views
-from tasks.common import cached_options
+from tasks.common import PERCEPTION, cached_options
 from tasks.objects import object_set
 
 
-@task(name="render-views", retries=1, **cached_options())
+@task(name="render-views", retries=1, **cached_options(code=PERCEPTION))
 def render_views(objects_cfg: ObjectSetConfig, scene_ids: list[str], cfg: PerceptionConfig, root: Path) -> list[str]:
     """Render (or find complete) 4 x 4096-point views of each scene into the Zarr store at `root`."""
     objects = object_set(objects_cfg)

@@ -16,11 +16,11 @@ from ragrasp.synthesis.shard import result_to_shard
 from ragrasp.synthesis.synthesizer import synthesize_scene
 from ragrasp.synthesis.templates import DEFAULT_TYPES
 from ragrasp.synthesis.yield_report import SceneYield, scene_yield, yield_markdown, yield_rows
-from tasks.common import cached_options
+from tasks.common import SYNTHESIS, cached_options
 from tasks.objects import object_set
 
 
-@task(name="synthesize-scene", retries=1, **cached_options())
+@task(name="synthesize-scene", retries=1, **cached_options(code=SYNTHESIS))
 def synthesize(objects_cfg: ObjectSetConfig, scene_id: str, cfg: SynthesisStageConfig, protocol: EvalProtocol,
                dataset_root: Path) -> SceneYield:  # fmt: skip
     """Synthesize + validate typed grasps for one scene and store them as its 'synth' shard."""
