@@ -15,6 +15,7 @@ from ragrasp.models.training import (
     TrajectoryDataset,
     batch_indices,
     load_checkpoint,
+    list_snapshots,
     load_model,
     split_scenes,
     synthetic_fixture,
@@ -117,3 +118,29 @@ def test_resume_gives_identical_losses(store, tmp_path, kind):
         train_model(cfg(max_iter=10, model={**TINY["model"], "kind": kind}), ds, pc, b_dir, progress=False)
     table = pq.read_table(b_dir / "losses.parquet")
     assert {"step", "split", "loss", "trans", "rot", "joint", "lr", "grad_norm"} <= set(table.column_names)
+
+
+def test_snapshots_are_immutable_and_identical_after_resume(store, tmp_path):
+    ds, pc, _ = store
+    c = cfg(max_iter=9)  # ckpt_every=4: snapshots at 4, 8 and the end, 9
+    train_model(c, ds, pc, tmp_path / "a", progress=False)
+    b_dir = tmp_path / "b"
+    train_model(c, ds, pc, b_dir, stop_after=5, progress=False)
+    assert [s for s, _ in list_snapshots(b_dir)] == [4]  # the stop at 5 is not a snapshot
+    first = list_snapshots(b_dir)[0][1].read_bytes()
+    train_model(c, ds, pc, b_dir, progress=False)
+    snaps_a, snaps_b = list_snapshots(tmp_path / "a"), list_snapshots(b_dir)
+    assert [s for s, _ in snaps_a] == [s for s, _ in snaps_b] == [4, 8, 9]
+    assert snaps_b[0][1].read_bytes() == first  # not rewritten by the later checkpoints
+    for (step, pa_), (_, pb) in zip(snaps_a, snaps_b):
+        sa, sb = load_checkpoint(pa_), load_checkpoint(pb)
+        assert sa["step"] == sb["step"] == step
+        assert all(torch.equal(sa["model"][k], sb["model"][k]) for k in sa["model"])
+        model, tc = load_model(pb)
+        assert tc == c and not model.training
+    # the snapshots differ from each other (training moved the weights) and the last is the final model
+    s4, s9 = load_checkpoint(snaps_b[0][1])["model"], load_checkpoint(snaps_b[-1][1])["model"]
+    assert any(not torch.equal(s4[k], s9[k]) for k in s4)
+    final = load_checkpoint(b_dir / "checkpoint.pt")["model"]
+    assert all(torch.equal(final[k], s9[k]) for k in final)
+    assert list_snapshots(tmp_path / "nothing") == []

@@ -17,7 +17,10 @@ Checkpoints (``<out_dir>/checkpoint.pt``, written atomically) hold the model, op
 the model's noise generator, the global RNG states, the step, the loss history, the config and the
 data split, so a run stopped anywhere continues with identical losses (same thread count and torch
 build). Starting `train_model` again on the same ``out_dir`` resumes (or returns at once when the run
-has finished); a different config or different data there is refused. Loss curves go to
+has finished); a different config or different data there is refused. Every ``ckpt_every``
+iterations and at the end an immutable copy is kept as ``<out_dir>/snapshots/step_NNNNNN.pt``
+(`list_snapshots`; each loads with `load_model`), e.g. for likelihood-vs-iteration curves; a resumed
+run leaves the same snapshots as an uninterrupted one. Loss curves go to
 ``losses.parquet`` (one row per iteration, plus validation rows) and ``losses.png``.
 
 Sizes (`TrainConfig.preset_config`), measured on one core of the shared 2-core CPU: ``tiny`` (small
@@ -60,6 +63,7 @@ __all__ = [
     "batch_indices",
     "load_checkpoint",
     "load_model",
+    "list_snapshots",
     "split_scenes",
     "synthetic_fixture",
     "train_model",
@@ -68,6 +72,7 @@ __all__ = [
 
 CHECKPOINT_VERSION = 1
 CHECKPOINT_NAME = "checkpoint.pt"
+SNAPSHOT_DIR = "snapshots"
 LOSSES_NAME = "losses.parquet"
 PLOT_NAME = "losses.png"
 
@@ -283,6 +288,48 @@ def _save(path: Path, state: dict) -> Path:
     return path
 
 
+def snapshot_path(out_dir: str | os.PathLike, step: int) -> Path:
+    """``<out_dir>/snapshots/step_NNNNNN.pt``: the immutable checkpoint of iteration ``step``."""
+    return Path(out_dir) / SNAPSHOT_DIR / f"step_{int(step):06d}.pt"
+
+
+def _snapshot(ckpt_path: Path, out_dir: Path, step: int) -> Path:
+    """Freeze the checkpoint just written as the snapshot of ``step`` (kept if it already exists).
+
+    A hard link is enough: `checkpoint.pt` is only ever replaced by an atomic rename, never written
+    in place, so the linked inode keeps this step's bytes. Falls back to an atomic copy where the
+    file system has no hard links."""
+    snap = snapshot_path(out_dir, step)
+    if snap.exists():
+        return snap
+    snap.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(ckpt_path, snap)
+    except OSError:
+        import shutil
+
+        with atomic_path(snap) as tmp:
+            shutil.copyfile(ckpt_path, tmp)
+    return snap
+
+
+def list_snapshots(out_dir: str | os.PathLike) -> list[tuple[int, Path]]:
+    """(step, path) of every snapshot of a training run, by increasing step; each loads with `load_model`.
+
+    Snapshots are written at every ``ckpt_every`` iterations and at the end (``max_iter``); a
+    resumed run writes the same ones as an uninterrupted run (the stop of ``stop_after`` is not a
+    snapshot unless it falls on one of those steps)."""
+    folder = Path(out_dir) / SNAPSHOT_DIR
+    if not folder.is_dir():
+        return []
+    out = []
+    for p in folder.glob("step_*.pt"):
+        digits = p.stem[len("step_"):]
+        if digits.isdigit():
+            out.append((int(digits), p))
+    return sorted(out)
+
+
 def load_checkpoint(path: str | os.PathLike) -> dict:
     """The raw checkpoint dict (CPU tensors), after a version check."""
     state = torch.load(Path(path), map_location="cpu", weights_only=False)
@@ -462,6 +509,7 @@ def train_model(
         step, history, elapsed = int(state["step"]), list(state["history"]), float(state.get("elapsed_s", 0.0))
 
     def save() -> Path:
+        """Write the checkpoint; at a snapshot step (every ``ckpt_every``, and the end) freeze a copy."""
         state = {
             "version": CHECKPOINT_VERSION, "kind": "ragrasp.grasp_model", "config_hash": cfg.version_hash(),
             "train_config": cfg.model_dump(mode="json"), "model_config": cfg.model.model_dump(mode="json"),
@@ -472,6 +520,8 @@ def train_model(
             "elapsed_s": elapsed,
         }  # fmt: skip
         _save(ckpt_path, state)
+        if step > 0 and (step % cfg.ckpt_every == 0 or step >= cfg.max_iter):
+            _snapshot(ckpt_path, out_dir, step)
         write_curves(history, out_dir, f"{cfg.model.kind} ({cfg.preset}) {cfg.version_hash()}")
         return ckpt_path
 
