@@ -46,6 +46,7 @@ __all__ = [
     "CompletionPairs",
     "PairConfig",
     "build_pairs",
+    "build_pairs_for",
     "object_kind",
     "sample_complete_surface",
     "split_object_ids",
@@ -220,3 +221,16 @@ def build_pairs(objects, cfg: PairConfig | None = None) -> tuple[CompletionPairs
         _build([a for a in assets if a.object_id in held_set], cfg, "held_out"),
     )
 
+
+
+def build_pairs_for(objects, scene_ids, cfg: PairConfig | None = None, split: str = "train") -> CompletionPairs:
+    """Pairs of exactly the scenes ``scene_ids`` ('<object_id>/scaleSSS') of `objects`, e.g. the grasp
+    model's training scenes, so the completion split equals the grasp split. Raises on an id that
+    is not in `objects`. Deterministic in (objects, scene_ids, cfg), like `build_pairs`."""
+    cfg = cfg or PairConfig()
+    wanted = set(scene_ids)
+    assets = sorted((a for a in objects if a.scene_id in wanted), key=lambda a: a.scene_id)
+    missing = sorted(wanted - {a.scene_id for a in assets})
+    if missing:
+        raise ValueError(f"scene ids not in the object set: {missing[:5]}{' ...' if len(missing) > 5 else ''}")
+    return _build(assets, cfg, split)
