@@ -5,15 +5,24 @@ latents per (object, type), the exact flow inverse (bisection + Newton per Moebi
 log-likelihood, the top-``keep`` ranking and the heads on the kept grasps -- and reports candidate
 grasps per second (every one of the ``n`` candidates is a full inverse pass with a likelihood, so
 this is the rate the issue asks for), plus the kept grasps per second. The network is the ``demo``
-preset's architecture (12 layers, K = 16; `ragrasp.models.training.PRESETS`) with its flow
+preset's architecture (12 layers, K = 16; `ragrasp.models.train_config.PRESETS`) with its flow
 re-drawn far from the identity (`ConditionalSO3R3Flow.perturb_`), since an untrained flow is
 nearly the identity and its inverse would be artificially easy; weights do not change the cost.
 The spec's full-size flow (24 layers, K = 32, default encoder) is timed as well for reference.
 
-Round trip: the kept squeeze wrist poses (and Haar-random rotations) are mapped to their latents
-and back under the same conditioning with `latents_of` / `decode` (the float64 copy); the largest
-geodesic error is ``inverse_roundtrip_max_rad``. The float32 sampling path's own consistency
-(latent -> data -> latent in float32) is reported separately.
+Round trip on a *trained* model: the same architecture is trained for ``--train-iters``
+iterations (batch ``--train-batch``) on the synthetic store of `ragrasp.testing.synthetic_fixture`
+(about a minute on one core), then, under the training objects' conditioning:
+
+* float64 (`latents_of` / `decode`, the exact copy): the model's own kept samples and Haar-random
+  rotations near them, data -> latent -> data; ``inverse_roundtrip_max_rad`` / ``_max_m``.
+* float32 (the sampling path itself): latent -> data -> latent on fresh latents
+  (``float32_latent_roundtrip_max_rad``) and data -> latent -> data on the kept samples
+  (``float32_roundtrip_max_rad`` / ``_max_m``).
+
+Every Moebius inverse is solved to a checked tolerance (`default_inverse_tol`; the tolerances are
+printed). A non-finite error is a failure: it is reported as NaN with a count
+(``*_nonfinite``), never replaced, and the command exits with status 1.
 
 The last line printed is one JSON object with ``grasps_per_s`` and ``inverse_roundtrip_max_rad``.
 """
@@ -22,14 +31,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
-from ragrasp.models.flow.so3 import geodesic_angle, random_rotation
-from ragrasp.models.grasp_model import GraspFlowModel, GraspModelConfig
-from ragrasp.models.heads import pose_to_rt
+from ragrasp.models.generators import GraspFlowModel, NFlowConfig
+from ragrasp.models.nets.flow import default_inverse_tol
+from ragrasp.models.nets.flow.so3 import geodesic_angle, random_rotation
+from ragrasp.models.nets.heads import pose_to_rt
+from ragrasp.models.train_config import TrainConfig
 
 
 def box_clouds(n_objects: int, n_points: int, seed: int = 0) -> np.ndarray:
@@ -51,7 +65,7 @@ def box_clouds(n_objects: int, n_points: int, seed: int = 0) -> np.ndarray:
     return out
 
 
-def build(model_cfg: GraspModelConfig, seed: int) -> GraspFlowModel:
+def build(model_cfg: NFlowConfig, seed: int) -> GraspFlowModel:
     torch.manual_seed(seed)
     model = GraspFlowModel(model_cfg).eval()
     model.flow.perturb_(0.3, torch.Generator().manual_seed(seed))
@@ -67,6 +81,67 @@ def time_sampling(model, points, types, n, keep, repeats, seed) -> tuple[float, 
     return (time.perf_counter() - t0) / repeats, out
 
 
+def worst(errors: list[torch.Tensor]) -> tuple[float, int]:
+    """(max over all errors, number of non-finite ones); the max is NaN when any error is NaN."""
+    flat = torch.cat([e.detach().reshape(-1).to(torch.float64) for e in errors])
+    bad = int((~torch.isfinite(flat)).sum())
+    return (float("nan") if bad else float(flat.max())), bad
+
+
+def train_small(preset: str, iters: int, batch: int, seed: int, workdir: Path):
+    """A model of the preset's architecture trained briefly on the synthetic store: (model, clouds, types)."""
+    from ragrasp.models.training import load_model, train_model
+    from ragrasp.perception.store import read_views
+    from ragrasp.testing import synthetic_fixture
+
+    ds, pc = workdir / "ds", workdir / "pc"
+    scenes = synthetic_fixture(ds, pc, n_objects=4, type_ids=(1, 2, 3), grasps_per_type=16, n_views=2,
+                               n_points_view=1024, seed=seed)  # fmt: skip
+    cfg = TrainConfig.preset_config(preset, model={"kind": "nflow"}, max_iter=iters, batch_size=batch,
+                                    val_batches=0, ckpt_every=iters, held_out_fraction=0.0, seed=seed)  # fmt: skip
+    t0 = time.perf_counter()
+    path = train_model(cfg, ds, pc, workdir / "run", train_scenes=scenes, val_scenes=[], progress=False)
+    model, _ = load_model(path)
+    rng = np.random.default_rng(seed)
+    clouds = np.stack([read_views(pc, s).points[0][rng.integers(1024, size=cfg.n_points)] for s in scenes]).astype(np.float32)
+    types = torch.tensor([[1, 2, 3]] * len(scenes))
+    return model, torch.from_numpy(clouds), types, time.perf_counter() - t0
+
+
+def roundtrip(model: GraspFlowModel, points: torch.Tensor, types: torch.Tensor, n: int, keep: int, seed: int) -> dict:
+    """Round-trip errors of a (trained) model in float64 and float32 (module docstring)."""
+    gens = [torch.Generator().manual_seed(seed + i) for i in range(len(points))]
+    out = model.sample(points, types, n=n, keep=keep, generator=gens)
+    R_k, t_k, _ = pose_to_rt(out.squeeze)
+    gen = torch.Generator().manual_seed(seed + 99)
+    R_r = random_rotation(R_k.shape[:-2], gen, torch.float64)
+    t_r = t_k + 0.02 * torch.randn(t_k.shape, generator=gen, dtype=torch.float64)
+    rad64, m64 = [], []
+    for R, t in ((R_k, t_k), (R_r, t_r)):
+        dec = model.decode(model.latents_of((R, t), points, types), points, types)
+        R2, t2, _ = pose_to_rt(dec.squeeze)
+        rad64.append(geodesic_angle(R, R2))
+        m64.append((t - t2).abs().amax(-1))
+    with torch.no_grad():
+        ctx = model.context(points, types)
+        z = model.flow.sample_latent((n,) + tuple(ctx.shape[:-1]), torch.Generator().manual_seed(seed + 1))
+        R32, t32 = model.flow.from_latent(z, ctx)
+        z2 = model.flow.forward_to_latent(R32, t32, ctx)
+        lat32 = geodesic_angle(z.rot.double(), z2.rot.double())
+        Rk32, tk32 = R_k.float(), t_k.float()
+        ctx_k = ctx[..., None, :]
+        zk = model.flow.forward_to_latent(Rk32, tk32, ctx_k)
+        Rb, tb = model.flow.from_latent(zk, ctx_k)
+        rad32 = geodesic_angle(Rk32.double(), Rb.double())
+        m32 = (tk32 - tb).abs().amax(-1).double()
+    res = {}
+    for name, errs in (("inverse_roundtrip_max_rad", rad64), ("inverse_roundtrip_max_m", m64),
+                       ("float32_latent_roundtrip_max_rad", [lat32]), ("float32_roundtrip_max_rad", [rad32]),
+                       ("float32_roundtrip_max_m", [m32])):  # fmt: skip
+        res[name], res[name.replace("_max", "") + "_nonfinite"] = worst(errs)
+    return res
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="demo", choices=("tiny", "demo", "full"), help="architecture to time")
@@ -80,10 +155,11 @@ def main(argv: list[str] | None = None) -> dict:
                          "0 = torch's default)")
     ap.add_argument("--no-full", action="store_true", help="skip timing the spec's full-size flow")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--train-iters", type=int, default=150, help="iterations of the round-trip model")
+    ap.add_argument("--train-batch", type=int, default=32)
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
-    from ragrasp.models.training import TrainConfig
 
     cfg = TrainConfig.preset_config(args.preset)
     model = build(cfg.model, args.seed)
@@ -105,33 +181,29 @@ def main(argv: list[str] | None = None) -> dict:
           f"ranking and heads ({n_cand / args.n * args.keep / dt:,.0f} kept grasps/s); encoder alone "
           f"{t_enc * 1000:.0f} ms")  # fmt: skip
 
-    # round trip data -> latent -> data (float64 copy), on kept samples and on Haar-random rotations
-    R_k, t_k, _ = pose_to_rt(out.squeeze)
-    gen = torch.Generator().manual_seed(args.seed + 99)
-    R_r = random_rotation(R_k.shape[:-2], gen, torch.float64)
-    t_r = t_k + 0.02 * torch.randn(t_k.shape, generator=gen, dtype=torch.float64)
-    worst_rad, worst_m = 0.0, 0.0
-    for R, t in ((R_k, t_k), (R_r, t_r)):
-        lat = model.latents_of((R, t), points, types)
-        dec = model.decode(lat, points, types)
-        R2, t2, _ = pose_to_rt(dec.squeeze)
-        worst_rad = max(worst_rad, float(geodesic_angle(R, R2).max()))
-        worst_m = max(worst_m, float((t - t2).abs().max()))
-    # float32 sampling path: latent -> data -> latent
-    with torch.no_grad():
-        z = model.flow.sample_latent((args.n,) + tuple(ctx.shape[:-1]), torch.Generator().manual_seed(1))
-        R32, t32 = model.flow.from_latent(z, ctx)
-        z2 = model.flow.forward_to_latent(R32, t32, ctx)
-        f32_rad = float(geodesic_angle(z.rot.double(), z2.rot.double()).nan_to_num(0.0).max())
-    print(f"inverse round trip (float64 latents_of -> decode): max {worst_rad:.2e} rad, {worst_m:.2e} m; "
-          f"float32 latent -> data -> latent: max {f32_rad:.2e} rad")  # fmt: skip
+    # round trip on a trained model of the same architecture
+    with tempfile.TemporaryDirectory() as tmp:
+        trained, pts_t, types_t, t_train = train_small(args.preset, args.train_iters, args.train_batch, args.seed,
+                                                       Path(tmp))  # fmt: skip
+    rt = roundtrip(trained, pts_t, types_t, args.n, args.keep, args.seed)
+    tol32, tol64 = default_inverse_tol(torch.float32), default_inverse_tol(torch.float64)
+    print(f"round trip on the model trained {args.train_iters} iterations ({t_train:.0f} s), Moebius inverse "
+          f"tolerance {tol64:.0e} rad (float64) / {tol32:.0e} rad (float32): float64 latents_of -> decode "
+          f"max {rt['inverse_roundtrip_max_rad']:.2e} rad, {rt['inverse_roundtrip_max_m']:.2e} m; float32 "
+          f"data -> latent -> data max {rt['float32_roundtrip_max_rad']:.2e} rad, {rt['float32_roundtrip_max_m']:.2e} m; "
+          f"float32 latent -> data -> latent max {rt['float32_latent_roundtrip_max_rad']:.2e} rad")  # fmt: skip
+    nonfinite = {k: v for k, v in rt.items() if k.endswith("_nonfinite") and v}
+    if nonfinite:
+        print(f"FAILED: non-finite round-trip errors {nonfinite}", file=sys.stderr)
 
     summary = {
         "grasps_per_s": round(gps, 1),
         "kept_grasps_per_s": round(n_cand / args.n * args.keep / dt, 1),
-        "inverse_roundtrip_max_rad": worst_rad,
-        "inverse_roundtrip_max_m": worst_m,
-        "float32_latent_roundtrip_max_rad": f32_rad,
+        **rt,
+        "inverse_tol_float64_rad": tol64,
+        "inverse_tol_float32_rad": tol32,
+        "roundtrip_train_iters": args.train_iters,
+        "roundtrip_train_s": round(t_train, 1),
         "preset": args.preset,
         "flow_layers": cfg.model.flow_layers,
         "flow_K": cfg.model.flow_K,
@@ -151,4 +223,5 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    result = main()
+    sys.exit(1 if any(v for k, v in result.items() if k.endswith("_nonfinite")) else 0)
