@@ -229,3 +229,29 @@ def test_bench_smoke(capsys):
                 "retrieval_same_object_rate_with_completion", "retrieval_same_object_rate_without"):  # fmt: skip
         assert summary[key] is not None and summary[key] >= 0
     assert summary["n_held_out_objects"] == 9 and summary["n_queries"] == 9 * 2 * 2
+
+
+def test_train_completion_model_uses_exactly_the_given_scenes_and_resumes(small_set, tmp_path):
+    from ragrasp.models.completion import CompletionRunConfig, train_completion_model
+
+    scenes = sorted(a.scene_id for a in small_set)
+    train_ids = [s for s in scenes if s.startswith(("box", "cylinder"))][:3]
+    cfg = CompletionRunConfig(net=TINY, pairs=PairConfig(n_views=2, n_view_points=512, n_partial=128, n_complete=200),
+                              train=CompletionTrainConfig(steps=6, batch_size=2, target_points=64, checkpoint_every=2))
+    full = train_completion_model(cfg, small_set, tmp_path / "a", scene_ids=train_ids)
+    state = load_completion_checkpoint(full)[1]
+    assert state["data"]["scene_ids"] == sorted(train_ids) and state["data"]["n_pairs"] == 3 * 2
+    assert state["step"] == 6 and len(state["history"]) == 6
+    part = train_completion_model(cfg, small_set, tmp_path / "b", scene_ids=train_ids, stop_after=3)
+    assert load_completion_checkpoint(part)[1]["step"] == 3
+    resumed = train_completion_model(cfg, small_set, tmp_path / "b", scene_ids=train_ids)
+    la = [h["loss"] for h in load_completion_checkpoint(full)[1]["history"]]
+    lb = [h["loss"] for h in load_completion_checkpoint(resumed)[1]["history"]]
+    assert la == lb  # bitwise
+    with pytest.raises(ValueError, match="other scenes"):
+        train_completion_model(cfg, small_set, tmp_path / "b", scene_ids=train_ids[:2])
+    with pytest.raises(ValueError, match="not in the object set"):
+        train_completion_model(cfg, small_set, tmp_path / "c", scene_ids=["nothing_000/scale060"])
+    # the checkpoint is the one a grasp model attaches (TrainConfig.completion_checkpoint)
+    net, _ = load_completion_checkpoint(resumed)
+    assert net.cfg == TINY and not net.training

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from ragrasp.models.encoder import (
+from ragrasp.models.nets.encoder import (
     ContrastiveConfig,
     EncoderConfig,
     ObjectEncoder,

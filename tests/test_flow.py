@@ -18,13 +18,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from ragrasp.models.flow import (
+from ragrasp.models.nets.flow import (
     LOG_SO3_VOLUME,
     ActNorm,
     ConditionalLULinear,
     ConditionalSO3R3Flow,
     FlowLatent,
     GraspTypeEmbedding,
+    InverseNotConverged,
     MobiusCoupling,
     QuaternionAffine,
     TranslationCoupling,
@@ -36,7 +37,7 @@ from ragrasp.models.flow import (
     random_rotation,
     uniform_log_prob,
 )
-from ragrasp.models.flow.so3 import orthonormality_error, rotation_angle
+from ragrasp.models.nets.flow.so3 import orthonormality_error, rotation_angle
 
 F64 = torch.float64
 CTX = 6  # context width of the test flows
@@ -209,6 +210,55 @@ def test_mobius_inverse_at_the_saturation_limit():
     # the rotation is about the kept column, and the kept column is unchanged
     assert k == 2 and torch.equal(z[:, :, k], R[:, :, k])
     assert geodesic_angle(R, z).max() < 2 * math.asin(0.7) + 1e-9
+
+
+def _saturated_mobius(dtype=F64, **kw):
+    torch.manual_seed(0)
+    m = MobiusCoupling(1, CTX, 1, K=4, hidden=16, **kw).to(dtype)
+    with torch.no_grad():
+        m.net.last.weight.normal_(0, 30.0)
+        m.net.last.bias.normal_(0, 30.0)
+    return m
+
+
+@pytest.mark.parametrize("dtype,tol", [(F64, 1e-12), (torch.float32, 2e-5)])
+def test_mobius_inverse_iterates_to_its_tolerance(dtype, tol):
+    """A starved first budget (1 bisection, no Newton) still ends within the default tolerance,
+    because the inverse keeps iterating until the residual is below it; a budget that cannot get
+    there fails loudly instead of returning an inexact rotation."""
+    R, t, c = (x.to(dtype) for x in rand_batch(2000, 7))
+    exact = _saturated_mobius(dtype)
+    z, _ = exact(R, c, t[:, :1])
+    x_ref, _ = exact.inverse(z, c, t[:, :1])
+    starved = _saturated_mobius(dtype, n_bisect=1, n_newton=0)
+    x, _ = starved.inverse(z, c, t[:, :1])
+    x = x.detach()
+    assert float(geodesic_angle(R.double(), x.double()).max()) < (1e-11 if dtype == F64 else 1e-4)
+    assert float(geodesic_angle(x_ref.double(), x.double()).max()) < 10 * tol
+    with pytest.raises(InverseNotConverged, match="did not converge"):
+        _saturated_mobius(dtype, n_bisect=1, n_newton=0, max_extra_steps=0).inverse(z, c, t[:, :1])
+    with pytest.raises(InverseNotConverged, match="did not converge"):  # a tolerance below float64 rounding
+        _saturated_mobius(dtype, inverse_tol=1e-30, max_extra_steps=3).inverse(z, c, t[:, :1])
+    bad = c.clone()
+    bad[0, 0] = float("nan")  # a NaN context is reported, not ranked last
+    with pytest.raises(InverseNotConverged):
+        exact.inverse(z, bad, t[:, :1])
+
+
+def test_default_budget_already_meets_the_tolerance():
+    """The default budget (12 bisections + 4 Newton steps) converges on a perturbed 24-layer flow in
+    both dtypes, so the checked inverse returns exactly what the fixed-budget one returned."""
+    for dtype in (F64, torch.float32):
+        flow = make_flow(n_layers=24, K=32, dtype=dtype)
+        z = flow.sample_latent((500,), gen(3))
+        c = torch.randn(500, CTX, generator=gen(4), dtype=dtype)
+        for m in flow.mobius:
+            m.max_extra_steps = 0  # any angle above the tolerance after the first budget now raises
+        try:
+            flow.from_latent(z, c)
+        finally:
+            for m in flow.mobius:
+                m.max_extra_steps = 60
 
 
 @pytest.mark.parametrize("kind", ["lu", "actnorm", "additive", "affine"])

@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from ragrasp.hand.kinematics import within_limits
-from ragrasp.models.diffusion import Denoiser, GraspDiffusionModel, cosine_betas
-from ragrasp.models.flow.so3 import geodesic_angle, random_quaternion, random_rotation
-from ragrasp.models.grasp_model import GraspBatch, GraspFlowModel, GraspModelConfig, build_model
-from ragrasp.models.heads import PoseHeads, pose_to_rt, proper_svd
+from ragrasp.models.generators import GraspBatch, GraspDiffusionModel, GraspFlowModel, build_model, model_config
+from ragrasp.models.nets.denoiser import Denoiser, cosine_betas
+from ragrasp.models.nets.flow.so3 import geodesic_angle, random_quaternion, random_rotation
+from ragrasp.models.nets.heads import PoseHeads, pose_to_rt, proper_svd
 from ragrasp.sim.grasp_set import GraspSet
 
 SMALL = dict(encoder={"out_dim": 32, "n_centres": (16, 4), "k_neighbours": (8, 4), "sa1_widths": (16, 16),
@@ -25,7 +25,7 @@ pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 def make_model(kind="nflow", seed=0, perturb=True, **kw) -> torch.nn.Module:
     torch.manual_seed(seed)
-    model = build_model(GraspModelConfig(kind=kind, **{**SMALL, **kw}))
+    model = build_model(model_config(kind=kind, **{**SMALL, **kw}))
     if perturb and kind == "nflow":
         model.flow.perturb_(0.3, torch.Generator().manual_seed(seed))
     return model.eval()
@@ -221,6 +221,59 @@ def test_diffusion_trains_a_few_steps_and_samples():
 
 def test_flow_model_rejects_wrong_kind_and_bad_encoder_keys():
     with pytest.raises(ValueError):
-        GraspFlowModel(GraspModelConfig(kind="diffusion"))
+        GraspFlowModel(model_config(kind="diffusion"))
     with pytest.raises(ValueError, match="unknown encoder"):
-        GraspModelConfig(encoder={"bogus": 1}).encoder_config()
+        model_config(encoder={"bogus": 1}).encoder_config()
+
+
+def test_registry_and_per_kind_configs():
+    from ragrasp.errors import ConfigError
+    from ragrasp.models.generators import DiffusionConfig, NFlowConfig, registered_kinds
+
+    assert registered_kinds() == ["diffusion", "nflow"]
+    with pytest.raises(ValueError, match=r"registered kinds: \['diffusion', 'nflow'\]"):
+        model_config(kind="selector")
+    # a flat dict keeps the fields of its kind; the class itself refuses another kind's field
+    flow_cfg = model_config(kind="nflow", flow_layers=3, diffusion_hidden=(8,))
+    diff_cfg = model_config(kind="diffusion", flow_layers=3, diffusion_hidden=(8,))
+    assert isinstance(flow_cfg, NFlowConfig) and flow_cfg.flow_layers == 3 and not hasattr(flow_cfg, "diffusion_hidden")
+    assert isinstance(diff_cfg, DiffusionConfig) and diff_cfg.diffusion_hidden == (8,) and not hasattr(diff_cfg, "flow_layers")
+    with pytest.raises(Exception, match="diffusion_hidden"):
+        NFlowConfig(diffusion_hidden=(8,))
+    with pytest.raises(ConfigError, match="unknown key 'flow_layer'"):
+        model_config(kind="nflow", flow_layer=3)
+    assert type(build_model(diff_cfg)) is GraspDiffusionModel and build_model({"kind": "nflow", **SMALL}).kind == "nflow"
+
+
+def test_conditioned_distribution_matches_the_model_calls():
+    model = make_model(seed=4)
+    pts, types = clouds(2, seed=2), torch.tensor([1, 3])
+    dist = model.condition(pts, types)
+    a = dist.sample(12, 4, [torch.Generator().manual_seed(i) for i in range(2)])
+    b = model.sample(pts, types, n=12, keep=4, generator=[torch.Generator().manual_seed(i) for i in range(2)])
+    assert torch.equal(a.squeeze, b.squeeze) and torch.equal(a.log_prob, b.log_prob)
+    R, t, _ = pose_to_rt(b.squeeze.float())
+    assert torch.allclose(dist.log_prob((R, t)), model.log_prob(pts, types, R, t))
+    exact = model.condition(pts, types, exact=True)
+    lat = exact.latents(b.squeeze)
+    ref = model.latents_of(b.squeeze, pts, types)
+    assert torch.equal(lat.rot, ref.rot) and torch.equal(lat.trans, ref.trans)
+    back = exact.decode(lat)
+    assert float((back.squeeze[..., :3] - b.squeeze[..., :3]).abs().max()) < 1e-5
+    diff = make_model("diffusion")
+    assert not diff.condition(pts, types).has_inverse
+    with pytest.raises(NotImplementedError, match="no exact inverse"):
+        diff.condition(pts, types).latents(b.squeeze)
+
+
+def test_old_import_paths_still_work():
+    from ragrasp.models import diffusion, grasp_model, heads
+    from ragrasp.models.flow import ConditionalSO3R3Flow
+    from ragrasp.models.flow.so3 import geodesic_angle as g2
+    from ragrasp.models.nets.flow import ConditionalSO3R3Flow as F2
+
+    assert ConditionalSO3R3Flow is F2 and g2 is geodesic_angle and heads.pose_to_rt is pose_to_rt
+    assert grasp_model.GraspFlowModel is GraspFlowModel and diffusion.GraspDiffusionModel is GraspDiffusionModel
+    cfg = grasp_model.GraspModelConfig(kind="diffusion", **SMALL)
+    assert cfg == grasp_model.GraspModelConfig.model_validate({"kind": "diffusion", **SMALL}) and cfg.kind == "diffusion"
+    assert isinstance(make_model(), grasp_model.GraspModelBase)

@@ -11,11 +11,12 @@ import torch
 from ragrasp.dataset.store import list_shards, read_shard
 from ragrasp.models.completion import CompletionConfig, CompletionNet
 from ragrasp.models.evaluation import PER_TYPE_COLUMNS, evaluate_model, table3, table3_markdown, write_table3
-from ragrasp.models.grasp_model import GraspModelConfig, build_model
+from ragrasp.models.generators import build_model, model_config
 from ragrasp.models.sampling import load_scene_points, parse_scene_id, sample_to_store
-from ragrasp.models.training import TrainConfig, synthetic_fixture, train_model
+from ragrasp.models.training import TrainConfig, train_model
 from ragrasp.perception.partial_cloud import PartialViews
 from ragrasp.perception.store import read_views, write_views
+from ragrasp.testing import synthetic_fixture
 
 SMALL = {"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,
          "diffusion_hidden": (16, 16),
@@ -73,7 +74,7 @@ def test_sample_to_store_writes_model_shards(store, checkpoint, tmp_path):
 def test_sampler_modes(store, tmp_path):
     root, scenes = store
     torch.manual_seed(0)
-    model = build_model(GraspModelConfig(**SMALL)).eval()
+    model = build_model(model_config(**SMALL)).eval()
     with pytest.raises(ValueError, match="completion"):
         sample_to_store(model, scenes[:1], tmp_path / "c", root / "pc", n=4, keep=2, mode="completion", n_points=64)
     with pytest.raises(ValueError, match="mode"):
@@ -100,7 +101,7 @@ def test_evaluation_table_has_table3_columns(tmp_path):
     tables = {}
     for kind in ("nflow", "diffusion"):
         torch.manual_seed(0)
-        model = build_model(GraspModelConfig(kind=kind, **SMALL)).eval()
+        model = build_model(model_config(kind=kind, **SMALL)).eval()
         ev = evaluate_model(model, [asset.scene_id], objects, tmp_path / "pc", tmp_path / "eval", type_ids=(1, 2),
                             n=6, keep=1, workers=1)  # fmt: skip
         assert tuple(ev.per_type.column_names) == PER_TYPE_COLUMNS

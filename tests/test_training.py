@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from ragrasp.errors import ConfigError
-from ragrasp.models.grasp_model import GraspFlowModel
+from ragrasp.models.generators import GraspFlowModel
 from ragrasp.models.training import (
     TrainConfig,
     TrajectoryDataset,
@@ -18,11 +18,11 @@ from ragrasp.models.training import (
     list_snapshots,
     load_model,
     split_scenes,
-    synthetic_fixture,
     train_model,
     training_cache_key,
 )
 from ragrasp.perception.store import read_views
+from ragrasp.testing import synthetic_fixture
 
 TINY = dict(batch_size=8, n_points=64, val_every=3, val_batches=1, ckpt_every=4,
             model={"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,
@@ -144,3 +144,24 @@ def test_snapshots_are_immutable_and_identical_after_resume(store, tmp_path):
     final = load_checkpoint(b_dir / "checkpoint.pt")["model"]
     assert all(torch.equal(final[k], s9[k]) for k in final)
     assert list_snapshots(tmp_path / "nothing") == []
+
+
+def test_flat_pre_split_checkpoints_still_load_and_resume(store, tmp_path):
+    """Checkpoints written before the configs were split per kind (flow_* and diffusion_* in one
+    flat model dict, another config hash) load and resume with the same losses."""
+    ds, pc, _ = store
+    c = cfg(max_iter=7)
+    ref = load_checkpoint(train_model(c, ds, pc, tmp_path / "ref", progress=False))["history"]
+    run = tmp_path / "old"
+    path = train_model(c, ds, pc, run, stop_after=4, progress=False)
+    state = torch.load(path, weights_only=False)
+    flat = {"diffusion_train_steps": 128, "diffusion_sample_steps": 10, "diffusion_hidden": [16, 16],
+            "diffusion_norm_batches": 2000}  # fmt: skip
+    state["model_config"] = {**state["model_config"], **flat}
+    state["train_config"]["model"] = {**state["train_config"]["model"], **flat}
+    state["config_hash"] = "0123456789abcdef"
+    torch.save(state, path)
+    model, tc = load_model(path)
+    assert isinstance(model, GraspFlowModel) and tc == c
+    hist = load_checkpoint(train_model(c, ds, pc, run, progress=False))["history"]
+    assert [r["loss"] for r in hist] == [r["loss"] for r in ref]

@@ -53,7 +53,7 @@ from ragrasp.models.completion import (
     save_completion_checkpoint,
     train_completion,
 )
-from ragrasp.models.encoder import (
+from ragrasp.models.nets.encoder import (
     ContrastiveConfig,
     EncoderConfig,
     ObjectEncoder,

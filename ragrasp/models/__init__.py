@@ -1,4 +1,12 @@
-"""Learning models (completion network, object encoder, conditional flow, heads).
+"""The learning core: grasp generators, their networks, training, checkpoints, sampling, evaluation.
 
-Kept import-free on purpose: import the sub-packages directly, e.g. ``ragrasp.models.flow``.
+Rooms: `nets/` (plain torch networks: encoder, flow/, heads, denoiser, completion net),
+`generators/` (the generator interface, per-kind configs, registry; nflow and the diffusion
+baseline), `fit` (the one training loop), `checkpoints` (checkpoint formats and `load_model`),
+`train_config` / `data` / `curves` / `training` (grasp-generator runs on a grasp store),
+`completion` / `pairs` (the completion network's data and runs), `sampling` / `evaluation`
+(trained models -> grasp store -> Table 3). Old paths (`grasp_model`, `diffusion`, `encoder`,
+`heads`, `flow`) re-export the moved names. The package must not import Prefect, `tasks/` or
+`flows/`; lower rooms never import higher ones (nets < generators < fit / checkpoints < training <
+sampling < evaluation). Kept import-free on purpose: import the sub-modules directly.
 """

@@ -23,6 +23,9 @@ All logdets have the state's batch shape.
 
 Every conditioner is a `ConditionerMLP` whose last layer starts near zero, so every transform
 starts near the identity (spec section 1.2 / pitfall 3).
+
+One module on purpose (~430 lines): the five bijections share the conditioner, the direction and
+logdet conventions above, and are only ever used together by `ConditionalSO3R3Flow`.
 """
 
 from __future__ import annotations
