@@ -9,19 +9,20 @@ import pytest
 import torch
 
 from ragrasp.errors import ConfigError
-from ragrasp.models.grasp_model import GraspFlowModel
+from ragrasp.models.generators import GraspFlowModel
 from ragrasp.models.training import (
     TrainConfig,
     TrajectoryDataset,
     batch_indices,
     load_checkpoint,
+    list_snapshots,
     load_model,
     split_scenes,
-    synthetic_fixture,
     train_model,
     training_cache_key,
 )
 from ragrasp.perception.store import read_views
+from ragrasp.testing import synthetic_fixture
 
 TINY = dict(batch_size=8, n_points=64, val_every=3, val_batches=1, ckpt_every=4,
             model={"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,
@@ -117,3 +118,50 @@ def test_resume_gives_identical_losses(store, tmp_path, kind):
         train_model(cfg(max_iter=10, model={**TINY["model"], "kind": kind}), ds, pc, b_dir, progress=False)
     table = pq.read_table(b_dir / "losses.parquet")
     assert {"step", "split", "loss", "trans", "rot", "joint", "lr", "grad_norm"} <= set(table.column_names)
+
+
+def test_snapshots_are_immutable_and_identical_after_resume(store, tmp_path):
+    ds, pc, _ = store
+    c = cfg(max_iter=9)  # ckpt_every=4: snapshots at 4, 8 and the end, 9
+    train_model(c, ds, pc, tmp_path / "a", progress=False)
+    b_dir = tmp_path / "b"
+    train_model(c, ds, pc, b_dir, stop_after=5, progress=False)
+    assert [s for s, _ in list_snapshots(b_dir)] == [4]  # the stop at 5 is not a snapshot
+    first = list_snapshots(b_dir)[0][1].read_bytes()
+    train_model(c, ds, pc, b_dir, progress=False)
+    snaps_a, snaps_b = list_snapshots(tmp_path / "a"), list_snapshots(b_dir)
+    assert [s for s, _ in snaps_a] == [s for s, _ in snaps_b] == [4, 8, 9]
+    assert snaps_b[0][1].read_bytes() == first  # not rewritten by the later checkpoints
+    for (step, pa_), (_, pb) in zip(snaps_a, snaps_b):
+        sa, sb = load_checkpoint(pa_), load_checkpoint(pb)
+        assert sa["step"] == sb["step"] == step
+        assert all(torch.equal(sa["model"][k], sb["model"][k]) for k in sa["model"])
+        model, tc = load_model(pb)
+        assert tc == c and not model.training
+    # the snapshots differ from each other (training moved the weights) and the last is the final model
+    s4, s9 = load_checkpoint(snaps_b[0][1])["model"], load_checkpoint(snaps_b[-1][1])["model"]
+    assert any(not torch.equal(s4[k], s9[k]) for k in s4)
+    final = load_checkpoint(b_dir / "checkpoint.pt")["model"]
+    assert all(torch.equal(final[k], s9[k]) for k in final)
+    assert list_snapshots(tmp_path / "nothing") == []
+
+
+def test_flat_pre_split_checkpoints_still_load_and_resume(store, tmp_path):
+    """Checkpoints written before the configs were split per kind (flow_* and diffusion_* in one
+    flat model dict, another config hash) load and resume with the same losses."""
+    ds, pc, _ = store
+    c = cfg(max_iter=7)
+    ref = load_checkpoint(train_model(c, ds, pc, tmp_path / "ref", progress=False))["history"]
+    run = tmp_path / "old"
+    path = train_model(c, ds, pc, run, stop_after=4, progress=False)
+    state = torch.load(path, weights_only=False)
+    flat = {"diffusion_train_steps": 128, "diffusion_sample_steps": 10, "diffusion_hidden": [16, 16],
+            "diffusion_norm_batches": 2000}  # fmt: skip
+    state["model_config"] = {**state["model_config"], **flat}
+    state["train_config"]["model"] = {**state["train_config"]["model"], **flat}
+    state["config_hash"] = "0123456789abcdef"
+    torch.save(state, path)
+    model, tc = load_model(path)
+    assert isinstance(model, GraspFlowModel) and tc == c
+    hist = load_checkpoint(train_model(c, ds, pc, run, progress=False))["history"]
+    assert [r["loss"] for r in hist] == [r["loss"] for r in ref]
