@@ -23,6 +23,7 @@ from flows.learning import COMP_METHOD, LearningRun, learning_stage
 from flows.perception import submit_views
 from ragrasp.config import Profile, load_profile
 from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
+from ragrasp.models.training import list_snapshots
 from tasks.common import with_storage
 from tasks.objects import build_objects
 from tasks.gai import (collect_scene_task, evaluate_samples_task, fig5_task, gai_sample_task, index_task, ledger_task,
@@ -86,11 +87,6 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
 
 def fig5_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> str | None:
     """+Comp with and without GAI at every training snapshot of the +Comp run (same evaluation each)."""
-    try:
-        from ragrasp.models.training import list_snapshots
-    except ImportError:  # snapshot checkpoints land with the models reshape
-        print("fig5: skipped (this build keeps no training snapshots)")
-        return None
     snaps = list_snapshots(run.checkpoints[COMP_METHOD].parent)
     if len(snaps) < 2:
         print(f"fig5: skipped ({len(snaps)} training snapshots)")
