@@ -4,7 +4,8 @@ import pytest
 
 from ragrasp.errors import InvalidPoseError
 from ragrasp.hand import DGB_JOINT_NAMES, JOINT_NAMES, forward_kinematics, hand_only_spec, joint_limits, validate_poses
-from ragrasp.hand.constants import BODEX_URDF_ORDER, OURS_TO_DGB, PALM_OFFSET
+from ragrasp.hand.constants import BODEX_URDF_ORDER, DGB_JOINT_SIGNS, MENAGERIE_RANGES, OURS_TO_DGB, PALM_OFFSET
+from ragrasp.hand.kinematics import within_limits
 from ragrasp.hand.pose import CTRL_MATRIX, from_dgb_pose, joints_to_ctrl, to_dgb_pose
 
 
@@ -57,7 +58,34 @@ def test_forward_kinematics_matches_model_and_moves_with_wrist():
 def test_joint_limits_shape_and_order():
     lo, hi = joint_limits()
     assert lo.shape == hi.shape == (22,) and np.all(lo < hi)
-    assert hi[JOINT_NAMES.index("LFJ4")] == pytest.approx(0.785)
+    assert hi[JOINT_NAMES.index("LFJ4")] == pytest.approx(0.785, abs=1e-3)
+
+
+def test_joint_limits_are_menagerie_ranges_in_our_axes():
+    """The compiled model carries the Menagerie / real Shadow Hand ranges, flipped where our axis is."""
+    lo, hi = joint_limits()
+    for name in ("FFJ2", "MFJ2", "RFJ2", "LFJ2"):  # DGB J3 (proximal flexion): -0.262, not gymnasium's 0
+        assert lo[JOINT_NAMES.index(name)] == pytest.approx(-0.261799)
+    # our THJ0 is Menagerie THJ1 about the opposite axis: [-0.262, 1.571] -> [-1.571, 0.262]
+    assert (lo[JOINT_NAMES.index("THJ0")], hi[JOINT_NAMES.index("THJ0")]) == pytest.approx((-1.5708, 0.261799))
+    assert (lo[JOINT_NAMES.index("THJ1")], hi[JOINT_NAMES.index("THJ1")]) == pytest.approx((-0.698132, 0.698132))
+    signs = np.asarray(DGB_JOINT_SIGNS)
+    ranges = np.array(MENAGERIE_RANGES)
+    dgb_lo = np.where(signs > 0, lo, -hi)
+    dgb_hi = np.where(signs > 0, hi, -lo)
+    assert np.allclose(dgb_lo, ranges[:, 0]) and np.allclose(dgb_hi, ranges[:, 1])
+
+
+def test_bodex_like_pose_with_negative_j3_and_thj1_is_inside_limits():
+    """Peer grasps with DGB J3 / THJ1 slightly below 0 (the gymnasium lower limit) are legal poses."""
+    dgb = np.zeros(29)
+    dgb[3] = 1.0
+    dgb[7:] = [(a + b) / 2 for a, b in MENAGERIE_RANGES]
+    dgb[7 + DGB_JOINT_NAMES.index("FFJ3")] = -0.083
+    dgb[7 + DGB_JOINT_NAMES.index("THJ1")] = -0.082
+    assert within_limits(from_dgb_pose(dgb)).all()
+    dgb[7 + DGB_JOINT_NAMES.index("THJ1")] = -0.30  # past Menagerie's -0.262 as well
+    assert not within_limits(from_dgb_pose(dgb)).any()
 
 
 @pytest.mark.parametrize(

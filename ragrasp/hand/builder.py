@@ -7,6 +7,9 @@ Why this shape:
 - 22 hinge joints; 18 position actuators in DexGraspBench's layout: each of FF/MF/RF/LF drives
   J1 + J0 through one fixed tendon (coef 1, 1) instead of gymnasium's passive J0 coupling, so
   every pose stores all 22 values and the J1/J0 split comes from contact dynamics as in DGB.
+- Joint ranges are the Menagerie / real Shadow Hand ones (`constants.JOINT_RANGES`), not the
+  gymnasium asset's: peer data (BODex, Dexonomy, DexGraspBench) is made with those, e.g. proximal
+  joints and the thumb tip flex to -0.262 rad where the gymnasium asset stops at 0.
 - Contact and joint numbers come from `HandParams` (the protocol's, by default).
 - The hand never self-collides through bitmasks (contype 1 / conaffinity 0); the 19 anatomical
   `<pair>`s of the asset carry hand-hand contacts (used for the self-penetration metric).
@@ -20,7 +23,7 @@ from pathlib import Path
 import mujoco
 
 from ragrasp.hand.assets import gymnasium_robotics_assets
-from ragrasp.hand.constants import ACTUATOR_TARGETS, COUPLED_FINGERS, JOINT_NAMES, PREFIX
+from ragrasp.hand.constants import ACTUATOR_TARGETS, COUPLED_FINGERS, JOINT_NAMES, JOINT_RANGES, PREFIX
 from ragrasp.hand.params import HandParams
 
 HAND_BASE = "hand_base"
@@ -83,8 +86,9 @@ def add_floating_hand(w: mujoco.MjSpec, params: HandParams | None = None) -> muj
 
 
 def _configure_joints(w: mujoco.MjSpec, p: HandParams) -> None:
-    for name in JOINT_NAMES:
+    for name, (lo, hi) in zip(JOINT_NAMES, JOINT_RANGES):
         j = w.joint(PREFIX + name)
+        j.range = [lo, hi]
         j.damping = [p.damping, 0.0, 0.0]  # mujoco 4: polynomial damping coefficients
         j.armature = p.armature
         j.frictionloss = p.frictionloss

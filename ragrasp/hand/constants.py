@@ -45,6 +45,31 @@ DGB_JOINT_SIGNS: tuple[float, ...] = (
     1, 1, 1, -1, -1,
 )  # fmt: skip
 
+#: Joint ranges [rad] of the Menagerie `shadow_hand/right_hand.xml` (= the real Shadow Hand E3M5
+#: spec and the model BODex, Dexonomy and DexGraspBench simulate), in *their* names and axis
+#: directions, pose order. The gymnasium-robotics asset differs in three places (proximal J3 and
+#: thumb distal THJ1 start at 0 there instead of -0.262; thumb middle THJ2 is +-0.524 there instead
+#: of +-0.698); peer datasets use the Menagerie ranges, so ragrasp's hand does too.
+MENAGERIE_RANGES: tuple[tuple[float, float], ...] = (
+    (-0.349066, 0.349066), (-0.261799, 1.5708), (0.0, 1.5708), (0.0, 1.5708),  # FFJ4..FFJ1
+    (-0.349066, 0.349066), (-0.261799, 1.5708), (0.0, 1.5708), (0.0, 1.5708),  # MFJ4..MFJ1
+    (-0.349066, 0.349066), (-0.261799, 1.5708), (0.0, 1.5708), (0.0, 1.5708),  # RFJ4..RFJ1
+    (0.0, 0.785398),  # LFJ5 (metacarpal)
+    (-0.349066, 0.349066), (-0.261799, 1.5708), (0.0, 1.5708), (0.0, 1.5708),  # LFJ4..LFJ1
+    (-1.0472, 1.0472), (0.0, 1.22173), (-0.20944, 0.20944), (-0.698132, 0.698132), (-0.261799, 1.5708),  # THJ5..1
+)  # fmt: skip
+
+
+def _in_our_axes(ranges: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float], ...]:
+    """A joint whose axis is flipped (sign -1) has range [-hi, -lo] in our model."""
+    return tuple((lo, hi) if s > 0 else (-hi, -lo) for (lo, hi), s in zip(ranges, DGB_JOINT_SIGNS))
+
+
+#: The ranges ragrasp's simulated hand uses, in our names and axes (`JOINT_NAMES` order): the
+#: Menagerie ranges above after the axis flips, e.g. our THJ0 (= Menagerie THJ1 flipped) is
+#: [-1.5708, 0.262] where the gymnasium asset has [-1.571, 0]. Set on the model by the builder.
+JOINT_RANGES: tuple[tuple[float, float], ...] = _in_our_axes(MENAGERIE_RANGES)
+
 OURS_TO_DGB: dict[str, str] = dict(zip(JOINT_NAMES, DGB_JOINT_NAMES))
 DGB_TO_OURS: dict[str, str] = dict(zip(DGB_JOINT_NAMES, JOINT_NAMES))
 

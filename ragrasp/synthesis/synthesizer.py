@@ -8,8 +8,10 @@ Per object x scale scene and grasp type, `n_inits` attempts run through the stag
    analytic SDF (`fit.py`); inits passing the 3.2 cm / 32 deg / skeleton-collision filters are
    thinned to `n_inits` by farthest-point sampling over their object-frame contacts (missing
    ones are rejected here with the dominant filter as reason);
-2. refine: MuJoCo contact springs with the object pinned (`refine.py`); rejected on hand-object
-   or hand-hand penetration or joint limits, read in the test scene at the grasp pose;
+2. refine: MuJoCo contact springs with the object pinned (`refine.py`); rejected on joint limits
+   (more than `joint_tol` past them; within it the joints are clipped onto the range, so every
+   stored grasp lies inside the hand's limits) and on hand-object or hand-hand penetration, read
+   in the test scene at the (clipped) grasp pose;
 3. contact_groups: the actual MuJoCo contacts (|dist| < 2 mm) at the grasp pose in the test
    scene must cover every required group of the type (`labels.py`), else the label is dropped;
 4. qp: the contact-force QP on those contacts (mu 0.6 / 0.02) must close (`qp.py`);
@@ -148,18 +150,23 @@ def synthesize_scene(
             tmpl = variants[int(fit.variant[i])]
             t0 = time.perf_counter()
             out = refine(syn, tmpl, fit.rot[i], fit.pos[i])
-            grasp = out.pose
+            grasp = out.pose.copy()
+            j = grasp[7:]
+            if np.any(j < lo - cfg.joint_tol) or np.any(j > hi + cfg.joint_tol):
+                seconds["refine"] += time.perf_counter() - t0
+                reject(tid, k, "refine", "joint limits exceeded")
+                continue
+            # MuJoCo's soft limits let the springs push a joint up to ~0.01 rad past its range: the
+            # stored grasp is clipped onto the range so exported data re-imports (and re-validates)
+            # as exactly what the evaluator saw.
+            grasp[7:] = np.clip(j, lo, hi)
             cq = query_contacts(test, grasp, cfg.touch)
             seconds["refine"] += time.perf_counter() - t0
-            j = grasp[7:]
             if cq.min_hand_object < -cfg.max_penetration:
                 reject(tid, k, "refine", f"hand-object penetration {-cq.min_hand_object * 1000:.1f} mm")
                 continue
             if cq.min_hand_hand < -cfg.max_penetration:
                 reject(tid, k, "refine", f"hand-hand penetration {-cq.min_hand_hand * 1000:.1f} mm")
-                continue
-            if np.any(j < lo - cfg.joint_tol) or np.any(j > hi + cfg.joint_tol):
-                reject(tid, k, "refine", "joint limits exceeded")
                 continue
             counts["refine"] += 1
             touching = [c for c in cq.hand_object if c.dist < cfg.touch]
