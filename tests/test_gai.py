@@ -111,6 +111,10 @@ def test_gai_fills_the_budget_with_random_latents_and_records_it(world, tmp_path
     test = scenes[3]
     feats = dict(zip([test], scene_features(model, clouds, [test])))
     rep = gai_sample_to_store(model, "m", clouds, bank, feats, (1, 2), tmp_path / "s", n=20, keep=4, n_retr=6)
+    planned = gai_sample_to_store(model, "m", clouds, bank, feats, {test: {1: 1, 2: 3}}, tmp_path / "p", n=20,
+                                  keep=4, n_retr=6)  # a selector kept 1 grasp of type 1, 3 of type 2
+    assert planned.n_candidates == 20 and planned.n_from_retrieval == 5 + 6
+    assert read_shard(tmp_path / "p", test).type_id.tolist() == [1, 2, 2, 2]
     assert rep.n_candidates == 40 and rep.n_from_retrieval == 12 and rep.retrieved_fraction == pytest.approx(0.3)
     shard = read_shard(tmp_path / "s", test)
     assert len(shard) == 8 and shard.attrs["mode"] == "gai" and shard.attrs["n_from_retrieval"] == {"1": 6, "2": 6}

@@ -71,34 +71,37 @@ def gai_candidates(model, clouds: SceneClouds, test_scene: str, retrieved: Retri
 
 
 def gai_sample_to_store(model, tag: str, clouds: SceneClouds, bank: GraspBank, test_features: Mapping[str, np.ndarray],
-                        type_ids: Iterable[int], out_root: str | os.PathLike, *, n: int = 100, keep: int = 10,
-                        n_retr: int = 100, seed: int = 0, source_name: str = "succ",
+                        plan: Iterable[int] | Mapping[str, Mapping[int, int]], out_root: str | os.PathLike, *,
+                        n: int = 100, keep: int = 10, n_retr: int = 100, seed: int = 0, source_name: str = "succ",
                         overwrite: bool = False) -> GaiReport:  # fmt: skip
-    """GAI-sample every test scene of ``test_features`` ({scene id: global feature}) x type into one
-    ``model`` shard per scene (mode ``gai``); complete shards are left alone unless ``overwrite``.
+    """GAI-sample every test scene of ``test_features`` ({scene id: global feature}) into one ``model``
+    shard per scene (mode ``gai``); complete shards are left alone unless ``overwrite``.
 
+    plan: grasp types (every type gets ``keep`` of ``n`` candidates: type-unconditioned evaluation),
+    or {scene id: {type id: kept grasps}} from a type selector: a type with k kept grasps gets
+    ``k * n // keep`` candidates, so every scene ranks the same budget whatever the selector chose.
     Retrieval never returns a grasp of the test scene's own object (a held-out object is never in the
     index; the exclusion makes that hold for any index a caller passes)."""
     out_root = Path(out_root)
-    types = tuple(int(t) for t in type_ids)
     report = GaiReport(out_root)
     for sid in sorted(test_features):
         if not overwrite and is_complete(out_root, sid):
             report.skipped.append(sid)
             continue
+        counts = plan[sid] if isinstance(plan, Mapping) else {int(t): keep for t in plan}
         oid, _ = parse_scene_id(sid)
-        per_type, counts = [], {}
-        for t in types:
-            got = retrieve(bank, test_features[sid], t, min(n_retr, n), exclude_objects=(oid,))
-            arrays, k = gai_candidates(model, clouds, sid, got, n, keep, seed)
-            per_type.append(arrays)
-            counts[str(t)] = k
-            report.n_candidates += n
+        groups, from_retrieval = [], {}
+        for t, k_t in sorted(counts.items()):
+            n_t = int(k_t) * n // keep
+            got = retrieve(bank, test_features[sid], int(t), min(n_retr, n_t), exclude_objects=(oid,))
+            arrays, k = gai_candidates(model, clouds, sid, got, n_t, int(k_t), seed)
+            groups.append((int(t), arrays))
+            from_retrieval[str(t)] = k
+            report.n_candidates += n_t
             report.n_from_retrieval += k
-        stacked = {key: np.stack([a[key] for a in per_type]) for key in per_type[0]}
-        shard = samples_shard(sid, types, stacked, tag, {"model_kind": "nflow", "mode": "gai", "retrieval": source_name,
-                                                         "seed": int(seed), "n_candidates": int(n), "n_retr": int(n_retr),
-                                                         "n_from_retrieval": counts})  # fmt: skip
+        shard = samples_shard(sid, groups, tag, {"model_kind": "nflow", "mode": "gai", "retrieval": source_name,
+                                                 "seed": int(seed), "n_candidates": int(n), "n_retr": int(n_retr),
+                                                 "n_from_retrieval": from_retrieval})  # fmt: skip
         write_shard(out_root, shard, overwrite=True)
         report.scene_ids.append(sid)
     return report

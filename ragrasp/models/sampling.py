@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -80,18 +80,18 @@ def load_scene_points(views: np.ndarray, scene_id: str, n_points: int, seed: int
     return view[rng.integers(len(view), size=n_points)]
 
 
-def samples_shard(scene_id: str, types: tuple[int, ...], arrays: Mapping[str, np.ndarray], tag: str,
+def samples_shard(scene_id: str, groups: Sequence[tuple[int, Mapping[str, np.ndarray]]], tag: str,
                   attrs: Mapping[str, Any]) -> ShardData:  # fmt: skip
-    """One scene's kept samples as a ``model`` shard: ``arrays`` holds (T, keep, ...) pregrasp / grasp /
-    squeeze / log_prob for ``types`` (in order); record ids ``<tag>:<type folder>:<rank>``."""
+    """One scene's kept samples as a ``model`` shard. ``groups``: (type id, arrays) in order, arrays
+    holding (k, ...) pregrasp / grasp / squeeze / log_prob (k may differ per type); record ids
+    ``<tag>:<type folder>:<rank>``."""
     oid, scale = parse_scene_id(scene_id)
-    keep = int(np.asarray(arrays["log_prob"]).shape[-1])
-    flat = lambda k: np.asarray(arrays[k]).reshape(len(types) * keep, -1)  # noqa: E731
-    rids = np.asarray([f"{tag}:{type_folder(t)}:{r:02d}" for t in types for r in range(keep)])
-    return make_shard(oid, scale, flat("pregrasp"), flat("grasp"), flat("squeeze"), np.repeat(np.asarray(types), keep),
-                      source="model", record_id=rids,
-                      attrs={"model": tag, **attrs, "keep": keep,
-                             "log_prob": [float(x) for x in np.asarray(arrays["log_prob"]).reshape(-1)]})  # fmt: skip
+    cat = lambda key: np.concatenate([np.asarray(a[key]).reshape(len(a["log_prob"]), -1) for _, a in groups])  # noqa: E731
+    rids = np.asarray([f"{tag}:{type_folder(t)}:{r:02d}" for t, a in groups for r in range(len(a["log_prob"]))])
+    tids = np.concatenate([np.full(len(a["log_prob"]), t) for t, a in groups])
+    return make_shard(oid, scale, cat("pregrasp"), cat("grasp"), cat("squeeze"), tids, source="model", record_id=rids,
+                      attrs={"model": tag, **attrs, "keep": int(max(len(a["log_prob"]) for _, a in groups)),
+                             "log_prob": [float(x) for x in cat("log_prob").reshape(-1)]})  # fmt: skip
 
 
 def _types_for(type_ids: Iterable[int] | Mapping[str, Iterable[int]], scene_id: str) -> tuple[int, ...]:
@@ -158,7 +158,8 @@ def sample_to_store(
                 out = net.sample(pts, tid, n=n, keep=keep, generator=gens, complete=(mode == "completion"))
                 arrays = out.numpy()  # (B, T, keep, ...)
                 for b, sid in enumerate(chunk):
-                    shard = samples_shard(sid, types, {k: v[b] for k, v in arrays.items()}, tag,
+                    groups = [(t, {k: v[b][i] for k, v in arrays.items()}) for i, t in enumerate(types)]
+                    shard = samples_shard(sid, groups, tag,
                                           {"model_kind": net.cfg.kind, "mode": mode, "seed": int(seed),
                                            "n_candidates": int(n), "n_points": int(n_pts)})  # fmt: skip
                     write_shard(out_root, shard, overwrite=True)
