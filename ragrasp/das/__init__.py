@@ -1,1 +1,65 @@
-"""DAS (placeholder)."""
+"""DAS, RAGrasp's Diversity-Aware grasp-type Selection (paper §3.4, Table 2, Fig. 6): the library.
+
+Owns:
+  * ``data``      the Stage I ledger -> per-scene x per-type `SuccessTable`; leave-self-out training
+                  rows ``[f_i, s^retr_i]`` (`build_training_data`) and test-time retrieved rates
+                  (`retrieved_rates`, k nearest distinct objects, 1/d-weighted, NaN-aware);
+  * ``model``     `TypeSelectorNet`: shared residual MLP backbone, head 1 multi-label (BCE with
+                  logits), head 2 single-label (CE); kind "single" = the Dexonomy-style classifier
+                  on the global feature alone; standardisation and NaN fill stored as buffers;
+  * ``train``     `train_selector` (seeded, batch = f(seed, step), atomic checkpoints, exact resume,
+                  loss curves) and `load_selector`; head-1 targets are the soft success rates;
+  * ``select``    the selection rule `select_types` (head 1 >= τ -> uniform per grasp, else head-2
+                  argmax; τ semantics incl. τ = 1.0 documented there) and the baselines
+                  `SingleLabelSelector`, `RandomSelector`, `OracleSelector`, `DasSelector`;
+  * ``tables``    Table 2 (Parquet + Markdown, object-bootstrap 95 % CIs, types / object) and Fig. 6
+                  (GSR and D against τ, Parquet + PNG);
+  * ``synthetic`` / ``experiment``  synthetic ledgers with a known truth and the soft-vs-threshold
+                  head-1 experiment (``python -m ragrasp.das.experiment``).
+
+Must not import: Prefect, ``flows``, ``tasks``, nor the grasp-model training / sampling code (the
+pipeline wires this library in, never the other way round). It reads ``ragrasp.retrieval``
+(the index), ``ragrasp.sim.intervals`` / ``ragrasp.sim.metrics`` (table metrics),
+``ragrasp.dataset.schema`` (type ids) and ``ragrasp.atomic``.
+"""
+
+from ragrasp.das.data import DasTrainingData, SuccessTable, build_training_data, read_ledger, retrieved_rates
+from ragrasp.das.model import SelectorConfig, TypeSelectorNet
+from ragrasp.das.select import (
+    DasSelector,
+    OracleSelector,
+    RandomSelector,
+    SingleLabelSelector,
+    TypeSelector,
+    candidate_mask,
+    saturation_logit,
+    select_types,
+)
+from ragrasp.das.tables import fig6_table, table2, table2_markdown, types_per_object, write_fig6, write_table2
+from ragrasp.das.train import load_selector, train_selector
+
+__all__ = [
+    "DasSelector",
+    "DasTrainingData",
+    "OracleSelector",
+    "RandomSelector",
+    "SelectorConfig",
+    "SingleLabelSelector",
+    "SuccessTable",
+    "TypeSelector",
+    "TypeSelectorNet",
+    "build_training_data",
+    "candidate_mask",
+    "fig6_table",
+    "load_selector",
+    "read_ledger",
+    "retrieved_rates",
+    "saturation_logit",
+    "select_types",
+    "table2",
+    "table2_markdown",
+    "train_selector",
+    "types_per_object",
+    "write_fig6",
+    "write_table2",
+]

@@ -127,7 +127,7 @@ class SuccessTable:
                 raise ValueError(f"{where}: column {name!r} has type {col.type}, expected {dtype}")
             if col.null_count:
                 raise ValueError(f"{where}: column {name!r} has {col.null_count} null value(s)")
-            cols[name] = np.asarray(col.to_pylist()) if dtype == pa.string() else col.to_numpy()
+            cols[name] = np.asarray(col.to_pylist(), dtype=object) if dtype == pa.string() else col.to_numpy()
         scene, obj, tid = cols["scene_id"], cols["object_id"], cols["type_id"].astype(np.int64)
         gen, ev, ok = (cols[c].astype(np.int64) for c in ("n_generated", "n_evaluated", "n_success"))
         if len(scene) == 0:
@@ -250,6 +250,7 @@ def retrieved_rates(
         d = index.distances(q[i])[picked]
         nb[i, : len(picked)], nd[i, : len(picked)] = picked, d
         w = 1.0 / np.maximum(d, 1e-12) if weighting == "inverse_distance" else np.ones(len(picked))
+        w = w / w.max()  # the nearest weighs exactly 1, so k = 1 copies its rates bit for bit
         r = idx_rates[picked]  # (p, T)
         fin = np.isfinite(r)
         wsum = (w[:, None] * fin).sum(0)

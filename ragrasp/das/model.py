@@ -125,8 +125,8 @@ class TypeSelectorNet(nn.Module):
         was = self.training
         self.eval()
         try:
-            f = torch.as_tensor(np.asarray(features, dtype=np.float32))
-            s = None if s_retrieved is None or not self.uses_rates else torch.as_tensor(np.asarray(s_retrieved, np.float32))
+            f = torch.as_tensor(np.ascontiguousarray(features, dtype=np.float32))
+            s = None if s_retrieved is None or not self.uses_rates else torch.as_tensor(np.ascontiguousarray(s_retrieved, np.float32))
             multi, single = self(f, s)
         finally:
             self.train(was)

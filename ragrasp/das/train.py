@@ -88,9 +88,15 @@ def _loss(net: TypeSelectorNet, cfg: SelectorConfig, batch: dict[str, torch.Tens
     return bce + cfg.single_weight * ce, parts
 
 
-def _tensors(data: DasTrainingData, rows: np.ndarray, tg: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-    t = lambda a: torch.as_tensor(np.ascontiguousarray(a[rows]), dtype=torch.float32)  # noqa: E731
+def _tensors(data: DasTrainingData, tg: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    """All training rows as float32 tensors (batches index into them)."""
+    t = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)  # noqa: E731
     return {"f": t(data.features), "s": t(data.s_retrieved), **{k: t(v) for k, v in tg.items()}}
+
+
+def _take(all_rows: dict[str, torch.Tensor], rows: np.ndarray) -> dict[str, torch.Tensor]:
+    idx = torch.as_tensor(rows, dtype=torch.long)
+    return {k: v.index_select(0, idx) for k, v in all_rows.items()}
 
 
 def _history_table(history: list[dict]) -> pa.Table:
@@ -193,12 +199,13 @@ def train_selector(
     write_text(cfg.model_dump_json(indent=2), out_dir / "selector_config.json")
     if step >= cfg.max_iter:
         return ckpt
-    val_batch = _tensors(data, va_rows, tg) if len(va_rows) else None
+    all_rows = _tensors(data, tg)
+    val_batch = _take(all_rows, va_rows) if len(va_rows) else None
     end = cfg.max_iter if stop_after is None else min(cfg.max_iter, int(stop_after))
     while step < end:
         t0 = time.perf_counter()
         rng = np.random.default_rng([cfg.seed, 0, step])
-        batch = _tensors(data, tr_rows[rng.integers(len(tr_rows), size=cfg.batch_size)], tg)
+        batch = _take(all_rows, tr_rows[rng.integers(len(tr_rows), size=cfg.batch_size)])
         lr = float(opt.param_groups[0]["lr"])
         loss, parts = _loss(net, cfg, batch)
         opt.zero_grad(set_to_none=True)

@@ -1,0 +1,311 @@
+"""DAS library: ledger pivot, leave-self-out training rows, targets, selection rule and τ semantics,
+seeded training with exact resume, a learnable task where DAS beats random, Table 2 / Fig. 6 writers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import torch
+
+from ragrasp.das import (
+    DasSelector,
+    OracleSelector,
+    RandomSelector,
+    SelectorConfig,
+    SingleLabelSelector,
+    SuccessTable,
+    build_training_data,
+    candidate_mask,
+    load_selector,
+    retrieved_rates,
+    saturation_logit,
+    select_types,
+    train_selector,
+    types_per_object,
+    write_fig6,
+    write_table2,
+)
+from ragrasp.das.data import LEDGER_SCHEMA
+from ragrasp.das.experiment import held_out_metrics
+from ragrasp.das.tables import bootstrap_metrics
+from ragrasp.sim.intervals import METRICS, object_bootstrap
+from ragrasp.das.synthetic import synthetic_type_data
+from ragrasp.das.train import LOSSES_NAME, PLOT_NAME, selector_targets
+from ragrasp.retrieval.index import RetrievalIndex
+
+FAST = {"hidden": 64, "head_hidden": 32, "n_blocks": 1, "batch_size": 32, "max_iter": 400, "val_every": 100,
+        "ckpt_every": 1000, "val_fraction": 0.2}  # fmt: skip
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="module")
+def data():
+    return synthetic_type_data(n_train_objects=40, n_test_objects=20, seed=3)
+
+
+@pytest.fixture(scope="module")
+def trained(data, tmp_path_factory):
+    root = tmp_path_factory.mktemp("das")
+    table = data.table
+    das = load_selector(train_selector(SelectorConfig(**FAST), data.index, table, root / "das"))
+    single = load_selector(train_selector(SelectorConfig(kind="single", **FAST), data.index, table, root / "single"))
+    s_test, _, _ = retrieved_rates(data.index, table, data.test_features)
+    return {"das": das, "single": single, "s_test": s_test, "root": root}
+
+
+def _ledger(rows: list[tuple]) -> pa.Table:
+    cols = list(LEDGER_SCHEMA)
+    return pa.table({c: pa.array([r[k] for r in rows], type=LEDGER_SCHEMA[c]) for k, c in enumerate(cols)})
+
+
+# ------------------------------------------------------------------------------------------------ ledger
+
+
+def test_ledger_pivot_rates_and_nan():
+    t = SuccessTable.from_ledger(_ledger([
+        ("a/scale060", "a", 0.06, 1, 10, 10, 7), ("a/scale060", "a", 0.06, 14, 10, 0, 0),
+        ("b/scale060", "b", 0.06, 14, 10, 8, 2),
+    ]))  # fmt: skip
+    assert t.scene_ids == ("a/scale060", "b/scale060") and t.type_ids == (1, 14)
+    r = t.rates
+    assert r[0, 0] == pytest.approx(0.7) and np.isnan(r[0, 1])  # evaluated 0 -> NaN
+    assert np.isnan(r[1, 0]) and r[1, 1] == pytest.approx(0.25)  # type absent for b -> NaN
+    with pytest.raises(KeyError, match="'c/scale060'"):
+        t.rows(["c/scale060"])
+
+
+@pytest.mark.parametrize(
+    "rows, match",
+    [
+        ([("a/scale060", "a", 0.06, 1, 10, 5, 6)], "n_success <= n_evaluated"),
+        ([("a/scale060", "a", 0.06, 1, 4, 5, 1)], "n_generated"),
+        ([("a/scale060", "a", 0.06, 0, 10, 5, 1)], "taxonomy id"),
+        ([("a/scale060", "b", 0.06, 1, 10, 5, 1)], "object_id 'b'"),
+        ([("a/scale060", "a", 0.06, 1, 10, 5, 1)] * 2, "duplicate row"),
+    ],
+)
+def test_ledger_rejects_bad_rows(rows, match):
+    with pytest.raises(ValueError, match=match):
+        SuccessTable.from_ledger(_ledger(rows))
+
+
+def test_ledger_missing_column_is_named(tmp_path):
+    path = tmp_path / "ledger.parquet"
+    pq.write_table(_ledger([("a/scale060", "a", 0.06, 1, 10, 5, 1)]).drop_columns(["n_success"]), path)
+    with pytest.raises(ValueError, match=r"ledger.parquet: missing ledger column\(s\) \['n_success'\]"):
+        SuccessTable.from_ledger(path)
+
+
+# ------------------------------------------------------------------------------------------------ training rows
+
+
+def test_training_rows_leave_self_out(data):
+    table = data.table
+    td = build_training_data(data.index, table)
+    n, t, f = len(data.index), len(data.type_ids), data.index.dim
+    assert len(td) == n and td.features.shape == (n, f) and td.s_retrieved.shape == (n, t) and td.rates.shape == (n, t)
+    objs = np.asarray(data.index.object_ids)
+    own = table.rates[table.rows(td.scene_ids)]
+    np.testing.assert_array_equal(np.isnan(td.rates), np.isnan(own))
+    for i in range(n):
+        j = td.neighbours[i, 0]
+        assert objs[j] != td.object_ids[i]  # never its own object, at any scale
+        # k = 1: s is exactly the neighbour's rates, and that neighbour is the nearest other-object scene
+        np.testing.assert_array_equal(td.s_retrieved[i], table.rates[table.rows([data.index.scene_ids[j]])[0]])
+        d = data.index.distances(data.index.features[i])
+        assert d[j] == pytest.approx(d[objs != td.object_ids[i]].min())
+
+
+def test_own_object_stats_never_reach_own_input(data):
+    """Rewrite every row of object 0 in the ledger: its scenes' inputs must not change at all."""
+    led = data.ledger
+    target = data.index.object_ids[0]
+    ok = np.asarray(led.column("n_success").to_pylist())
+    ev = np.asarray(led.column("n_evaluated").to_pylist())
+    is_t = np.asarray(led.column("object_id").to_pylist()) == target
+    altered = led.set_column(led.column_names.index("n_success"), "n_success", pa.array(np.where(is_t, ev - ok, ok)))
+    base = build_training_data(data.index, SuccessTable.from_ledger(led, data.type_ids), k=3)
+    alt = build_training_data(data.index, SuccessTable.from_ledger(altered, data.type_ids), k=3)
+    mine = np.asarray(base.object_ids) == target
+    assert mine.sum() == 3
+    np.testing.assert_array_equal(base.s_retrieved[mine], alt.s_retrieved[mine])
+    assert not np.array_equal(base.rates[mine], alt.rates[mine], equal_nan=True)  # the targets did change
+
+
+def test_k_neighbours_weighted_mean_skips_nan():
+    idx = RetrievalIndex(("q/scale060", "a/scale060", "b/scale060"), ("q", "a", "b"),
+                         np.array([[0.0], [1.0], [2.0]], np.float32))  # fmt: skip
+    t = SuccessTable.from_ledger(_ledger([
+        ("q/scale060", "q", 0.06, 1, 4, 4, 4), ("q/scale060", "q", 0.06, 2, 4, 4, 4),
+        ("a/scale060", "a", 0.06, 1, 4, 4, 1), ("a/scale060", "a", 0.06, 2, 4, 0, 0),
+        ("b/scale060", "b", 0.06, 1, 4, 4, 3), ("b/scale060", "b", 0.06, 2, 4, 4, 2),
+    ]))  # fmt: skip
+    s, nb, nd = retrieved_rates(idx, t, np.array([[0.0]]), k=2, exclude_objects=[("q",)])
+    assert nb.tolist() == [[1, 2]] and nd.tolist() == [[1.0, 4.0]]
+    w = np.array([1.0, 0.25])
+    assert s[0, 0] == pytest.approx((w @ [0.25, 0.75]) / w.sum())  # 1/d weights
+    assert s[0, 1] == pytest.approx(0.5)  # a never evaluated type 2: b alone
+    s_u, _, _ = retrieved_rates(idx, t, np.array([[0.0]]), k=2, weighting="uniform", exclude_objects=[("q",)])
+    assert s_u[0, 0] == pytest.approx(0.5)
+
+
+def test_targets_soft_threshold_and_ties():
+    r = np.array([[0.8, 0.8, 0.1, np.nan], [0.0, 0.0, np.nan, 0.0]])
+    soft = selector_targets(r, SelectorConfig())
+    np.testing.assert_allclose(soft["y1"], [[0.8, 0.8, 0.1, 0.0], [0, 0, 0, 0]])
+    np.testing.assert_array_equal(soft["m1"], [[1, 1, 1, 0], [1, 1, 0, 1]])
+    np.testing.assert_allclose(soft["y2"][0], [0.5, 0.5, 0, 0])  # tie -> uniform over the tied best
+    assert soft["w2"].tolist() == [1.0, 0.0]  # nothing succeeded -> no most-probable type
+    thr = selector_targets(r, SelectorConfig(head1_targets="threshold", head1_bar=0.5))
+    np.testing.assert_array_equal(thr["y1"][0], [1, 1, 0, 0])
+
+
+# ------------------------------------------------------------------------------------------------ τ semantics
+
+
+def test_candidate_mask_saturation_and_tau_one():
+    z = np.array([[40.0, 17.0, 16.0, 0.0, -3.0]], np.float32)
+    assert 16.0 < saturation_logit() < 17.5
+    assert not candidate_mask(z, 1.0).any() and not candidate_mask(z, 1.1).any()  # exact: τ >= 1 admits nothing
+    assert candidate_mask(z, 1.0, "float32").tolist() == [[True, True, False, False, False]]  # float32 rounds to 1
+    assert not candidate_mask(z, 1.1, "float32").any()
+    assert candidate_mask(z, 0.5).tolist() == [[True, True, True, True, False]]
+    assert candidate_mask(z, 0.0).all()
+    with pytest.raises(ValueError, match="tau mode"):
+        candidate_mask(z, 0.5, "float16")
+
+
+def test_tau_above_one_is_exactly_single_label(data, trained):
+    net, s = trained["das"], trained["s_test"]
+    want = SingleLabelSelector(net).select(data.test_features, s, 7, seed=0)
+    _, head2 = net.logits(data.test_features, s)
+    np.testing.assert_array_equal(want[:, 0], np.asarray(net.type_ids)[head2.argmax(1)])
+    for tau, mode in ((1.1, "exact"), (1.1, "float32"), (1.0, "exact"), (5.0, "exact")):
+        for seed in (0, 1):
+            got = select_types(net, data.test_features, s, 7, tau, seed, mode=mode)
+            np.testing.assert_array_equal(got, want)
+
+
+def test_select_draws_only_candidates_and_is_seeded(data, trained):
+    net, s = trained["das"], trained["s_test"]
+    multi, single = net.logits(data.test_features, s)
+    cand = candidate_mask(multi, 0.5)
+    assert cand.any(1).sum() >= 3 and (~cand.any(1)).sum() >= 1  # both branches exercised
+    a = select_types(net, data.test_features, s, 50, 0.5, seed=4, scene_ids=list(data.test_scene_ids))
+    ids = np.asarray(net.type_ids)
+    for i in range(len(a)):
+        allowed = set(ids[cand[i]]) if cand[i].any() else {ids[single[i].argmax()]}
+        assert set(a[i].tolist()) <= allowed
+        if cand[i].sum() >= 2:
+            assert len(set(a[i].tolist())) >= 2  # drawn per grasp, not per scene
+    np.testing.assert_array_equal(a, select_types(net, data.test_features, s, 50, 0.5, seed=4,
+                                                  scene_ids=list(data.test_scene_ids)))  # fmt: skip
+    assert not np.array_equal(a, select_types(net, data.test_features, s, 50, 0.5, seed=5,
+                                              scene_ids=list(data.test_scene_ids)))  # fmt: skip
+    rev = select_types(net, data.test_features[::-1], s[::-1], 50, 0.5, seed=4, scene_ids=list(data.test_scene_ids)[::-1])
+    np.testing.assert_array_equal(rev[::-1], a)  # keyed by scene id: batch order does not matter
+    with pytest.raises(ValueError, match="s_retrieved must be"):
+        select_types(net, data.test_features, s[:, :2], 5, 0.5, 0)
+    with pytest.raises(ValueError, match="no head 1"):
+        select_types(trained["single"], data.test_features, s, 5, 0.5, 0)
+
+
+# ------------------------------------------------------------------------------------------------ training
+
+
+def test_training_is_seeded_and_resume_is_exact(data, tmp_path):
+    cfg = SelectorConfig(**{**FAST, "max_iter": 40, "ckpt_every": 30, "val_every": 20})
+    table = data.table
+    full = train_selector(cfg, data.index, table, tmp_path / "full")
+    again = train_selector(cfg, data.index, table, tmp_path / "again")
+    part = tmp_path / "part"
+    train_selector(cfg, data.index, table, part, stop_after=25)
+    assert torch.load(part / "checkpoint.pt", weights_only=False)["step"] == 25
+    resumed = train_selector(cfg, data.index, table, part)
+    sd = [load_selector(p).state_dict() for p in (full, again, resumed)]
+    for k in sd[0]:
+        assert torch.equal(sd[0][k], sd[1][k]), k
+        assert torch.equal(sd[0][k], sd[2][k]), k
+    hist = pq.read_table(part / LOSSES_NAME).to_pydict()
+    assert hist["step"].count(39) == 1 and "val" in hist["split"]
+    assert (part / PLOT_NAME).read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(ValueError, match="another selector config"):
+        train_selector(cfg.model_copy(update={"lr": 2e-3}), data.index, table, part)
+    net = load_selector(resumed)
+    assert net.type_ids == data.type_ids and net.cfg == cfg
+    assert np.all(net.feat_std.numpy() > 0) and np.isfinite(net.rate_fill.numpy()).all()
+
+
+def test_das_beats_random_on_a_learnable_task(data, trained):
+    s = trained["s_test"]
+    das = held_out_metrics(DasSelector(trained["das"], 0.7), data, s)
+    rnd = held_out_metrics(RandomSelector(data.type_ids), data, s)
+    single = held_out_metrics(SingleLabelSelector(trained["single"]), data, s)
+    assert das["mean_success"] > rnd["mean_success"] + 0.2, (das, rnd)
+    assert single["top_type_acc"] > rnd["top_type_acc"] + 0.2, (single, rnd)
+    assert das["types_per_object"] > held_out_metrics(DasSelector(trained["das"], 1.1), data, s)["types_per_object"]
+
+
+def test_oracle_takes_best_observed_type(data):
+    oracle = OracleSelector(SuccessTable.from_ledger(data.test_ledger, data.type_ids))
+    picks = oracle.select(data.test_features, None, 3, 0, scene_ids=list(data.test_scene_ids))
+    rates = oracle.table.rates[oracle.table.rows(data.test_scene_ids)]
+    best = np.nanmax(rates, axis=1)
+    col = {t: j for j, t in enumerate(data.type_ids)}
+    for i, row in enumerate(picks):
+        assert len(set(row.tolist())) == 1 and rates[i, col[int(row[0])]] == best[i]
+    with pytest.raises(ValueError, match="needs scene_ids"):
+        oracle.select(data.test_features, None, 3, 0)
+
+
+# ------------------------------------------------------------------------------------------------ tables
+
+
+def _results(n_objects: int, types_per_obj: int, gsr: float, seed: int) -> pa.Table:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for o in range(n_objects):
+        for g in range(12):
+            q = rng.normal(size=4)
+            pose = np.concatenate([rng.normal(scale=0.05, size=3), q / np.linalg.norm(q), rng.uniform(0, 1, 22)])
+            rows.append({"scene_id": f"obj{o}/scale060", "object_id": f"obj{o}", "scale": 0.06,
+                         "success": bool(rng.random() < gsr), "grasp": pose.tolist(), "type_id": 1 + g % types_per_obj,
+                         "pd": 0.002, "spd": 0.0, "contact_num": 3, "contact_dist": 0.001, "cdc": 0.01,
+                         "delta_pos": 0.0, "delta_angle": 0.0})  # fmt: skip
+    return pa.Table.from_pylist(rows)
+
+
+def test_bootstrap_metrics_match_object_bootstrap():
+    res = _results(5, 3, 0.5, 7)
+    got = bootstrap_metrics(res, n_boot=15, seed=3)
+    for key in ("gsr", "osr", "cdc_mm", "d"):
+        want = object_bootstrap(res, METRICS[key], n_boot=15, seed=3)
+        assert (got[key], got[f"{key}_lo"], got[f"{key}_hi"]) == pytest.approx(want, rel=1e-12), key
+
+
+def test_table2_and_fig6_writers(tmp_path):
+    res = {"single": _results(6, 1, 0.7, 0), "random": _results(6, 4, 0.3, 1), "das_tau0.9": _results(6, 2, 0.65, 2)}
+    assert types_per_object(res["random"]) == 4.0
+    pq_path, md_path = write_table2(res, tmp_path, n_boot=20)
+    t = pq.read_table(pq_path).to_pydict()
+    assert t["method"] == ["single", "random", "das_tau0.9"] and t["types_per_object"] == [1.0, 4.0, 2.0]
+    assert all(lo <= v <= hi for v, lo, hi in zip(t["gsr"], t["gsr_lo"], t["gsr_hi"]))
+    assert t["cdc_mm"][0] == pytest.approx(10.0)
+    md = md_path.read_text()
+    assert "| Method | GSR ↑ | OSR ↑ | CDC ↓ | PD ↓ | SPD ↓ | D ↓ |" in md and md.count("\n| ") == 4
+    sweep = {tau: _results(6, k, 0.6, 10 + k) for k, tau in enumerate((0.5, 0.8, 1.1), start=1)}
+    f_pq, f_png = write_fig6(sweep, tmp_path, references={"single": res["single"]}, n_boot=10)
+    ft = pq.read_table(f_pq).to_pydict()
+    assert ft["tau"] == [0.5, 0.8, 1.1] and len(ft["d"]) == 3 and ft["types_per_object"] == [1.0, 2.0, 3.0]
+    assert f_png.read_bytes()[:4] == b"\x89PNG" and f_png.stat().st_size > 5000
+    with pytest.raises(ValueError, match=r"missing column\(s\) \['type_id'\]"):
+        write_table2({"x": res["single"].drop_columns(["type_id"])}, tmp_path)
