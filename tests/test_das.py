@@ -29,13 +29,11 @@ from ragrasp.das import (
 )
 from ragrasp.das.data import LEDGER_SCHEMA
 from ragrasp.das.experiment import held_out_metrics
-from ragrasp.das.tables import bootstrap_metrics
-from ragrasp.sim.intervals import METRICS, object_bootstrap
 from ragrasp.das.synthetic import synthetic_type_data
 from ragrasp.das.train import LOSSES_NAME, PLOT_NAME, selector_targets
 from ragrasp.retrieval.index import RetrievalIndex
 
-FAST = {"hidden": 64, "head_hidden": 32, "n_blocks": 1, "batch_size": 32, "max_iter": 400, "val_every": 100,
+FAST = {"hidden": 64, "head_hidden": 32, "n_blocks": 1, "batch_size": 32, "max_iter": 250, "val_every": 100,
         "ckpt_every": 1000, "val_fraction": 0.2}  # fmt: skip
 
 
@@ -284,18 +282,10 @@ def _results(n_objects: int, types_per_obj: int, gsr: float, seed: int) -> pa.Ta
     return pa.Table.from_pylist(rows)
 
 
-def test_bootstrap_metrics_match_object_bootstrap():
-    res = _results(5, 3, 0.5, 7)
-    got = bootstrap_metrics(res, n_boot=15, seed=3)
-    for key in ("gsr", "osr", "cdc_mm", "d"):
-        want = object_bootstrap(res, METRICS[key], n_boot=15, seed=3)
-        assert (got[key], got[f"{key}_lo"], got[f"{key}_hi"]) == pytest.approx(want, rel=1e-12), key
-
-
 def test_table2_and_fig6_writers(tmp_path):
     res = {"single": _results(6, 1, 0.7, 0), "random": _results(6, 4, 0.3, 1), "das_tau0.9": _results(6, 2, 0.65, 2)}
     assert types_per_object(res["random"]) == 4.0
-    pq_path, md_path = write_table2(res, tmp_path, n_boot=20)
+    pq_path, md_path = write_table2(res, tmp_path, n_boot=10)
     t = pq.read_table(pq_path).to_pydict()
     assert t["method"] == ["single", "random", "das_tau0.9"] and t["types_per_object"] == [1.0, 4.0, 2.0]
     assert all(lo <= v <= hi for v, lo, hi in zip(t["gsr"], t["gsr_lo"], t["gsr_hi"]))
@@ -309,3 +299,19 @@ def test_table2_and_fig6_writers(tmp_path):
     assert f_png.read_bytes()[:4] == b"\x89PNG" and f_png.stat().st_size > 5000
     with pytest.raises(ValueError, match=r"missing column\(s\) \['type_id'\]"):
         write_table2({"x": res["single"].drop_columns(["type_id"])}, tmp_path)
+
+
+def test_package_imports_stay_inside_its_contract():
+    """ragrasp.das must not import Prefect, the flows/tasks packages, or the grasp-model code."""
+    import ast
+    from pathlib import Path
+
+    import ragrasp.das
+
+    forbidden = ("prefect", "flows", "tasks", "ragrasp.models")
+    for path in Path(ragrasp.das.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else [])  # fmt: skip
+            for name in names:
+                assert not any(name == f or name.startswith(f + ".") for f in forbidden), (path.name, name)

@@ -5,9 +5,8 @@ Inputs are per-grasp evaluation tables as produced by ``ragrasp.models.evaluatio
 per τ. Intervals are 95 % percentile bootstraps over *objects* (`ragrasp.sim.intervals`); rates and
 D are in %, distances in mm, as in the paper. "Types / object" is the mean number of distinct
 ``type_id`` values among an object's grasps (all its scales pooled), with the same bootstrap.
-Every file is written atomically. `bootstrap_metrics` draws exactly the replicates of
-`ragrasp.sim.intervals.object_bootstrap` (same seed) but aggregates each replicate once for all
-metrics, ~7x fewer PCA fits than calling it per metric (a test checks the two agree).
+Every file is written atomically. Each metric is `ragrasp.sim.intervals.object_bootstrap` with
+the same seed, so all metrics of a row see the same object resamples.
 """
 
 from __future__ import annotations
@@ -20,12 +19,10 @@ import numpy as np
 import pyarrow as pa
 
 from ragrasp.atomic import atomic_path, write_parquet, write_text
-from ragrasp.sim.intervals import METRICS
-from ragrasp.sim.metrics import MEAN_COLUMNS, aggregate
+from ragrasp.sim.intervals import METRICS, object_bootstrap
 
 __all__ = [
     "TABLE2_METRICS",
-    "bootstrap_metrics",
     "fig6_table",
     "table2",
     "table2_markdown",
@@ -34,7 +31,7 @@ __all__ = [
     "write_table2",
 ]
 
-REQUIRED = ("scene_id", "object_id", "success", "grasp", "type_id", *MEAN_COLUMNS)
+REQUIRED = ("scene_id", "object_id", "success", "grasp", "type_id", "pd", "spd", "cdc")
 
 #: (key, header, higher is better) in the paper's column order, then our extra column.
 TABLE2_METRICS: tuple[tuple[str, str, bool], ...] = (
@@ -62,46 +59,12 @@ def _check(results: pa.Table, name: str) -> None:
         raise ValueError(f"results of {name!r}: no grasps")
 
 
-def _all_metrics(results: pa.Table) -> dict[str, float]:
-    """Every Table-2 metric from one `aggregate` call (the PCA of D is the expensive part)."""
-    agg = aggregate(results)
-    return {"gsr": 100.0 * agg["gsr"], "osr": 100.0 * agg["osr"], "cdc_mm": 1000.0 * agg["mean_cdc"],
-            "pd_mm": 1000.0 * agg["mean_pd"], "spd_mm": 1000.0 * agg["mean_spd"], "d": 100.0 * agg["diversity"],
-            "types_per_object": types_per_object(results)}  # fmt: skip
-
-
-def bootstrap_metrics(results: pa.Table, *, n_boot: int = 1000, seed: int = 0, level: float = 0.95) -> dict[str, float]:
-    """{key, key_lo, key_hi} for every Table-2 metric: the same object resamples and percentile
-    intervals as `ragrasp.sim.intervals.object_bootstrap` per metric (same seed, same draws), but one
-    `aggregate` per replicate instead of one per metric and replicate."""
-    point = _all_metrics(results)
-    objects = np.asarray(results.column("object_id").to_pylist())
-    names = sorted(set(objects.tolist()))
-    out: dict[str, float] = {}
-    if len(names) < 2:
-        for k, v in point.items():
-            out[k], out[f"{k}_lo"], out[f"{k}_hi"] = v, float("nan"), float("nan")
-        return out
-    rows = [np.flatnonzero(objects == o) for o in names]
-    rng = np.random.default_rng(seed)
-    reps = {k: np.empty(n_boot) for k in point}
-    for b in range(n_boot):
-        pick = rng.integers(len(names), size=len(names))
-        vals = _all_metrics(results.take(np.concatenate([rows[k] for k in pick])))
-        for k, v in vals.items():
-            reps[k][b] = v
-    alpha = (1.0 - level) / 2.0
-    for k, v in point.items():
-        r = reps[k][np.isfinite(reps[k])]
-        lo, hi = (float(np.quantile(r, alpha)), float(np.quantile(r, 1.0 - alpha))) if len(r) else (np.nan, np.nan)
-        out[k], out[f"{k}_lo"], out[f"{k}_hi"] = float(v), lo, hi
-    return out
-
-
 def _row(results: pa.Table, n_boot: int, seed: int) -> dict[str, float]:
     out: dict[str, float] = {"n_objects": len(set(results.column("object_id").to_pylist())),
                              "n_scenes": len(set(results.column("scene_id").to_pylist())), "n_grasps": results.num_rows}  # fmt: skip
-    return {**out, **bootstrap_metrics(results, n_boot=n_boot, seed=seed)}
+    for key, fn in {**METRICS, "types_per_object": types_per_object}.items():
+        out[key], out[f"{key}_lo"], out[f"{key}_hi"] = object_bootstrap(results, fn, n_boot=n_boot, seed=seed)
+    return out
 
 
 def table2(results: Mapping[str, pa.Table], *, n_boot: int = 1000, seed: int = 0) -> pa.Table:

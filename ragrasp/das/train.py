@@ -4,7 +4,8 @@ Targets from each training scene's *own* ledger rates r (T,), NaN where a type w
 
 * head 1 (BCE with logits): ``soft`` = r itself, so sigmoid(head 1) estimates the success rate and
   τ thresholds an estimated rate, as the paper describes τ; ``threshold`` = 1[r >= head1_bar] (the
-  rejected alternative, see `ragrasp.das.experiment`). NaN entries are masked out of the loss.
+  rejected alternative: τ in [0.3, 0.9] then hardly changes the candidate set, measured in
+  `ragrasp.das.experiment`). NaN entries are masked out of the loss.
 * head 2 (CE): a uniform distribution over the types that tie for the scene's highest rate; a
   scene whose best rate is 0 (nothing succeeded) carries no "most probable type" and is weighted 0.
 
