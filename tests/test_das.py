@@ -16,12 +16,15 @@ from ragrasp.das import (
     SelectorConfig,
     SingleLabelSelector,
     SuccessTable,
+    TABLE2_TAUS,
     build_training_data,
     candidate_mask,
     load_selector,
+    retrieved_inputs,
     retrieved_rates,
     saturation_logit,
     select_types,
+    standard_selectors,
     train_selector,
     types_per_object,
     write_fig6,
@@ -56,7 +59,10 @@ def trained(data, tmp_path_factory):
     table = data.table
     das = load_selector(train_selector(SelectorConfig(**FAST), data.index, table, root / "das"))
     single = load_selector(train_selector(SelectorConfig(kind="single", **FAST), data.index, table, root / "single"))
-    s_test, _, _ = retrieved_rates(data.index, table, data.test_features)
+    s_test = retrieved_inputs(das, data.index, table, data.test_features)
+    np.testing.assert_array_equal(s_test, retrieved_rates(data.index, table, data.test_features)[0])
+    with pytest.raises(ValueError, match="type axis"):
+        retrieved_inputs(das, data.index, SuccessTable.from_ledger(data.ledger, (*data.type_ids, 33)), data.test_features)
     return {"das": das, "single": single, "s_test": s_test, "root": root}
 
 
@@ -251,6 +257,18 @@ def test_das_beats_random_on_a_learnable_task(data, trained):
     assert das["mean_success"] > rnd["mean_success"] + 0.2, (das, rnd)
     assert single["top_type_acc"] > rnd["top_type_acc"] + 0.2, (single, rnd)
     assert das["types_per_object"] > held_out_metrics(DasSelector(trained["das"], 1.1), data, s)["types_per_object"]
+
+
+def test_standard_selectors_share_one_call_shape(data, trained):
+    oracle_table = SuccessTable.from_ledger(data.test_ledger, data.type_ids)
+    sels = standard_selectors(trained["das"], trained["single"], oracle_table)
+    assert list(sels) == ["single", "random", "oracle", *[f"das_tau{t:g}" for t in TABLE2_TAUS]]
+    for name, sel in sels.items():
+        out = sel.select(data.test_features, trained["s_test"], 4, 0, scene_ids=list(data.test_scene_ids))
+        assert out.shape == (len(data.test_features), 4) and out.dtype == np.int64, name
+        assert set(out.ravel().tolist()) <= set(data.type_ids), name
+    with pytest.raises(ValueError, match="kind 'single'"):
+        standard_selectors(trained["das"], trained["das"])
 
 
 def test_oracle_takes_best_observed_type(data):

@@ -10,8 +10,9 @@ Owns:
   * ``train``     `train_selector` (seeded, batch = f(seed, step), atomic checkpoints, exact resume,
                   loss curves) and `load_selector`; head-1 targets are the soft success rates;
   * ``select``    the selection rule `select_types` (head 1 >= τ -> uniform per grasp, else head-2
-                  argmax; τ semantics incl. τ = 1.0 documented there) and the baselines
-                  `SingleLabelSelector`, `RandomSelector`, `OracleSelector`, `DasSelector`;
+                  argmax; τ semantics incl. τ = 1.0 documented there), `retrieved_inputs` (test-time
+                  s^retr as the net was trained) and the baselines `SingleLabelSelector`,
+                  `RandomSelector`, `OracleSelector`, `DasSelector` (`standard_selectors`: Table 2's set);
   * ``tables``    Table 2 (Parquet + Markdown, object-bootstrap 95 % CIs, types / object) and Fig. 6
                   (GSR and D against τ, Parquet + PNG);
   * ``synthetic`` / ``experiment``  synthetic ledgers with a known truth and the soft-vs-threshold
@@ -23,17 +24,20 @@ pipeline wires this library in, never the other way round). It reads ``ragrasp.r
 ``ragrasp.dataset.schema`` (type ids) and ``ragrasp.atomic``.
 """
 
-from ragrasp.das.data import DasTrainingData, SuccessTable, build_training_data, read_ledger, retrieved_rates
+from ragrasp.das.data import DasTrainingData, SuccessTable, build_training_data, retrieved_rates
 from ragrasp.das.model import SelectorConfig, TypeSelectorNet
 from ragrasp.das.select import (
     DasSelector,
     OracleSelector,
     RandomSelector,
     SingleLabelSelector,
+    TABLE2_TAUS,
     TypeSelector,
     candidate_mask,
+    retrieved_inputs,
     saturation_logit,
     select_types,
+    standard_selectors,
 )
 from ragrasp.das.tables import fig6_table, table2, table2_markdown, types_per_object, write_fig6, write_table2
 from ragrasp.das.train import load_selector, train_selector
@@ -46,16 +50,18 @@ __all__ = [
     "SelectorConfig",
     "SingleLabelSelector",
     "SuccessTable",
+    "TABLE2_TAUS",
     "TypeSelector",
     "TypeSelectorNet",
     "build_training_data",
     "candidate_mask",
     "fig6_table",
     "load_selector",
-    "read_ledger",
+    "retrieved_inputs",
     "retrieved_rates",
     "saturation_logit",
     "select_types",
+    "standard_selectors",
     "table2",
     "table2_markdown",
     "train_selector",

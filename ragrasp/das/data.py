@@ -43,7 +43,6 @@ __all__ = [
     "SuccessTable",
     "Weighting",
     "build_training_data",
-    "read_ledger",
     "retrieved_rates",
 ]
 
@@ -276,7 +275,3 @@ def build_training_data(index: RetrievalIndex, table: SuccessTable, *, k: int = 
     return DasTrainingData(tuple(index.scene_ids[i] for i in keep), tuple(objects), table.type_ids,
                            index.features[keep].astype(np.float32), s, rates[keep], nb, nd)  # fmt: skip
 
-
-def read_ledger(path: str | os.PathLike, type_ids: Sequence[int] | None = None) -> SuccessTable:
-    """`SuccessTable.from_ledger` of a Parquet file."""
-    return SuccessTable.from_ledger(Path(path), type_ids)

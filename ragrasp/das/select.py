@@ -30,19 +30,23 @@ from typing import Literal, Protocol
 import numpy as np
 import torch
 
-from ragrasp.das.data import SuccessTable
+from ragrasp.das.data import SuccessTable, retrieved_rates
 from ragrasp.das.model import TypeSelectorNet
+from ragrasp.retrieval.index import RetrievalIndex
 
 __all__ = [
     "DasSelector",
     "OracleSelector",
     "RandomSelector",
     "SingleLabelSelector",
+    "TABLE2_TAUS",
     "TauMode",
     "TypeSelector",
     "candidate_mask",
+    "retrieved_inputs",
     "saturation_logit",
     "select_types",
+    "standard_selectors",
 ]
 
 TauMode = Literal["exact", "float32"]
@@ -112,6 +116,18 @@ def _draw(cands: list[np.ndarray], n_grasps: int, seed: int, keys: list[int]) ->
         rng = np.random.default_rng([int(seed), int(key)])
         out.append(c[rng.integers(len(c), size=n_grasps)])
     return out
+
+
+def retrieved_inputs(net: TypeSelectorNet, index: RetrievalIndex, table: SuccessTable, test_features: np.ndarray,
+                     exclude_objects: Sequence[Sequence[str]] | None = None) -> np.ndarray:  # fmt: skip
+    """s^retr (m, T) for test scenes, retrieved exactly as the net was trained (its k and weighting),
+    on its type axis: a ledger whose types differ from ``net.type_ids`` is refused, not realigned."""
+    if tuple(table.type_ids) != tuple(net.type_ids):
+        raise ValueError(f"ledger type axis {table.type_ids} differs from the selector's {net.type_ids}; "
+                         "build the SuccessTable with type_ids=net.type_ids")  # fmt: skip
+    s, _, _ = retrieved_rates(index, table, test_features, k=net.cfg.k_retrieved, weighting=net.cfg.weighting,
+                              exclude_objects=exclude_objects)  # fmt: skip
+    return s
 
 
 def select_types(
@@ -211,3 +227,24 @@ class OracleSelector:
         best = np.nanargmax(rates, axis=1)
         ids = np.asarray(self.type_ids, dtype=np.int64)
         return np.repeat(ids[best][:, None], n_grasps, axis=1)
+
+
+#: The τ values of the issue's Table 2 / Fig. 6 sweep.
+TABLE2_TAUS: tuple[float, ...] = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1)
+
+
+def standard_selectors(das: TypeSelectorNet, single: TypeSelectorNet, oracle_table: SuccessTable | None = None, *,
+                       taus: Sequence[float] = TABLE2_TAUS, mode: TauMode = "exact") -> dict[str, TypeSelector]:  # fmt: skip
+    """Table 2's rows by name: 'single', 'random' (over the DAS training types), 'oracle' (when a
+    per-test-scene success table is given) and 'das_tau<τ>' for every τ."""
+    if single.uses_rates:
+        raise ValueError("the single-label baseline must be a kind 'single' selector (global feature only)")
+    if tuple(single.type_ids) != tuple(das.type_ids):
+        raise ValueError(f"single-label types {single.type_ids} differ from the DAS types {das.type_ids}")
+    out: dict[str, TypeSelector] = {"single": SingleLabelSelector(single), "random": RandomSelector(das.type_ids)}
+    if oracle_table is not None:
+        out["oracle"] = OracleSelector(oracle_table)
+    for tau in taus:
+        sel = DasSelector(das, float(tau), mode)
+        out[sel.name] = sel
+    return out
