@@ -101,6 +101,8 @@ def _check_inputs(features: np.ndarray, s: np.ndarray | None, n_grasps: int, t: 
     f = np.asarray(features)
     if f.ndim != 2:
         raise ValueError(f"test_features must be (m, F), got shape {f.shape}")
+    if not np.isfinite(f).all():
+        raise ValueError(f"test_features contain NaN or inf (row {int(np.argmax(~np.isfinite(f).all(1)))})")
     if n_grasps < 1:
         raise ValueError(f"n_grasps must be >= 1, got {n_grasps}")
     if s is not None and t is not None:
