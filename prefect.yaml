@@ -32,3 +32,7 @@ deployments:
   entrypoint: flows/gai.py:stage3_sample
   parameters: {profile: tiny}
   work_pool: {name: local-2, job_variables: {}}
+- name: stage2-das
+  entrypoint: flows/das.py:stage2_das
+  parameters: {profile: tiny}
+  work_pool: {name: local-2, job_variables: {}}

@@ -3,7 +3,9 @@
 objects -> partial point clouds -> built-in grasp set -> evaluation -> Stage 0 (typed grasp
 synthesis -> dataset store -> manifest) -> training (completion on the training split, nflow +
 diffusion on raw views, the +Comp nflow on completed clouds; held-out Table 3) -> Stage I (D^succ,
-attempt ledger, retrieval index) -> Stage III (GAI sampling, the Table-4 ablation, Fig. 5).
+attempt ledger, retrieval index) -> Stage III (GAI sampling, the Table-4 ablation, Fig. 5) -> Stage II
+(DAS and the baseline selectors, type-conditioned GAI evaluation: Table 2, Fig. 6) -> report.
+Stage II runs after Stage III because its oracle row reads Stage III's type-unconditioned verdicts.
 
     python -m flows.full_pipeline --profile tiny
 """
@@ -17,7 +19,9 @@ from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.evaluate import evaluate_stage
+from flows.das import stage2_stage
 from flows.gai import stage1_stage, stage3_stage
+from ragrasp.gai.ablation import GAI
 from flows.learning import COMP_METHOD, learning_stage
 from flows.perception import chunks, submit_views
 from flows.stage0 import synthesis_stage
@@ -69,6 +73,10 @@ def full_pipeline(profile: str = "tiny") -> dict:
                 with clock.stage("stage III + ablation"):
                     summary["stage3"] = stage3_stage(prof, trained, s1)
                 print(Path(summary["stage3"]["table4"]).read_text())
+                if prof.stage2.enabled:
+                    with clock.stage("stage II + type-conditioned"):
+                        summary["stage2"] = stage2_stage(prof, trained, s1, Path(summary["stage3"]["results"][GAI]))
+                    print(Path(summary["stage2"]["table2"]).read_text())
     clock.save()
     summary["report"] = str(report_run(run_dir, run_dir / "report", f"ragrasp run report: profile {prof.name}"))
     print(f"report: {summary['report']}")

@@ -27,7 +27,8 @@ from ragrasp.models.training import list_snapshots
 from tasks.common import with_storage
 from tasks.objects import build_objects
 from tasks.gai import (collect_scene_task, evaluate_samples_task, fig5_task, gai_sample_task, index_task, ledger_task,
-                       random_sample_task, table4_task)  # fmt: skip
+                       per_type_task, random_sample_task, table4_task)  # fmt: skip
+from tasks.learning import report_table3
 
 
 @dataclass
@@ -78,8 +79,13 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     results.update({m: f.result() for m, f in evals.items()})
     fractions = {m: f.result()[1] for m, f in samples.items()}
     table = table4_task(results, out, cfg, f"{prof.name} GAI ablation (paper Table 4)")
+    # Table 3 gains the GAI row next to the type-unconditioned baselines
+    per_type = dict(run.per_type)
+    per_type[f"{COMP_METHOD}+GAI"] = per_type_task(results[GAI], out / "gai_per_type.parquet", f"{COMP_METHOD}+GAI")
+    run.table3 = report_table3(per_type, prof.run_dir / "models", f"{prof.name} models")
     summary = {"table4": str(table["markdown"]), "paired": table["paired"], "retrieved_fraction": fractions,
-               "rows": {r["method"]: r["gsr"] for r in table["summary"]}}  # fmt: skip
+               "rows": {r["method"]: r["gsr"] for r in table["summary"]},
+               "results": {m: str(p) for m, p in results.items()}}  # fmt: skip
     if cfg.fig5:
         summary["fig5"] = fig5_stage(prof, run, s1)
     return summary
@@ -110,7 +116,7 @@ def fig5_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> str | None
     return str(fig5_task([(s, m, f.result()) for s, m, f in points], out, cfg))
 
 
-def _trained(prof: Profile) -> LearningRun:
+def trained_run(prof: Profile) -> LearningRun:
     run = learning_stage(prof)
     if run is None or COMP_METHOD not in run.checkpoints:
         raise RuntimeError(f"profile {prof.name!r}: no +Comp model (needs Stage 0 data, learning.methods with nflow "
@@ -122,7 +128,7 @@ def _trained(prof: Profile) -> LearningRun:
 def stage1_collect(profile: str = "tiny") -> dict:
     """Stage I: D^succ, its ledger and the retrieval index (training reused from the cache)."""
     prof = load_profile(profile)
-    s1 = stage1_stage(prof, _trained(prof))
+    s1 = stage1_stage(prof, trained_run(prof))
     print(f"stage 1: D^succ {s1.succ_root}, ledger {s1.ledger}, index {s1.index}")
     return {"succ_root": str(s1.succ_root), "ledger": str(s1.ledger), "index": str(s1.index)}
 
@@ -150,7 +156,7 @@ def stage3_sample(profile: str = "tiny", objects: str | None = None, evaluate: b
     scenes, their evaluation, Table 4 and Fig. 5. With ``objects`` (a profile name or YAML path, e.g.
     a mesh-folder object set): GAI samples for every scene of that object set."""
     prof = load_profile(profile)
-    run = _trained(prof)
+    run = trained_run(prof)
     s1 = stage1_stage(prof, run)
     if objects is not None:
         summary = sample_object_set(prof, run, s1, load_profile(objects), evaluate)

@@ -34,6 +34,7 @@ class LearningRun:
     data_key: str
     checkpoints: dict[str, Path] = field(default_factory=dict)
     results: dict[str, Path] = field(default_factory=dict)  # per-grasp held-out results per method
+    per_type: dict[str, Path] = field(default_factory=dict)  # per-type tables per method (Table 3)
     completion: Path | None = None
     table3: Path | None = None
 
@@ -75,8 +76,9 @@ def learning_stage(prof: Profile) -> LearningRun | None:
     done = {m: f.result() for m, f in evals.items()}
     run.checkpoints = {m: f.result() for m, f in ckpts.items()}
     run.results = {m: r[1] for m, r in done.items()}
+    run.per_type = {m: r[0] for m, r in done.items()}
     run.completion = completion.result() if completion is not None else None
-    run.table3 = report_table3({m: r[0] for m, r in done.items()}, out, f"{prof.name} models")
+    run.table3 = report_table3(run.per_type, out, f"{prof.name} models")
     return run
 
 

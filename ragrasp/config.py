@@ -17,7 +17,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
 from ragrasp.errors import ConfigError
-from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage3Config
+from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage2Config, Stage3Config
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
 from ragrasp.validation import deep_merge, validate_config
@@ -93,6 +93,7 @@ class Profile(BaseModel):
     learning: LearningConfig = Field(default_factory=LearningConfig)
     completion: CompletionStageConfig = Field(default_factory=CompletionStageConfig)
     stage1: Stage1Config = Field(default_factory=Stage1Config)
+    stage2: Stage2Config = Field(default_factory=Stage2Config)
     stage3: Stage3Config = Field(default_factory=Stage3Config)
 
     def version_hash(self) -> str:

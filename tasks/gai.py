@@ -18,7 +18,7 @@ from ragrasp.gai.conditioning import model_and_clouds, scene_features
 from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage3Config
 from ragrasp.gai.retrieve import GraspBank
 from ragrasp.gai.sampler import gai_sample_to_store
-from ragrasp.models.evaluation import evaluate_store
+from ragrasp.models.evaluation import evaluate_store, per_type_table
 from ragrasp.models.sampling import parse_scene_id, sample_to_store
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.retrieval.index import RetrievalIndex
@@ -28,17 +28,17 @@ from tasks.common import LEARNING, cached_options
 from tasks.objects import object_set
 
 #: GAI tasks depend on the learning stack plus the GAI and retrieval packages.
-GAI = (*LEARNING, "gai", "retrieval")
+GAI_CODE = (*LEARNING, "gai", "retrieval")
 
 
-@task(name="train-completion", **cached_options(code=GAI))
+@task(name="train-completion", **cached_options(code=GAI_CODE))
 def train_completion_task(objects_cfg: ObjectSetConfig, train_scenes: list[str], pointcloud_root: Path,
                           cfg: CompletionStageConfig, out_dir: Path) -> Path:  # fmt: skip
     torch.set_num_threads(1)
     return train_scene_completion(object_set(objects_cfg), train_scenes, pointcloud_root, cfg, out_dir)
 
 
-@task(name="stage1-collect-scene", retries=1, **cached_options(code=GAI))
+@task(name="stage1-collect-scene", retries=1, **cached_options(code=GAI_CODE))
 def collect_scene_task(checkpoint: Path, objects_cfg: ObjectSetConfig, scene_id: str, types: list[int],
                        cfg: Stage1Config, pointcloud_root: Path, succ_root: Path, protocol: EvalProtocol) -> list[dict]:  # fmt: skip
     """Generate -> evaluate -> keep successes for one training scene; its ledger rows."""
@@ -58,7 +58,7 @@ def ledger_task(rows: list[list[dict]], out_path: Path, title: str) -> Path:
     return path
 
 
-@task(name="build-retrieval-index", **cached_options(code=GAI))
+@task(name="build-retrieval-index", **cached_options(code=GAI_CODE))
 def index_task(checkpoint: Path, train_scenes: list[str], pointcloud_root: Path, out_dir: Path) -> Path:
     """Global features of every training scene's completed cloud (the +Comp model's encoder)."""
     torch.set_num_threads(1)
@@ -68,7 +68,7 @@ def index_task(checkpoint: Path, train_scenes: list[str], pointcloud_root: Path,
     return index.save(out_dir)
 
 
-@task(name="stage3-gai-sample", **cached_options(code=GAI))
+@task(name="stage3-gai-sample", **cached_options(code=GAI_CODE))
 def gai_sample_task(checkpoint: Path, index_dir: Path, bank_root: Path, test_scenes: list[str], types: list[int],
                     pointcloud_root: Path, out_root: Path, budget: tuple[int, int], cfg: Stage3Config,
                     source_name: str) -> tuple[Path, float]:  # fmt: skip
@@ -83,7 +83,7 @@ def gai_sample_task(checkpoint: Path, index_dir: Path, bank_root: Path, test_sce
     return out_root, report.retrieved_fraction
 
 
-@task(name="stage3-random-sample", **cached_options(code=GAI))
+@task(name="stage3-random-sample", **cached_options(code=GAI_CODE))
 def random_sample_task(checkpoint: Path, test_scenes: list[str], types: list[int], pointcloud_root: Path,
                        out_root: Path, budget: tuple[int, int], cfg: Stage3Config, mode: str) -> Path:  # fmt: skip
     """Base / +Comp samples (random latents) with the same budget (n candidates, keep) as GAI."""
@@ -93,13 +93,19 @@ def random_sample_task(checkpoint: Path, test_scenes: list[str], types: list[int
     return out_root
 
 
-@task(name="evaluate-samples", **cached_options(code=GAI))
+@task(name="evaluate-samples", **cached_options(code=GAI_CODE))
 def evaluate_samples_task(samples: Path | tuple, test_scenes: list[str], objects_cfg: ObjectSetConfig,
                           protocol: EvalProtocol, out_path: Path) -> Path:  # fmt: skip
     """Evaluate every grasp of a samples store (verdicts written back); per-grasp results Parquet."""
     root = samples[0] if isinstance(samples, tuple) else samples
     table = evaluate_store(root, test_scenes, object_set(objects_cfg), protocol=protocol, workers=1)
     return write_parquet(table, out_path)
+
+
+@task(name="per-type-table")
+def per_type_task(results_path: Path, out_path: Path, method: str) -> Path:
+    """The Table-3 per-type rows of one method's per-grasp results."""
+    return write_parquet(per_type_table(pq.read_table(results_path), method), out_path)
 
 
 @task(name="report-table4")

@@ -1,4 +1,6 @@
-"""Stage 0 and learning-core wiring: tasks through `.fn`, then both stages in one flow run."""
+"""Stage 0 to Stage II wiring: tasks through `.fn`, then the whole chain in one flow run."""
+
+from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
@@ -19,6 +21,8 @@ OVERRIDES = {
     "completion": {"steps": 8, "batch_size": 4, "n_partial": 64, "net": {"n_coarse": 32, "feat_dim": 64}},
     "stage1": {"n_pred": 2, "candidates_factor": 2},
     "stage3": {"bootstrap": 20},
+    "stage2": {"taus": [0.5, 1.0, 1.1], "selector": {"max_iter": 20, "val_fraction": 0.0, "hidden": 16, "head_hidden": 8,
+                                                    "batch_size": 8, "ckpt_every": 10, "val_every": 10}},
 }
 
 
@@ -51,6 +55,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     reads), and held-out verdicts written back by evaluation never land in a store retrieval reads."""
     import json
 
+    from flows.das import stage2_stage
     from flows.gai import stage1_stage, stage3_stage
     from flows.learning import COMP_METHOD, learning_stage
     from flows.perception import submit_views
@@ -68,15 +73,16 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
         summary = synthesis_stage(prof, scenes)
         run = learning_stage(prof)
         s1 = stage1_stage(prof, run)
-        return summary, run, s1, stage3_stage(prof, run, s1)
+        s3 = stage3_stage(prof, run, s1)
+        return summary, run, s1, s3, stage2_stage(prof, run, s1, Path(s3["results"]["Base+Comp+Data+Ret"]))
 
-    summary, run, s1, s3 = stages()
+    summary, run, s1, s3, s2 = stages()
     assert summary["scenes"] == 3 and len(list_shards(prof.dataset_root)) == 3
     assert summary["validated"] > 0, "stage 0 validated no grasp on 3 simple objects"
     assert run is not None, "the object split left no typed training grasps (seeded: should not happen)"
     assert set(run.checkpoints) == {"nflow", COMP_METHOD}
     table3 = pq.read_table(run.table3.with_suffix(".parquet")).to_pylist()
-    assert [r["method"] for r in table3] == ["nflow", COMP_METHOD]
+    assert [r["method"] for r in table3] == ["nflow", COMP_METHOD, COMP_METHOD + "+GAI"]
     held = {parse_scene_id(s)[0] for s in run.held_out}
     train = {parse_scene_id(s)[0] for s in run.train_scenes}
     assert held and train and not held & train
@@ -112,3 +118,11 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert {parse_scene_id(s)[0] for s in list_shards(s1.succ_root)} == train  # unchanged by Stage III
     assert 0.0 < s3["retrieved_fraction"]["Base+Comp+Data+Ret"] <= 1.0
     assert s3.get("fig5") and (prof.run_dir / "gai" / "fig5" / "fig5.png").stat().st_size > 1000
+
+    # Stage II: every selector sampled under the same budget; tau = 1.1 is exactly the single-label head
+    t2 = {r["method"]: r for r in pq.read_table(prof.run_dir / "das" / "table2.parquet").to_pylist()}
+    assert set(t2) == {"single", "random", "oracle", "das_tau0.5", "das_tau1", "das_tau1.1", "das_tau1_float32"}
+    assert len({r["n_grasps"] for r in t2.values()}) == 1
+    assert t2["das_tau1.1"]["gsr"] == t2["single"]["gsr"] and t2["das_tau1.1"]["d"] == t2["single"]["d"]
+    assert s2["distinct_plans"] < len(t2)  # identical plans were sampled once
+    assert (prof.run_dir / "das" / "fig6.png").stat().st_size > 1000

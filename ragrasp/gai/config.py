@@ -6,7 +6,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-__all__ = ["CompletionStageConfig", "Stage1Config", "Stage3Config"]
+__all__ = ["CompletionStageConfig", "Stage1Config", "Stage2Config", "Stage3Config"]
 
 
 class CompletionStageConfig(BaseModel):
@@ -55,3 +55,18 @@ class Stage3Config(BaseModel):
     fig5: bool = True
     fig5_types: tuple[int, ...] = ()
     bootstrap: int = Field(1000, ge=10)
+
+
+class Stage2Config(BaseModel):
+    """Stage II (DAS) and the type-conditioned evaluation (Table 2, Fig. 6). ``selector``: overrides of
+    `ragrasp.das.SelectorConfig` for both the DAS net and the single-label baseline (same schedule);
+    ``taus``: the DAS sweep; ``float32_tau_one``: also report DAS at tau = 1.0 with float32 sigmoids
+    (the saturation behaviour of a plain float32 implementation, see `ragrasp.das.select`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = True
+    selector: dict[str, Any] = Field(default_factory=dict)
+    taus: tuple[float, ...] = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1)
+    float32_tau_one: bool = True
+    seed: int = 0

@@ -1,7 +1,8 @@
 """The run report: one Markdown page (+ its PNGs and Parquet tables) from a run directory's artifacts.
 
 Sections appear when their artifacts exist (a tiny run without Fig. 5 snapshots still gets a report):
-Table 4 (GAI ablation), Fig. 5, Table 3 (per-type, type-unconditioned), the Stage I yield per type,
+Table 4 (GAI ablation), Fig. 5, Table 2 and Fig. 6 (type-conditioned, DAS), Table 3 (per-type,
+type-unconditioned, with the GAI row), the Stage I yield per type,
 wall time per stage and the commit of every run. `write_run_report(run_dir, out_dir)` copies the
 referenced files next to the page, so ``out_dir`` (e.g. ``docs/results/<profile>``) is self-contained.
 """
@@ -71,6 +72,13 @@ def write_run_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike, tit
         lines += ["## Fig. 5: success over training iterations, with and without GAI", "",
                   f"![Fig. 5]({_copy(gai / 'fig5' / 'fig5.png', out_dir)})", "",
                   f"Data: `{_copy(gai / 'fig5' / 'fig5.parquet', out_dir)}`.", ""]  # fmt: skip
+    das = run_dir / "das"
+    if (das / "table2.md").exists():
+        lines += [(das / "table2.md").read_text().replace("\n# ", "\n## "), ""]
+        _copy(das / "table2.parquet", out_dir)
+    if (das / "fig6.png").exists():
+        lines += ["## Fig. 6: GSR and diversity D against the DAS threshold τ", "",
+                  f"![Fig. 6]({_copy(das / 'fig6.png', out_dir)})", "", f"Data: `{_copy(das / 'fig6.parquet', out_dir)}`.", ""]  # fmt: skip
     if (models / "table3.md").exists():
         lines += ["## Type-unconditioned per-type success (Table 3 shape)", "",
                   (models / "table3.md").read_text().replace("## ", "### "), ""]  # fmt: skip

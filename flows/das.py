@@ -1,0 +1,74 @@
+"""Stage II (`stage2-das`): the DAS selector and its type-conditioned evaluation (paper Table 2, Fig. 6).
+
+    python -m flows.das --profile tiny
+    prefect deployment run stage2-das/stage2-das -p profile=demo
+
+Reuses the cached training, Stage I and Stage III outputs. Both selectors are trained on the training
+scenes only (features from the retrieval index, targets from the Stage I ledger); every selector's type
+plan for the held-out scenes is sampled with GAI under the same 100-candidate budget and evaluated.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from prefect import flow
+from prefect.task_runners import ProcessPoolTaskRunner
+
+from flows.gai import Stage1Outputs, budget, gai_dir, stage1_stage, stage3_stage, trained_run
+from flows.learning import COMP_METHOD, LearningRun
+from ragrasp.config import Profile, load_profile
+from ragrasp.das import SelectorConfig
+from ragrasp.stage2.plans import plan_hash
+from ragrasp.validation import validate_config
+from tasks.common import with_storage
+from tasks.das import table2_task, train_selector_task, type_plans_task
+from tasks.gai import evaluate_samples_task, gai_sample_task
+
+
+def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_results: Path) -> dict:
+    """Selectors -> type plans -> GAI samples (one per distinct plan) -> verdicts -> Table 2 + Fig. 6."""
+    cfg = prof.stage2
+    out = prof.run_dir / "das"
+    train = with_storage(train_selector_task, prof.root)
+    sel = {kind: validate_config(SelectorConfig, {**cfg.selector, "kind": kind, "seed": cfg.seed}, "stage2.selector")
+           for kind in ("das", "single")}  # fmt: skip
+    ckpts = {k: train.submit(c, s1.index, s1.ledger, out / k) for k, c in sel.items()}
+    ckpt = run.checkpoints[COMP_METHOD]
+    plans = with_storage(type_plans_task, prof.root)(ckpts["das"], ckpts["single"], ckpt, s1.index, s1.ledger,
+                                                     oracle_results, run.held_out, prof.pointcloud_root, cfg.taus,
+                                                     cfg.float32_tau_one, prof.learning.keep, cfg.seed)  # fmt: skip
+    gai_sample, evaluate = with_storage(gai_sample_task, prof.root), with_storage(evaluate_samples_task, prof.root)
+    by_hash, results = {}, {}
+    for name, plan in plans.items():
+        key = plan_hash(plan)
+        if key not in by_hash:
+            samples = gai_sample.submit(ckpt, s1.index, s1.succ_root, run.held_out, plan, prof.pointcloud_root,
+                                        out / "samples" / key, budget(prof), prof.stage3, "dsucc")  # fmt: skip
+            by_hash[key] = evaluate.submit(samples, run.held_out, prof.objects, prof.evaluation.protocol,
+                                           out / "results" / f"{key}.parquet")  # fmt: skip
+        results[name] = by_hash[key]
+    paths = {name: f.result() for name, f in results.items()}
+    taus = {f"das_tau{t:g}": float(t) for t in cfg.taus}
+    report = table2_task(paths, taus, out, prof.stage3.bootstrap, cfg.seed, f"{prof.name} type-conditioned (Table 2)")
+    print(f"stage 2: {len(plans)} selectors, {len(by_hash)} distinct plans sampled")
+    return {"table2": str(report["table2_md"]), "fig6": str(report["fig6_png"]), "distinct_plans": len(by_hash),
+            "selectors": sorted(plans)}  # fmt: skip
+
+
+@flow(name="stage2-das", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
+def stage2_das(profile: str = "tiny") -> dict:
+    prof = load_profile(profile)
+    run = trained_run(prof)
+    s1 = stage1_stage(prof, run)
+    s3 = stage3_stage(prof, run, s1)
+    summary = stage2_stage(prof, run, s1, Path(s3["results"]["Base+Comp+Data+Ret"]))
+    print(Path(summary["table2"]).read_text())
+    return summary
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description="RAGrasp Stage II: DAS and the type-conditioned evaluation")
+    ap.add_argument("--profile", default="tiny")
+    stage2_das(ap.parse_args().profile)

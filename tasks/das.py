@@ -1,0 +1,62 @@
+"""Stage II tasks: the two selectors (DAS and the single-label baseline), every selector's type plans
+for the test scenes, and the Table 2 / Fig. 6 report. Sampling and evaluation reuse `tasks.gai`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import torch
+from prefect import task
+from prefect.artifacts import create_markdown_artifact
+
+from ragrasp.das import DasSelector, SelectorConfig, SuccessTable, load_selector, retrieved_inputs, standard_selectors
+from ragrasp.das import train_selector, write_fig6, write_table2
+from ragrasp.gai.conditioning import model_and_clouds, scene_features
+from ragrasp.models.sampling import parse_scene_id
+from ragrasp.retrieval.index import RetrievalIndex
+from ragrasp.stage2.plans import Plan, oracle_table, plans_from_selections
+from tasks.common import cached_options
+from tasks.gai import GAI_CODE
+
+#: Stage II tasks depend on the GAI stack plus the selector library and its glue.
+DAS_CODE = (*GAI_CODE, "das", "stage2")
+
+
+@task(name="train-selector", **cached_options(code=DAS_CODE))
+def train_selector_task(cfg: SelectorConfig, index_dir: Path, ledger_path: Path, out_dir: Path) -> Path:
+    """Train (or resume) one selector on the training scenes' features and their D^succ statistics."""
+    torch.set_num_threads(1)
+    return train_selector(cfg, RetrievalIndex.load(index_dir), SuccessTable.from_ledger(ledger_path), out_dir)
+
+
+@task(name="type-plans", **cached_options(code=DAS_CODE))
+def type_plans_task(das_ckpt: Path, single_ckpt: Path, comp_ckpt: Path, index_dir: Path, ledger_path: Path,
+                    oracle_results: Path, test_scenes: list[str], pointcloud_root: Path, taus: tuple[float, ...],
+                    float32_tau_one: bool, keep: int, seed: int) -> dict[str, Plan]:  # fmt: skip
+    """{selector name: {test scene: {type: kept grasps}}} for single-label, random, oracle and DAS at every tau."""
+    torch.set_num_threads(1)
+    das, single = load_selector(das_ckpt), load_selector(single_ckpt)
+    net, _, clouds = model_and_clouds(comp_ckpt, pointcloud_root)
+    feats = scene_features(net, clouds, test_scenes)
+    s_retr = retrieved_inputs(das, RetrievalIndex.load(index_dir), SuccessTable.from_ledger(ledger_path, das.type_ids),
+                              feats, exclude_objects=[(parse_scene_id(s)[0],) for s in test_scenes])  # fmt: skip
+    selectors = standard_selectors(das, single, oracle_table(pq.read_table(oracle_results), das.type_ids), taus=taus)
+    if float32_tau_one:
+        sel = DasSelector(das, 1.0, "float32", name="das_tau1_float32")
+        selectors[sel.name] = sel
+    return {name: plans_from_selections(sel.select(feats, s_retr, keep, seed, scene_ids=test_scenes), test_scenes)
+            for name, sel in selectors.items()}  # fmt: skip
+
+
+@task(name="report-table2")
+def table2_task(result_paths: dict[str, Path], taus: dict[str, float], out_dir: Path, n_boot: int, seed: int,
+                title: str) -> dict:  # fmt: skip
+    """Table 2 (every selector) and Fig. 6 (the exact-mode DAS sweep, single / random as references)."""
+    results = {m: pq.read_table(p) for m, p in result_paths.items()}
+    t2_pq, t2_md = write_table2(results, out_dir, n_boot=n_boot, seed=seed)
+    refs = {k: results[k] for k in ("single", "random") if k in results}
+    f6_pq, f6_png = write_fig6({taus[m]: results[m] for m in taus}, out_dir, references=refs, n_boot=n_boot, seed=seed)
+    create_markdown_artifact(key="".join(c if c.isalnum() else "-" for c in title.lower()).strip("-") + "-table2",
+                             markdown=t2_md.read_text(), description=title)  # fmt: skip
+    return {"table2": t2_pq, "table2_md": t2_md, "fig6": f6_pq, "fig6_png": f6_png}
