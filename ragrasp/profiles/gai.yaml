@@ -37,3 +37,5 @@ stage1:
 stage3:
   n_retr: 100
   bootstrap: 1000
+stage2:
+  selector: {max_iter: 1500, val_fraction: 0.0}

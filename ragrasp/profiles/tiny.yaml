@@ -34,3 +34,5 @@ stage1:
 stage3:
   n_retr: 100
   bootstrap: 200
+stage2:
+  selector: {max_iter: 200, val_fraction: 0.0, ckpt_every: 100, val_every: 50}
