@@ -4,7 +4,7 @@
 name: gai
 objects:
   source: procedural
-  n_objects: 48
+  n_objects: 40
   seed: 0
   scales: [0.06, 0.10]
 perception:
@@ -19,7 +19,7 @@ evaluation:
   grasps_per_task: 64
 synthesis:
   types: [1, 6, 7, 8, 11, 26]
-  n_inits: 8
+  n_inits: 6
   seed: 0
 learning:
   preset: demo
