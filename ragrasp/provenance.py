@@ -92,3 +92,55 @@ def code_version(*packages: str, package: Path = _PACKAGE) -> str:
 @lru_cache(maxsize=64)
 def _installed_version(packages: tuple[str, ...]) -> str:
     return _version(packages, _PACKAGE)
+
+
+# ------------------------------------------------------------------------------------------------
+# file content, for cache keys of tasks that read files
+
+
+_HASHES: dict[tuple, str] = {}
+
+
+def _file_hash(path: Path) -> str:
+    """sha256 of a file, memoised on (path, size, mtime, inode): an unchanged file is hashed once."""
+    st = path.stat()
+    memo = (str(path), st.st_size, st.st_mtime_ns, st.st_ino)
+    if memo not in _HASHES:
+        digest = hashlib.sha256()
+        with path.open("rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+        _HASHES[memo] = digest.hexdigest()
+    return _HASHES[memo]
+
+
+def content_fingerprint(path: Path) -> str:
+    """Hash of what a file (or every file of a folder, with relative names) contains; "missing" if absent.
+
+    Keys cache entries on content, not path: a file edited in place gets a new key, a file moved or
+    merely touched keeps its key. Hidden entries (temporary files of interrupted writes) are skipped.
+    """
+    path = Path(path)
+    if path.is_file():
+        return _file_hash(path)
+    if not path.is_dir():
+        return "missing"
+    digest = hashlib.sha256()
+    for sub in sorted(path.rglob("*")):
+        rel = sub.relative_to(path)
+        if sub.is_file() and not any(part.startswith(".") for part in rel.parts):
+            digest.update(rel.as_posix().encode() + b"\0" + _file_hash(sub).encode())
+    return digest.hexdigest()
+
+
+def latest_mtime_ns(path: Path) -> int:
+    """Newest modification time of a file, or of a folder and everything inside it."""
+    path = Path(path)
+    latest = path.stat().st_mtime_ns
+    if path.is_dir():
+        for sub in path.rglob("*"):
+            try:
+                latest = max(latest, sub.stat().st_mtime_ns)
+            except FileNotFoundError:  # removed while walking
+                continue
+    return latest

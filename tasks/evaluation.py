@@ -26,7 +26,7 @@ def count_grasps(grasp_path: Path) -> int:
     return len(load_grasp_set(grasp_path))
 
 
-@task(name="evaluate-chunk", retries=1, **cached_options(code=EVALUATION))
+@task(name="evaluate-chunk", retries=1, **cached_options(code=EVALUATION, reads=("grasp_path",)))
 def evaluate_chunk(grasp_path: Path, start: int, stop: int, objects_cfg: ObjectSetConfig,
                    protocol: EvalProtocol, out_path: Path) -> Path:  # fmt: skip
     """Evaluate records [start, stop) of a grasp file on one core; write their results."""
@@ -35,7 +35,7 @@ def evaluate_chunk(grasp_path: Path, start: int, stop: int, objects_cfg: ObjectS
     return write_parquet(results, out_path)
 
 
-@task(name="merge-results", **cached_options(code=EVALUATION))
+@task(name="merge-results", **cached_options(code=EVALUATION, reads=("chunk_paths",)))
 def merge_results(chunk_paths: list[Path], out_path: Path) -> Path:
     tables = [pq.read_table(p) for p in chunk_paths]
     merged = pa.concat_tables(tables).replace_schema_metadata(tables[0].schema.metadata)

@@ -32,13 +32,18 @@ def split(dataset_root: Path, held_out_fraction: float, seed: int) -> tuple[list
 @task(name="train-model", **cached_options(code=LEARNING))
 def train(cfg: TrainConfig, data_key: str, dataset_root: Path, pointcloud_root: Path, out_dir: Path,
           train_scenes: list[str], val_scenes: list[str]) -> Path:  # fmt: skip
-    """Train (or resume) one model; `data_key` (content fingerprint) is part of the cache key."""
+    """Train (or resume) one model in `out_dir/data-<fingerprint>`; `data_key` is part of the cache key.
+
+    The run folder is keyed on the data fingerprint because train_model (rightly) refuses to resume a
+    checkpoint trained on other data: a changed dataset gets a fresh folder instead of blocking forever.
+    """
     torch.set_num_threads(1)  # two pool slots share two cores
+    out_dir = Path(out_dir) / f"data-{data_key.rsplit('-', 1)[-1][:16]}"
     return train_model(cfg, dataset_root, pointcloud_root, out_dir, train_scenes=train_scenes,
                        val_scenes=val_scenes, progress=False)  # fmt: skip
 
 
-@task(name="evaluate-model", **cached_options(code=LEARNING))
+@task(name="evaluate-model", **cached_options(code=LEARNING, reads=("checkpoint",)))
 def evaluate(checkpoint: Path, data_key: str, held_out: list[str], types: list[int], objects_cfg: ObjectSetConfig,
              pointcloud_root: Path, out_dir: Path, n: int, keep: int, mode: str, protocol: EvalProtocol) -> Path:  # fmt: skip
     """Sample top-`keep` of `n` per (held-out scene, type) and judge them; returns the per-type table."""

@@ -9,7 +9,7 @@ from prefect.artifacts import create_markdown_artifact, create_table_artifact
 
 from ragrasp.config import SynthesisStageConfig
 from ragrasp.dataset.manifest import build_manifest
-from ragrasp.dataset.store import write_shard
+from ragrasp.dataset.store import shard_dir, write_shard
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
 from ragrasp.synthesis.shard import result_to_shard
@@ -20,7 +20,11 @@ from tasks.common import SYNTHESIS, cached_options
 from tasks.objects import object_set
 
 
-@task(name="synthesize-scene", retries=1, **cached_options(code=SYNTHESIS))
+def _shard_written(p: dict) -> list[Path]:
+    return [shard_dir(p["dataset_root"], p["scene_id"])]
+
+
+@task(name="synthesize-scene", retries=1, **cached_options(code=SYNTHESIS, outputs=_shard_written))
 def synthesize(objects_cfg: ObjectSetConfig, scene_id: str, cfg: SynthesisStageConfig, protocol: EvalProtocol,
                dataset_root: Path) -> SceneYield:  # fmt: skip
     """Synthesize + validate typed grasps for one scene and store them as its 'synth' shard."""

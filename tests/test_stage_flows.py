@@ -62,4 +62,4 @@ def test_stage0_then_learning_in_one_flow(prefect_harness, stage_profile):
     assert table is not None, "the object split left no typed training grasps (seeded: should not happen)"
     text = table.read_text()
     assert "nflow" in text and "Avg. Success" in text
-    assert (prof.run_dir / "models" / "nflow" / "checkpoint.pt").exists()
+    assert len(list((prof.run_dir / "models" / "nflow").glob("data-*/checkpoint.pt"))) == 1  # keyed on the data
