@@ -81,6 +81,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert summary["validated"] > 0, "stage 0 validated no grasp on 3 simple objects"
     assert run is not None, "the object split left no typed training grasps (seeded: should not happen)"
     assert set(run.checkpoints) == {"nflow", COMP_METHOD}
+    assert run.checkpoints["nflow"].parent.name.startswith("data-")  # run folders keyed on the data
     table3 = pq.read_table(run.table3.with_suffix(".parquet")).to_pylist()
     assert [r["method"] for r in table3] == ["nflow", COMP_METHOD, COMP_METHOD + "+GAI"]
     held = {parse_scene_id(s)[0] for s in run.held_out}
