@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from ragrasp.hand.kinematics import joint_limits
 from ragrasp.objects.asset import ConvexPart, ObjectAsset, Primitive
 from ragrasp.sim.evaluator import evaluate_grasp_set, lookup_from
 from ragrasp.sim.scene import GraspScene
@@ -245,7 +246,12 @@ def test_synthesizer_yields_validated_typed_grasps(synthesized, name):
     res = synthesized[name]
     asset = CUBE if name == "cube" else CYLINDER
     assert len(res) >= 1
-    assert set(res.type_ids.tolist()) & set(POWER), res.passed
+    # the cube's power attempts left little-finger joints 0.013-0.018 rad past their limits; clipped
+    # onto them (the stored pose must be legal) LF meets MF, so there only precision types validate
+    assert set(res.type_ids.tolist()) & set(POWER if name == "cylinder" else (8, 24)), res.passed
+    lo, hi = joint_limits()
+    for poses in (res.grasps.pregrasp, res.grasps.grasp):
+        assert np.all(poses[:, 7:] >= lo) and np.all(poses[:, 7:] <= hi)  # stored poses re-import exactly
     # every returned grasp passes the evaluator again ...
     table = evaluate_grasp_set(res.grasps, lookup_from([asset]), workers=1)
     assert all(table.column("success").to_pylist())
@@ -287,6 +293,95 @@ def test_synthesis_is_deterministic_per_seed(synthesized):
     for key in ("pregrasp", "grasp", "squeeze"):
         assert np.array_equal(getattr(again.grasps, key), getattr(first.grasps, key))
     assert again.rejections.equals(first.rejections)
-    other = synthesize_scene(CYLINDER, types=(8,), n_inits=4, seed=1)
-    same_types = synthesize_scene(CYLINDER, types=(8,), n_inits=4, seed=0)
+    other = synthesize_scene(CYLINDER, types=(1,), n_inits=4, seed=1)
+    same_types = synthesize_scene(CYLINDER, types=(1,), n_inits=4, seed=0)
+    assert len(same_types) > 0
     assert not np.array_equal(other.grasps.grasp, same_types.grasps.grasp) or len(other) != len(same_types)
+
+
+def test_manifest_success_rates_count_evaluator_failures_of_a_real_shard(tmp_path):
+    """#8 item 8: a Stage 0 shard keeps only successes; its evaluator failures must still be counted."""
+    from ragrasp.dataset.manifest import build_manifest, type_success_rates
+    from ragrasp.dataset.store import write_shard
+    from ragrasp.synthesis.shard import result_to_shard
+
+    from ragrasp.sim.protocol import EvalProtocol
+
+    # a harsher judge (6x the protocol's push) so that candidates that pass every synthesis stage
+    # fail in the evaluator (measured: all 4 Large Diameter attempts slip under -z)
+    res = synthesize_scene(CYLINDER, types=(1,), n_inits=4, seed=0, protocol=EvalProtocol(force_accel=60.0))
+    eval_fail = {}
+    for r in res.rejections.to_pylist():
+        if r["stage"] == "evaluator":
+            eval_fail[r["type_id"]] = eval_fail.get(r["type_id"], 0) + 1
+    assert eval_fail, "the strict protocol is expected to fail some candidates"
+    write_shard(tmp_path, result_to_shard(res, CYLINDER))
+    rows = {r["type_id"]: r for r in build_manifest(tmp_path).objects.to_pylist()}
+    rates = type_success_rates(build_manifest(tmp_path, write=False).objects, CYLINDER.object_id)
+    for tid in res.attempts:
+        n_ok = int(np.sum(res.type_ids == tid))
+        n_eval = n_ok + eval_fail.get(tid, 0)
+        assert rows[tid]["n_evaluated"] == n_eval == res.passed[tid][STAGES[-2]]
+        assert rows[tid]["n_success"] == n_ok
+        if n_eval:
+            assert rates[tid] == pytest.approx(n_ok / n_eval)
+        else:
+            assert np.isnan(rates[tid])
+    assert any(rates[t] < 1.0 for t in eval_fail)
+
+
+# ---------------------------------------------------------------------------------------------
+# type labels: required and forbidden zones under load
+
+
+def _zones(*contacts):
+    from ragrasp.synthesis.type_rules import LoadedContact, contact_zones
+
+    return contact_zones([LoadedContact(b, f, tip) for b, f, tip in contacts])
+
+
+def test_palm_free_fingertip_claw_is_not_a_power_grasp():
+    from ragrasp.synthesis.type_rules import rule_for, satisfied_types
+
+    claw = _zones(*((f + "distal", 1.0, True) for f in ("ff", "mf", "rf", "lf", "th")))
+    for power in (1, 2, 3, 11, 26):
+        assert not rule_for(power).holds(claw), power
+    assert satisfied_types(claw) == (13,)  # Precision Sphere only: Quadpod forbids the little finger
+    assert rule_for(27).violations(claw) == ["forbidden lf"]
+
+
+def test_precision_labels_forbid_the_palm_and_unused_fingers():
+    from ragrasp.synthesis.type_rules import rule_for, satisfied_types
+
+    pinch = _zones(("ffdistal", 1.0, False), ("thdistal", 1.0, False))
+    assert satisfied_types(pinch) == (9,)  # Palmar Pinch only: not Tripod, not Tip Pinch (pads)
+    assert rule_for(9).violations(pinch | {"palm"}) == ["forbidden palm"]
+    tripod = _zones(("ffdistal", 1.0, True), ("mfdistal", 1.0, True), ("thdistal", 1.0, True))
+    assert satisfied_types(tripod) == (14,)  # no longer also Tip Pinch (mf forbidden there)
+    assert "forbidden mf" in rule_for(24).violations(tripod)
+    # tip vs pad is decided per finger by the larger load
+    mixed = _zones(("ffdistal", 0.3, True), ("ffdistal", 1.0, False), ("thdistal", 1.0, False))
+    assert "ff.pad" in mixed and "ff.tip" not in mixed
+
+
+def test_type_rules_cover_every_authored_type():
+    from ragrasp.synthesis.type_rules import TYPE_RULES
+
+    assert set(TYPE_RULES) == set(AUTHORED_TYPES)
+
+
+def test_validated_grasps_satisfy_their_rule_under_load(synthesized):
+    """The label check reads the squeezed state: re-running it on every validated grasp agrees."""
+    from ragrasp.synthesis.type_rules import rule_for, squeezed_zones
+
+    for name, asset in (("cube", CUBE), ("cylinder", CYLINDER)):
+        res = synthesized[name]
+        scene = GraspScene.build(asset)
+        assert len(res.also_satisfies) == len(res)
+        for k, tid in enumerate(res.type_ids):
+            g = res.grasps
+            zones = squeezed_zones(scene, g.pregrasp[k], g.grasp[k], g.squeeze[k])
+            assert rule_for(int(tid)).holds(zones), (name, tid, zones)
+            assert int(tid) in res.also_satisfies[k]
+        labelled = [r for r in res.rejections.to_pylist() if r["stage"] == "label"]
+        assert all(r["reason"].startswith("squeezed contacts: ") for r in labelled)

@@ -7,9 +7,12 @@ the complete shards, never edited in place, so it can not drift from the store. 
 - ``<root>/manifest.parquet``: one row per (object_id, type_id), summed over scales;
 - ``<root>/manifest_scenes.parquet``: one row per (scene, type_id), with the shard's path.
 
-Counts: ``n_grasps`` stored grasps; ``n_evaluated`` of them run through our evaluator;
-``n_success`` evaluator successes; ``n_valid`` training-usable grasps (our verdict where
-evaluated, else the source's own flag); ``n_rejected`` rejected records of that type.
+Counts: ``n_grasps`` stored grasps; ``n_evaluated`` attempts our evaluator judged, i.e. the
+evaluated stored grasps *plus* the rejected records whose stage is ``evaluator`` (Stage 0 and
+Stage I keep only successes as grasps and file every evaluator failure as a rejection, so counting
+stored grasps alone would make every success rate 1.0 or NaN); ``n_success`` evaluator successes;
+``n_valid`` training-usable grasps (our verdict where evaluated, else the source's own flag);
+``n_rejected`` rejected records of that type (any stage).
 ``success_rate = n_success / n_evaluated`` and ``yield_rate = n_valid / (n_grasps + n_rejected)``
 (NaN when the denominator is 0). Type 0 means untyped (e.g. BODex imports).
 """
@@ -34,6 +37,8 @@ from ragrasp.dataset.store import REJECTED_GROUP, list_shards, open_shard, shard
 
 MANIFEST_FILE = "manifest.parquet"
 SCENES_FILE = "manifest_scenes.parquet"
+#: The `rejected.stage` of a record our evaluator ran on and failed (synthesizer / Stage I ledger).
+EVALUATOR_STAGE = "evaluator"
 _COUNTS = ("n_grasps", "n_evaluated", "n_success", "n_valid", "n_rejected")
 
 
@@ -56,7 +61,9 @@ def _scene_rows(root: Path, sid: str) -> list[dict]:
     try:
         types, evaluated, success = get("type_id"), get("evaluated"), get("success")
         valid = np.where(evaluated, success, get("source_success") == 1)
-        rej_types = get("type_id", group[REJECTED_GROUP])
+        rej_group = group[REJECTED_GROUP]
+        rej_types = get("type_id", rej_group)
+        rej_evaluated = np.array([str(s) == EVALUATOR_STAGE for s in get("stage", rej_group).tolist()], dtype=bool)
     except Exception as exc:  # noqa: BLE001
         raise StoreError(f"grasp shard at {path} lacks a counted array: {type(exc).__name__}: {exc}") from exc
     if len(types) != n or len(rej_types) != n_rej:
@@ -66,7 +73,8 @@ def _scene_rows(root: Path, sid: str) -> list[dict]:
     rows = []
     for tid in sorted(set(types.tolist()) | set(rej_types.tolist())) or [0]:
         m = types == tid
-        counts = {"n_grasps": int(m.sum()), "n_evaluated": int(evaluated[m].sum()), "n_success": int(success[m].sum()),
+        n_eval = int(evaluated[m].sum()) + int((rej_evaluated & (rej_types == tid)).sum())
+        counts = {"n_grasps": int(m.sum()), "n_evaluated": n_eval, "n_success": int(success[m].sum()),
                   "n_valid": int(valid[m].sum()), "n_rejected": int((rej_types == tid).sum())}  # fmt: skip
         rows.append({**base, "type_id": int(tid), "type_name": type_name(tid), **counts})
     return rows

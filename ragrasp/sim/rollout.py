@@ -57,6 +57,15 @@ def _approach(scene: GraspScene, pre: np.ndarray, grasp: np.ndarray, squeeze: np
     return steps
 
 
+def approach(scene: GraspScene, pre: np.ndarray, grasp: np.ndarray, squeeze: np.ndarray) -> int:
+    """Reset to `pre` and run the protocol's approach (pre -> grasp -> squeeze); returns mj_steps.
+
+    Leaves the scene in the squeezed state the force trials start from (Stage 0 reads the
+    load-carrying contacts there to check type labels)."""
+    scene.set_pose(pre)
+    return _approach(scene, pre, grasp, squeeze)
+
+
 def _displacement(scene: GraspScene, ref_pos: np.ndarray, ref_quat: np.ndarray) -> tuple[float, float]:
     pos, quat = scene.object_pose()
     dpos = float(np.linalg.norm(pos - ref_pos))

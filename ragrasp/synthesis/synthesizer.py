@@ -2,7 +2,7 @@
 
 Per object x scale scene and grasp type, `n_inits` attempts run through the stages
 
-    fit -> refine -> contact_groups -> qp -> pregrasp -> evaluator
+    fit -> refine -> contact_groups -> qp -> pregrasp -> label -> evaluator
 
 1. fit: surface points x 8 rolls x template variants are fitted rigidly onto the object's
    analytic SDF (`fit.py`); inits passing the 3.2 cm / 32 deg / skeleton-collision filters are
@@ -18,7 +18,13 @@ Per object x scale scene and grasp type, `n_inits` attempts run through the stag
 5. squeeze = grasp + J^T (s f_QP) / (kp rowsum) + the gap-closing offset (`squeeze.py`; s = 20,
    measured: s = 10 validated 87 of 193 evaluated candidates on a 10-scene subset, s = 20 142);
    pregrasp by inflated margin with >= 2 cm clearance (`pregrasp.py`);
-6. evaluator: the foundation's judge (`evaluate_grasp_set`, 1 worker); only successes are kept.
+6. label: the evaluator's approach (pre-grasp -> grasp -> squeeze) is run once in the test scene
+   and the contacts that carry load (> `label_force` N) at the squeezed state must satisfy the
+   type's rule, required *and* forbidden zones (`type_rules.py`: no palm in a pinch, tips for
+   Tripod, pads for Prismatic, ...); else the attempt is rejected, never relabelled;
+7. evaluator: the foundation's judge (`evaluate_grasp_set`, 1 worker); only successes are kept.
+   Every validated grasp also records which *other* types' rules its loaded contacts satisfy
+   (`SynthesisResult.also_satisfies`, the yield report's overlap table).
 
 Every rejected attempt is a row (type_id, stage, reason); the result is deterministic per seed.
 """
@@ -47,8 +53,9 @@ from ragrasp.synthesis.refine import RefineConfig, SynthesisScene, refine
 from ragrasp.synthesis.sdf import ObjectSDF, sample_surface
 from ragrasp.synthesis.squeeze import squeeze_pose
 from ragrasp.synthesis.templates import DEFAULT_TYPES, TYPE_NAMES, templates_for
+from ragrasp.synthesis.type_rules import rule_for, satisfied_types, squeezed_zones
 
-STAGES: tuple[str, ...] = ("fit", "refine", "contact_groups", "qp", "pregrasp", "evaluator")
+STAGES: tuple[str, ...] = ("fit", "refine", "contact_groups", "qp", "pregrasp", "label", "evaluator")
 REJECTION_COLUMNS = ("scene_id", "type_id", "attempt", "stage", "reason")
 
 
@@ -65,6 +72,7 @@ class SynthesisConfig:
     qp_mu_t: float = 0.02
     qp_tol: float = 0.02
     squeeze_force: float = 20.0  # QP force scale: ~20 N total (see squeeze.py on kp = 5 and the 1 mm gap)
+    label_force: float = 0.1  # [N] a contact carries load above this normal force at the squeezed state
 
 
 @dataclass
@@ -83,6 +91,8 @@ class SynthesisResult:
     evaluated: GraspSet | None = None  # every candidate that reached the evaluator
     evaluated_types: np.ndarray | None = None  # (M,) their type ids
     evaluated_metrics: pa.Table | None = None  # the full evaluator table (successes and failures)
+    also_satisfies: list[tuple[int, ...]] = field(default_factory=list)  # per validated grasp: every type
+    #   whose label rule its loaded contacts satisfy (its own type included)
 
     def __len__(self) -> int:
         return len(self.type_ids)
@@ -97,6 +107,7 @@ class _Candidate:
     grasp: np.ndarray
     squeeze: np.ndarray | None = None
     pregrasp: np.ndarray | None = None
+    satisfies: tuple[int, ...] = ()
 
 
 def _rng(seed: int, scene_id: str, type_id: int) -> np.random.Generator:
@@ -200,7 +211,16 @@ def synthesize_scene(
                 reject(tid, k, "pregrasp", reason)
                 continue
             counts["pregrasp"] += 1
-            survivors.append(_Candidate(tid, k, tmpl.key, tmpl.required_groups, grasp, squeeze, pre.pose))
+            t0 = time.perf_counter()
+            zones = squeezed_zones(test, pre.pose, grasp, squeeze, cfg.label_force)
+            why = rule_for(tid).violations(zones)
+            seconds["label"] += time.perf_counter() - t0
+            if why:
+                reject(tid, k, "label", "squeezed contacts: " + "; ".join(why))
+                continue
+            counts["label"] += 1
+            survivors.append(_Candidate(tid, k, tmpl.key, tmpl.required_groups, grasp, squeeze, pre.pose,
+                                        satisfied_types(zones)))  # fmt: skip
 
     t0 = time.perf_counter()
     keep: list[int] = []
@@ -244,7 +264,7 @@ def synthesize_scene(
                                    pa.int64() if name in ("type_id", "attempt") else pa.string())
                     for i, name in enumerate(REJECTION_COLUMNS)})  # fmt: skip
     return SynthesisResult(sid, grasps, type_ids, variants, metrics, rej, attempts, passed, seconds,
-                           evaluated, evaluated_types, evaluated_metrics)
+                           evaluated, evaluated_types, evaluated_metrics, [survivors[i].satisfies for i in keep])
 
 
 def _fit_reason(fit, cfg: FitConfig) -> str:

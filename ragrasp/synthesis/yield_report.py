@@ -1,7 +1,10 @@
 """Stage-0 yield statistics: per type, attempts, how many passed each stage, validated grasps.
 
 A `SceneYield` is the small, picklable summary of one scene's `SynthesisResult` (what a Prefect
-task returns and a benchmark aggregates); `yield_rows` pools scenes into one row per type.
+task returns and a benchmark aggregates); `yield_rows` pools scenes into one row per type (the
+attempt -> stage -> validated funnel) and `overlap_rows` into the label-overlap table: for the
+validated grasps of type t, how many also satisfy type u's label rule (`type_rules.py`). A
+diagonal-only table means the labels tell the types apart.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ class SceneYield:
     passed: dict[int, dict[str, int]]
     validated: dict[int, int]
     seconds: dict[str, float] = field(default_factory=dict)
+    overlap: dict[int, dict[int, int]] = field(default_factory=dict)  # t -> u -> validated t-grasps satisfying u
 
     @property
     def validated_total(self) -> int:
@@ -30,7 +34,41 @@ def scene_yield(result: SynthesisResult) -> SceneYield:
     counts = Counter(int(t) for t in result.type_ids)
     return SceneYield(result.scene_id, {int(k): int(v) for k, v in result.attempts.items()},
                       {int(k): {s: int(n) for s, n in v.items()} for k, v in result.passed.items()},
-                      dict(counts), dict(result.seconds))  # fmt: skip
+                      dict(counts), dict(result.seconds), overlap_counts(result.type_ids, result.also_satisfies))  # fmt: skip
+
+
+def overlap_counts(type_ids, also_satisfies) -> dict[int, dict[int, int]]:
+    """{t: {u: number of validated t-grasps whose loaded contacts satisfy u's rule}}."""
+    out: dict[int, Counter] = {}
+    for t, sat in zip(type_ids, also_satisfies):
+        out.setdefault(int(t), Counter()).update(int(u) for u in sat)
+    return {t: dict(c) for t, c in out.items()}
+
+
+def overlap_rows(yields: list[SceneYield]) -> tuple[list[int], list[dict]]:
+    """(types, rows): per validated type t, `validated` and `also_<u>` counts pooled over scenes."""
+    types = sorted({t for y in yields for t in y.attempts})
+    rows = []
+    for t in types:
+        acc = Counter()
+        for y in yields:
+            acc.update(y.overlap.get(t, {}))
+        rows.append({"type_id": t, "validated": sum(y.validated.get(t, 0) for y in yields),
+                     **{f"also_{u}": int(acc.get(u, 0)) for u in types}})  # fmt: skip
+    return types, rows
+
+
+def overlap_markdown(yields: list[SceneYield]) -> list[str]:
+    """The overlap table as Markdown lines (rows: a grasp's type; columns: rules it also satisfies)."""
+    types, rows = overlap_rows(yields)
+    lines = ["Label overlap: validated grasps of the row type whose loaded contacts also satisfy the "
+             "column type's rule (the diagonal is the row's own count).", "",
+             "| type | validated | " + " | ".join(str(u) for u in types) + " |", "|" + "---|" * (len(types) + 2)]  # fmt: skip
+    for r in rows:
+        cells = [f"{r['type_id']} {type_name(r['type_id'])}", str(r["validated"])]
+        cells += [str(r[f"also_{u}"]) if r[f"also_{u}"] else "." for u in types]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
 
 
 def yield_rows(yields: list[SceneYield]) -> list[dict]:
@@ -59,4 +97,5 @@ def yield_markdown(title: str, yields: list[SceneYield]) -> str:
     total = sum(y.validated_total for y in yields)
     lines += ["", f"{len(yields)} scenes, {with_grasp} with >= 1 validated grasp, {total} validated grasps "
               "(the last stage column, 'evaluator', counts validated grasps)."]  # fmt: skip
+    lines += ["", *overlap_markdown(yields)]
     return "\n".join(lines) + "\n"
