@@ -277,3 +277,16 @@ def test_old_import_paths_still_work():
     cfg = grasp_model.GraspModelConfig(kind="diffusion", **SMALL)
     assert cfg == grasp_model.GraspModelConfig.model_validate({"kind": "diffusion", **SMALL}) and cfg.kind == "diffusion"
     assert isinstance(make_model(), grasp_model.GraspModelBase)
+
+
+def test_sampler_bench_round_trip_reports_nan_as_a_failure():
+    from ragrasp.bench.sampler import roundtrip, worst
+
+    value, bad = worst([torch.tensor([1e-3, float("nan")]), torch.tensor([5.0])])
+    assert bad == 1 and value != value  # NaN stays NaN (max(x, nan) would have kept 5.0)
+    assert worst([torch.tensor([1e-3, 2e-3], dtype=torch.float64)]) == (2e-3, 0)
+    model = make_model(seed=6)
+    res = roundtrip(model, clouds(2, seed=3), torch.tensor([[1, 2], [3, 4]]), n=16, keep=4, seed=0)
+    assert res["inverse_roundtrip_rad_nonfinite"] == 0 and res["float32_roundtrip_rad_nonfinite"] == 0
+    assert res["inverse_roundtrip_max_rad"] < 1e-9 and res["inverse_roundtrip_max_m"] < 1e-10
+    assert 0 < res["float32_roundtrip_max_rad"] < 1e-2 and 0 < res["float32_latent_roundtrip_max_rad"] < 1e-1

@@ -155,8 +155,8 @@ def main(argv: list[str] | None = None) -> dict:
                          "0 = torch's default)")
     ap.add_argument("--no-full", action="store_true", help="skip timing the spec's full-size flow")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--train-iters", type=int, default=150, help="iterations of the round-trip model")
-    ap.add_argument("--train-batch", type=int, default=32)
+    ap.add_argument("--train-iters", type=int, default=120, help="iterations of the round-trip model")
+    ap.add_argument("--train-batch", type=int, default=16)
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
