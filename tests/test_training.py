@@ -165,3 +165,50 @@ def test_flat_pre_split_checkpoints_still_load_and_resume(store, tmp_path):
     assert isinstance(model, GraspFlowModel) and tc == c
     hist = load_checkpoint(train_model(c, ds, pc, run, progress=False))["history"]
     assert [r["loss"] for r in hist] == [r["loss"] for r in ref]
+
+
+class _LineFit(torch.nn.Module):
+    """A trainable that is not a grasp model: least squares on a seeded line."""
+
+    def __init__(self):
+        super().__init__()
+        self.w = torch.nn.Parameter(torch.zeros(2))
+
+    def loss(self, batch, generator=None):
+        x, y = batch
+        err = ((self.w[0] * x + self.w[1] - y) ** 2).mean()
+        return err, {"mse": err.detach()}
+
+
+class _LineData:
+    def __init__(self, seed):
+        self.seed = seed
+
+    def batch(self, step):
+        g = torch.Generator().manual_seed(self.seed * 100_003 + step)
+        x = torch.rand(16, generator=g)
+        return x, 3 * x - 1 + 0.01 * torch.randn(16, generator=g)
+
+
+def test_fit_is_generic_resumes_and_snapshots(tmp_path):
+    from ragrasp.models.fit import FitConfig, fit
+    from ragrasp.models.fit import list_snapshots as snaps
+
+    fc = FitConfig(max_iter=30, lr=0.3, lr_min=0.01, ckpt_every=10, init_batch=False, schedule="cosine",
+                   save_rng=False, val_every=10, val_batches=2)  # fmt: skip
+    torch.manual_seed(0)
+    a = fit(_LineFit(), _LineData(0), fc, val=_LineData(1), checkpoint_path=tmp_path / "a.pt", snapshot_dir=tmp_path / "sa")
+    assert a.step == 30 and not a.stopped_early and len(a.losses) == 30 and a.losses[-1] < 0.2 * a.losses[0]
+    assert [r["step"] for r in a.history if r["split"] == "val"] == [10, 20, 30]
+    torch.manual_seed(0)
+    part = fit(_LineFit(), _LineData(0), fc, checkpoint_path=tmp_path / "b.pt", snapshot_dir=tmp_path / "sb",
+               val=_LineData(1), stop_after=13)  # fmt: skip
+    assert part.stopped_early and part.step == 13
+    b = fit(_LineFit(), _LineData(0), fc, val=_LineData(1), checkpoint_path=tmp_path / "b.pt", snapshot_dir=tmp_path / "sb")
+    assert b.resumed_from == 13 and b.losses == a.losses
+    assert [s for s, _ in snaps(tmp_path / "sa")] == [s for s, _ in snaps(tmp_path / "sb")] == [10, 20, 30]
+    with pytest.raises(ValueError, match="refused"):
+        def refuse(state):
+            raise ValueError("refused")
+
+        fit(_LineFit(), _LineData(0), fc, checkpoint_path=tmp_path / "b.pt", accept=refuse)

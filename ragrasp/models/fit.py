@@ -224,6 +224,7 @@ def fit(
         result.history = list(state["history"])
         elapsed = float(state.get("elapsed_s", 0.0))
     if result.step >= cfg.max_iter:
+        trainable.eval()
         result.wall_s = time.perf_counter() - t_wall
         return result
 
@@ -288,7 +289,8 @@ def fit(
             bar.update(1)
             bar.set_postfix(loss=f"{row['loss']:.4f}")
             if log_every and result.step % log_every == 0:
-                print(f"[{desc}] step {result.step}/{cfg.max_iter} loss {row['loss']:.4f}", flush=True)
+                extra = " ".join(f"{k} {v:.4g}" for k, v in _floats(parts).items())
+                print(f"[{desc}] step {result.step}/{cfg.max_iter} loss {row['loss']:.4f} {extra}", flush=True)
             if result.step % cfg.val_every == 0 or result.step == cfg.max_iter:
                 vrow = _validate(trainable, val, cfg, result.step)
                 if vrow is not None:
