@@ -229,7 +229,7 @@ def test_mobius_inverse_iterates_to_its_tolerance(dtype, tol):
     R, t, c = (x.to(dtype) for x in rand_batch(2000, 7))
     exact = _saturated_mobius(dtype)
     z, _ = exact(R, c, t[:, :1])
-    x_ref, _ = exact.inverse(z, c, t[:, :1])
+    x_ref = exact.inverse(z, c, t[:, :1])[0].detach()
     starved = _saturated_mobius(dtype, n_bisect=1, n_newton=0)
     x, _ = starved.inverse(z, c, t[:, :1])
     x = x.detach()

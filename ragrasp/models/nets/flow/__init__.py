@@ -1,6 +1,9 @@
 """Conditional Moebius normalizing flow on SO(3) x R^3 with an exact inverse.
 
+Owns the SO(3) helpers (`so3`), the bijections (`transforms`; every Moebius inverse solved to a
+checked tolerance) and the conditional flow with the grasp-type embedding (`conditional_flow`).
 Densities are w.r.t. Haar measure on SO(3) normalised to mass 1 times Lebesgue measure on R^3.
+Plain torch: must not import anything of ragrasp outside this package.
 """
 
 from ragrasp.models.nets.flow.conditional_flow import ConditionalSO3R3Flow, FlowLatent, GraspTypeEmbedding
