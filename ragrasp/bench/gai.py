@@ -38,6 +38,16 @@ def _retrieved_fraction(samples_root: Path) -> float:
     return got / total if total else float("nan")
 
 
+def run_pipeline(profile: str) -> int:
+    """`python -m flows.full_pipeline --profile <profile>` in a subprocess (cached stages are reused)."""
+    env = dict(os.environ)
+    env.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180")
+    proc = subprocess.run([sys.executable, "-m", "flows.full_pipeline", "--profile", profile], cwd=PROJECT_ROOT, env=env)
+    if proc.returncode != 0:
+        print(f"bench: the pipeline failed (exit {proc.returncode})", file=sys.stderr)
+    return proc.returncode
+
+
 def summarize(run_dir: Path) -> dict:
     """The benchmark's figures from a finished run directory."""
     gai = run_dir / "gai"
@@ -60,14 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     prof = load_profile(a.profile)
     t0 = time.perf_counter()
-    if not a.summary_only:
-        env = dict(os.environ)
-        env.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180")
-        proc = subprocess.run([sys.executable, "-m", "flows.full_pipeline", "--profile", a.profile], cwd=PROJECT_ROOT,
-                              env=env)  # fmt: skip
-        if proc.returncode != 0:
-            print(f"bench.gai: the pipeline failed (exit {proc.returncode})", file=sys.stderr)
-            return proc.returncode
+    if not a.summary_only and (rc := run_pipeline(a.profile)) != 0:
+        return rc
     out = summarize(prof.run_dir)
     out["minutes"] = round((time.perf_counter() - t0) / 60.0, 2)
     runs = read_timings(prof.run_dir)

@@ -1,0 +1,54 @@
+"""DAS benchmark (a command, not a test): `python -m ragrasp.bench.das [--profile gai]`.
+
+The same profile and cache as `ragrasp.bench.gai`: runs `python -m flows.full_pipeline` in a
+subprocess (or, with ``--summary-only``, only reads a finished run), then prints, as the last line,
+one JSON object from Stage II's own outputs (`<run>/das/table2.parquet`, `fig6.parquet`):
+single_gsr / single_d (the single-label classifier), das_gsr / das_d (DAS at tau = 1.0, exact
+probabilities: by construction the single-label head, see `ragrasp.das.select`), das_f32_gsr /
+das_f32_d (tau = 1.0 with float32 sigmoids, the saturation behaviour), random_gsr / random_d,
+oracle_gsr, tau_sweep (list of {tau, gsr, d, types_per_object}) and minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import pyarrow.parquet as pq
+
+from ragrasp.bench.gai import run_pipeline
+from ragrasp.config import load_profile
+
+
+def summarize(run_dir) -> dict:
+    das = run_dir / "das"
+    rows = {r["method"]: r for r in pq.read_table(das / "table2.parquet").to_pylist()}
+    get = lambda m, k: rows[m][k] if m in rows else float("nan")  # noqa: E731
+    sweep = [{"tau": r["tau"], "gsr": r["gsr"], "d": r["d"], "types_per_object": r["types_per_object"]}
+             for r in pq.read_table(das / "fig6.parquet").to_pylist()]  # fmt: skip
+    return {"single_gsr": get("single", "gsr"), "single_d": get("single", "d"),
+            "das_gsr": get("das_tau1", "gsr"), "das_d": get("das_tau1", "d"),
+            "das_f32_gsr": get("das_tau1_float32", "gsr"), "das_f32_d": get("das_tau1_float32", "d"),
+            "random_gsr": get("random", "gsr"), "random_d": get("random", "d"), "oracle_gsr": get("oracle", "gsr"),
+            "tau_sweep": sweep}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", default="gai")
+    ap.add_argument("--summary-only", action="store_true", help="only read an existing run's outputs")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    if not a.summary_only and (rc := run_pipeline(a.profile)) != 0:
+        return rc
+    out = summarize(load_profile(a.profile).run_dir)
+    out["minutes"] = round((time.perf_counter() - t0) / 60.0, 2)
+    for k, v in out.items():
+        print(f"{k:>14}: {v}")
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
