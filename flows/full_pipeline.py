@@ -13,6 +13,7 @@ Stage II runs after Stage III because its oracle row reads Stage III's type-unco
 from __future__ import annotations
 
 import argparse
+import hashlib
 from pathlib import Path
 
 from prefect import flow
@@ -33,6 +34,10 @@ from tasks.reports import report_run
 from tasks.objects import build_objects
 
 
+def _digest(*configs) -> str:
+    return hashlib.sha256("|".join(c.model_dump_json() for c in configs).encode()).hexdigest()[:12]
+
+
 @flow(name="full-pipeline", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
 def full_pipeline(profile: str = "tiny") -> dict:
     prof = load_profile(profile)
@@ -42,16 +47,18 @@ def full_pipeline(profile: str = "tiny") -> dict:
         manifest, scene_ids = with_storage(build_objects, root)(prof.objects, run_dir / "objects_manifest.parquet")
         print(f"objects: {len(scene_ids)} scenes, manifest {manifest}")
         views = submit_views(prof, scene_ids)
+        # one folder per (object set, built-in grasp settings): a changed profile never evaluates stale parts
+        builtin_dir = run_dir / "builtin_grasps" / _digest(prof.objects, prof.builtin_grasps)
         grasp_files = [
             with_storage(builtin_grasps, root).submit(prof.objects, chunk, prof.builtin_grasps,
-                                                      run_dir / "builtin_grasps" / f"part_{k:04d}.parquet")  # fmt: skip
+                                                      builtin_dir / f"part_{k:04d}.parquet")  # fmt: skip
             for k, chunk in enumerate(chunks(scene_ids, 4))
         ]
         rendered = [v for f in views for v in f.result()]
         print(f"point clouds: {len(rendered)} scenes in {prof.pointcloud_root}")
     with clock.stage("built-in grasps"):
         [f.result() for f in grasp_files]
-        results, agg = evaluate_stage(prof, run_dir / "builtin_grasps", run_dir / "evaluation",
+        results, agg = evaluate_stage(prof, builtin_dir, run_dir / "evaluation",
                                       f"{prof.name} builtin grasps")  # fmt: skip
         print(f"evaluation: {results}\n" + "\n".join(f"  {k}: {v}" for k, v in agg.items()))
     summary = {"builtin": agg}

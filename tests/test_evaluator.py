@@ -162,3 +162,20 @@ def test_diversity_is_lower_for_spread_out_grasps():
     spread[:, 7:] = rng.normal(size=(50, 22))
     assert diversity(line)[0] == pytest.approx(1.0)
     assert diversity(spread)[0] < 0.2
+
+
+def test_two_threads_evaluate_the_same_scene_like_one():
+    """Thread-pool task runners evaluate in threads of one process: each thread must get its own
+    compiled scene (one MjData stepped by two threads crashes MuJoCo) and identical verdicts."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    pre, grasp, squeeze = fixture("cube_power")
+    n = 3
+    gs = GraspSet([CUBE.object_id] * n, [CUBE.scale] * n, np.repeat(pre[None], n, 0), np.repeat(grasp[None], n, 0),
+                  np.repeat(squeeze[None], n, 0), [f"g{i}" for i in range(n)])  # fmt: skip
+    serial = evaluate_grasp_set(gs, LOOKUP, workers=1)
+    with ThreadPoolExecutor(2) as pool:
+        both = list(pool.map(lambda _: evaluate_grasp_set(gs, LOOKUP, workers=1), range(2)))
+    for t in both:
+        assert t.column("success").to_pylist() == serial.column("success").to_pylist()
+        np.testing.assert_array_equal(t.column("delta_pos").to_numpy(), serial.column("delta_pos").to_numpy())

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import multiprocessing as mp
+import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from concurrent.futures import Executor, ProcessPoolExecutor
@@ -51,18 +52,23 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
 
 
-_SCENES: OrderedDict[tuple[str, str, str], GraspScene] = OrderedDict()
 _MAX_SCENES = 16
+_LOCAL = threading.local()
 
 
 def _scene_for(asset: ObjectAsset, protocol: EvalProtocol) -> GraspScene:
-    """A per-process LRU of compiled scenes: a worker compiles each scene once across chunks."""
+    """A per-thread LRU of compiled scenes: a worker compiles each scene once across chunks.
+
+    Per *thread*, not per process: a GraspScene owns one MjData, and two threads stepping the same
+    MjData (two evaluation tasks under a thread-pool task runner) crash MuJoCo."""
+    scenes: OrderedDict[tuple[str, str, str], GraspScene] = getattr(_LOCAL, "scenes", None) or OrderedDict()
+    _LOCAL.scenes = scenes
     geometry = hashlib.sha1(b"".join(np.ascontiguousarray(p.vertices).tobytes() for p in asset.parts)).hexdigest()
     key = (asset.scene_id, geometry, protocol.version_hash())
-    scene = _SCENES.pop(key, None) or GraspScene.build(asset, protocol)
-    _SCENES[key] = scene
-    while len(_SCENES) > _MAX_SCENES:
-        _SCENES.popitem(last=False)
+    scene = scenes.pop(key, None) or GraspScene.build(asset, protocol)
+    scenes[key] = scene
+    while len(scenes) > _MAX_SCENES:
+        scenes.popitem(last=False)
     return scene
 
 
