@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
+from ragrasp.models.contrastive import ContrastiveConfig, train_contrastive
 from ragrasp.models.nets.encoder import (
-    ContrastiveConfig,
     EncoderConfig,
     ObjectEncoder,
     encode_points,
@@ -17,7 +17,6 @@ from ragrasp.models.nets.encoder import (
     retrieval_rate,
     squared_l2,
     supcon_loss,
-    train_contrastive,
 )
 
 SMALL = EncoderConfig(out_dim=32, n_centres=(32, 8), k_neighbours=(8, 4), sa1_widths=(16, 16),

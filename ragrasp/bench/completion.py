@@ -11,7 +11,7 @@
    view of every held-out scene; gallery: *all other* views of all scenes (train and held-out).
    A hit: the nearest neighbour is another view of the same scene (same object, same scale).
    Fairness: "with" and "without" use the same encoder architecture, the same initial weights,
-   the same objective (SupCon on train scenes, `encoder.train_contrastive`), seed, steps and
+   the same objective (SupCon on train scenes, `ragrasp.models.contrastive.train_contrastive`), seed, steps and
    augmentation; they differ only in their input: the raw partial views ("without") or the PCN
    completions of those same views ("with"); each arm's encoder is trained and queried on its own
    kind of input (as in the paper, where the flow's backbone sees completed clouds and the Base
@@ -53,14 +53,13 @@ from ragrasp.models.completion import (
     save_completion_checkpoint,
     train_completion,
 )
+from ragrasp.models.contrastive import ContrastiveConfig, train_contrastive
 from ragrasp.models.nets.encoder import (
-    ContrastiveConfig,
     EncoderConfig,
     ObjectEncoder,
     encode_points,
     retrieval_hits,
     retrieval_rate,
-    train_contrastive,
 )
 from ragrasp.models.pairs import PairConfig, build_pairs
 from ragrasp.objects.config import ObjectSetConfig

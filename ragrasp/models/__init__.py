@@ -4,7 +4,8 @@ Rooms: `nets/` (plain torch networks: encoder, flow/, heads, denoiser, completio
 `generators/` (the generator interface, per-kind configs, registry; nflow and the diffusion
 baseline), `fit` (the one training loop), `checkpoints` (checkpoint formats and `load_model`),
 `train_config` / `data` / `curves` / `training` (grasp-generator runs on a grasp store),
-`completion` / `pairs` (the completion network's data and runs), `sampling` / `evaluation`
+`completion` / `pairs` (the completion network's data and runs), `contrastive` (the encoder's
+retrieval training), `sampling` / `evaluation`
 (trained models -> grasp store -> Table 3). Old paths (`grasp_model`, `diffusion`, `encoder`,
 `heads`, `flow`) re-export the moved names. The package must not import Prefect, `tasks/` or
 `flows/`; lower rooms never import higher ones (nets < generators < fit / checkpoints < training <

@@ -32,16 +32,16 @@ parameters, so ‖f‖² ≈ out_dim for every cloud: ranking by the squared L2 
 retrieval (Eq. 9) is then equivalent to ranking by cosine similarity, which is what the
 contrastive objective below trains.
 
-Training for retrieval (`train_contrastive`): a supervised-contrastive (SupCon) objective on
-training objects, positives = other clouds of the same scene (object × scale), with point
-resampling and 1 mm jitter as augmentation. The encoder has no batch statistics (no BatchNorm),
+Training for retrieval (`supcon_loss` here; the run, `train_contrastive`, in
+`ragrasp.models.contrastive`): a supervised-contrastive (SupCon) objective on training objects,
+positives = other clouds of the same scene (object × scale), with point resampling and 1 mm
+jitter as augmentation. The encoder has no batch statistics (no BatchNorm),
 so a cloud's feature does not depend on the rest of its batch.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,7 +49,6 @@ import torch
 from torch import nn
 
 __all__ = [
-    "ContrastiveConfig",
     "EncoderConfig",
     "ObjectEncoder",
     "encode_points",
@@ -61,7 +60,6 @@ __all__ = [
     "retrieval_rate",
     "squared_l2",
     "supcon_loss",
-    "train_contrastive",
 ]
 
 _FPS_WEIGHTS = (1.0, math.pi, math.e)
@@ -242,76 +240,3 @@ def supcon_loss(features: torch.Tensor, labels: torch.Tensor, temperature: float
     if bool((n_pos == 0).any()):
         raise ValueError("every anchor needs a positive in the batch")
     return -(log_prob.masked_fill(~pos, 0.0).sum(1) / n_pos).mean()
-
-
-@dataclass(frozen=True)
-class ContrastiveConfig:
-    steps: int = 200
-    scenes_per_batch: int = 12
-    views_per_scene: int = 2
-    temperature: float = 0.1
-    lr: float = 1e-3
-    lr_min: float = 1e-4
-    weight_decay: float = 0.01
-    grad_clip: float = 10.0
-    jitter_m: float = 0.001
-    resample: bool = True
-    seed: int = 0
-    time_budget_s: float | None = None
-
-
-def train_contrastive(
-    encoder: ObjectEncoder,
-    clouds: np.ndarray | torch.Tensor,
-    labels: np.ndarray,
-    cfg: ContrastiveConfig | None = None,
-    *,
-    log_every: int = 0,
-) -> list[float]:
-    """Train `encoder` with SupCon on clouds (P,N,3) grouped by integer `labels` (P,) (one label
-    per scene); returns the per-step losses. Seeded (one torch.Generator); labels with fewer than
-    `views_per_scene` clouds are never drawn."""
-    cfg = cfg or ContrastiveConfig()
-    pts = torch.as_tensor(np.asarray(clouds, dtype=np.float32))
-    labels = np.asarray(labels)
-    groups = [np.flatnonzero(labels == u) for u in np.unique(labels)]
-    groups = [g for g in groups if len(g) >= cfg.views_per_scene]
-    if len(groups) < 2:
-        raise ValueError("contrastive training needs at least 2 labels with enough clouds each")
-    gen = torch.Generator().manual_seed(int(cfg.seed))
-    opt = torch.optim.AdamW(encoder.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    n_scenes = min(cfg.scenes_per_batch, len(groups))
-    n = pts.shape[1]
-    losses: list[float] = []
-    t0 = time.perf_counter()
-    encoder.train()
-    for step in range(cfg.steps):
-        if cfg.time_budget_s is not None and time.perf_counter() - t0 > cfg.time_budget_s:
-            break
-        t = step / max(cfg.steps, 1)
-        for group in opt.param_groups:
-            group["lr"] = cfg.lr_min + 0.5 * (cfg.lr - cfg.lr_min) * (1 + math.cos(math.pi * t))
-        chosen = torch.randperm(len(groups), generator=gen)[:n_scenes].tolist()
-        rows, lab = [], []
-        for gi in chosen:
-            members = groups[gi]
-            pick = torch.randperm(len(members), generator=gen)[: cfg.views_per_scene].tolist()
-            rows.extend(int(members[p]) for p in pick)
-            lab.extend([gi] * len(pick))
-        x = pts[torch.tensor(rows)]
-        if cfg.resample:
-            sub = torch.randint(0, n, (len(rows), n), generator=gen)
-            x = torch.gather(x, 1, sub[..., None].expand(-1, -1, 3))
-        if cfg.jitter_m > 0:
-            x = x + cfg.jitter_m * torch.randn(x.shape, generator=gen)
-        loss = supcon_loss(encoder(x), torch.tensor(lab), cfg.temperature)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        if cfg.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(encoder.parameters(), cfg.grad_clip)
-        opt.step()
-        losses.append(float(loss.detach()))
-        if log_every and (step + 1) % log_every == 0:
-            print(f"[encoder] step {step + 1}/{cfg.steps} supcon {losses[-1]:.4f}", flush=True)
-    encoder.eval()
-    return losses
