@@ -20,6 +20,7 @@ from flows.gai import Stage1Outputs, budget, gai_dir, stage1_stage, stage3_stage
 from flows.learning import COMP_METHOD, LearningRun
 from ragrasp.config import Profile, load_profile
 from ragrasp.das import SelectorConfig
+from ragrasp.models.sampling import parse_scene_id
 from ragrasp.stage2.plans import plan_hash
 from ragrasp.validation import validate_config
 from tasks.common import with_storage
@@ -27,10 +28,13 @@ from tasks.das import table2_task, train_selector_task, type_plans_task
 from tasks.gai import evaluate_samples_task, gai_sample_task
 
 
-def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_results: Path) -> dict:
+def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_results: Path) -> dict | None:
     """Selectors -> type plans -> GAI samples (one per distinct plan) -> verdicts -> Table 2 + Fig. 6."""
     cfg = prof.stage2
     out = prof.run_dir / "das"
+    if len({parse_scene_id(s)[0] for s in run.train_scenes}) < 2:
+        print("stage 2: skipped (leave-self-out training needs >= 2 training objects)")
+        return None
     train = with_storage(train_selector_task, prof.root)
     sel = {kind: validate_config(SelectorConfig, {**cfg.selector, "kind": kind, "seed": cfg.seed}, "stage2.selector")
            for kind in ("das", "single")}  # fmt: skip
@@ -64,8 +68,9 @@ def stage2_das(profile: str = "tiny") -> dict:
     s1 = stage1_stage(prof, run)
     s3 = stage3_stage(prof, run, s1)
     summary = stage2_stage(prof, run, s1, Path(s3["results"]["Base+Comp+Data+Ret"]))
-    print(Path(summary["table2"]).read_text())
-    return summary
+    if summary:
+        print(Path(summary["table2"]).read_text())
+    return summary or {}
 
 
 if __name__ == "__main__":

@@ -83,7 +83,8 @@ def full_pipeline(profile: str = "tiny") -> dict:
                 if prof.stage2.enabled:
                     with clock.stage("stage II + type-conditioned"):
                         summary["stage2"] = stage2_stage(prof, trained, s1, Path(summary["stage3"]["results"][GAI]))
-                    print(Path(summary["stage2"]["table2"]).read_text())
+                    if summary["stage2"]:
+                        print(Path(summary["stage2"]["table2"]).read_text())
     clock.save()
     summary["report"] = str(report_run(run_dir, run_dir / "report", f"ragrasp run report: profile {prof.name}"))
     print(f"report: {summary['report']}")

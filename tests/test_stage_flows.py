@@ -17,7 +17,7 @@ OVERRIDES = {
     "objects": {"n_objects": 3, "kinds": ["box", "capsule", "cylinder"], "scales": [0.06]},
     "synthesis": {"types": [6, 9, 11], "n_inits": 2},
     "learning": {"preset": "tiny", "methods": ["nflow"], "n_candidates": 8, "keep": 2,
-                 "train_overrides": {"max_iter": 6, "val_every": 3, "ckpt_every": 3, "held_out_fraction": 0.34}},
+                 "train_overrides": {"max_iter": 6, "val_every": 3, "ckpt_every": 3, "held_out_fraction": 0.3}},
     "completion": {"steps": 8, "batch_size": 4, "n_partial": 64, "net": {"n_coarse": 32, "feat_dim": 64}},
     "stage1": {"n_pred": 2, "candidates_factor": 2},
     "stage3": {"bootstrap": 20},
