@@ -4,7 +4,7 @@
 name: gai
 objects:
   source: procedural
-  n_objects: 40
+  n_objects: 24
   seed: 0
   scales: [0.06, 0.10]
 perception:
@@ -19,16 +19,16 @@ evaluation:
   grasps_per_task: 64
 synthesis:
   types: [1, 6, 7, 8, 11, 26]
-  n_inits: 6
+  n_inits: 4
   seed: 0
 learning:
   preset: demo
   methods: [nflow]
-  train_overrides: {batch_size: 64, n_points: 512, max_iter: 1500, val_every: 300, val_batches: 2, ckpt_every: 300}
+  train_overrides: {batch_size: 64, n_points: 512, max_iter: 800, val_every: 160, val_batches: 2, ckpt_every: 160}
   n_candidates: 100
   keep: 10
 completion:
-  steps: 1500
+  steps: 800
   batch_size: 16
   n_partial: 512
 stage1:
@@ -38,4 +38,4 @@ stage3:
   n_retr: 100
   bootstrap: 1000
 stage2:
-  selector: {max_iter: 1500, val_fraction: 0.0}
+  selector: {max_iter: 1000, val_fraction: 0.0}
