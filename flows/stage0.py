@@ -32,13 +32,24 @@ def synthesis_stage(prof: Profile, scene_ids: list[str]) -> dict:
     return report_yield(yields, f"{prof.name} stage0")
 
 
-@flow(name="stage0-synthesize", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def stage0_synthesize(profile: str = "tiny") -> dict:
+def profile_runner(prof: Profile) -> ProcessPoolTaskRunner:
+    """The process pool a profile asks for (`evaluation.workers`: its worker-process count)."""
+    return ProcessPoolTaskRunner(max_workers=prof.evaluation.workers)
+
+
+@flow(name="stage0-run", log_prints=True)
+def _stage0_run(profile: str) -> dict:
     prof = load_profile(profile)
     _, scene_ids = with_storage(build_objects, prof.root)(prof.objects, prof.run_dir / "objects_manifest.parquet")
     summary = synthesis_stage(prof, scene_ids)
     print(f"stage 0: {summary} -> {prof.dataset_root}")
     return summary
+
+
+@flow(name="stage0-synthesize", log_prints=True)
+def stage0_synthesize(profile: str = "tiny") -> dict:
+    """Runs the stage as a sub-flow on the profile's process pool (a decorator cannot read the profile)."""
+    return _stage0_run.with_options(task_runner=profile_runner(load_profile(profile)))(profile)
 
 
 if __name__ == "__main__":

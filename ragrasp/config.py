@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ragrasp.errors import ConfigError
 from ragrasp.objects.config import ObjectSetConfig
@@ -90,6 +90,22 @@ class Profile(BaseModel):
     evaluation: EvaluationConfig = Field(default_factory=EvaluationConfig)
     synthesis: SynthesisStageConfig = Field(default_factory=SynthesisStageConfig)
     learning: LearningConfig = Field(default_factory=LearningConfig)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _caches_under_storage_root(cls, data):
+        """Put the CoACD cache under this profile's storage root unless the YAML says otherwise."""
+        if not isinstance(data, dict):
+            return data
+        root = Path(data.get("storage_root", "storage"))
+        root = root if root.is_absolute() else PROJECT_ROOT / root
+        objects = data.get("objects", {})
+        if isinstance(objects, ObjectSetConfig):
+            if objects.decomposition_cache is None:
+                objects = objects.model_copy(update={"decomposition_cache": root / "cache" / "decomposition"})
+        elif isinstance(objects, dict):
+            objects = {"decomposition_cache": root / "cache" / "decomposition", **objects}
+        return {**data, "objects": objects}
 
     def version_hash(self) -> str:
         blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()

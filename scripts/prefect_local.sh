@@ -18,6 +18,10 @@ alive() { [ -f "$1" ] && kill -0 "$(cat "$1")" 2>/dev/null; }
 
 server() {
   if healthy; then echo "server: already up at $API"; return; fi
+  # The UI reads its API address from PREFECT_UI_API_URL (default: port 4200, whatever --port says),
+  # so pass it, and the matching server host/port settings, for a UI that works on any port.
+  PREFECT_UI_API_URL="$API" PREFECT_UI_URL="http://127.0.0.1:$PREFECT_PORT" \
+  PREFECT_SERVER_API_HOST=127.0.0.1 PREFECT_SERVER_API_PORT="$PREFECT_PORT" \
   nohup "$PREFECT" server start --host 127.0.0.1 --port "$PREFECT_PORT" --analytics-off \
     > "$LOGS/prefect-server.log" 2>&1 &
   echo $! > "$LOGS/prefect-server.pid"

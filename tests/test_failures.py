@@ -278,3 +278,75 @@ def test_kill_9_mid_stage_then_resume_matches_a_clean_run(prefect_harness, tmp_p
         str(grasps), str(clean_root / "profile.yaml"), str(clean_root / "out"))
     assert _outputs(killed_root) == _outputs(clean_root)
     assert not [p for p in chunk_dir.parent.rglob("*") if p.name.startswith(".")]  # no temp file left
+
+
+# ------------------------------------------------------------------------------------------------
+# the local server's UI talks to the port it was started on
+
+
+@pytest.mark.server
+@pytest.mark.slow
+def test_prefect_ui_uses_the_servers_port(tmp_path):
+    import urllib.request
+
+    from prefect.testing.utilities import _find_available_port  # noqa: PLC2701 (a free port, as Prefect finds one)
+
+    port = _find_available_port()
+    env = dict(os.environ, PREFECT_HOME=str(tmp_path / "home"), PREFECT_PORT=str(port),
+               RAGRASP_LOGS=str(tmp_path / "logs"), RAGRASP_VENV=sys.prefix)  # fmt: skip
+    env.pop("PREFECT_API_URL", None)
+    script = str(ROOT / "scripts" / "prefect_local.sh")
+    try:
+        up = subprocess.run(["bash", script, "server"], env=env, capture_output=True, text=True, timeout=200)
+        assert up.returncode == 0, up.stdout + up.stderr
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/ui-settings", timeout=10) as resp:
+            settings = json.loads(resp.read())
+        assert settings["api_url"] == f"http://127.0.0.1:{port}/api"
+    finally:
+        subprocess.run(["bash", script, "down"], env=env, capture_output=True, timeout=60)
+
+
+# ------------------------------------------------------------------------------------------------
+# everything a run writes stays under its storage root; knobs come from the profile
+
+
+def test_decomposition_cache_lives_under_the_profiles_storage_root(tmp_path):
+    import trimesh
+
+    from ragrasp.config import load_profile
+    from ragrasp.objects.decompose import DEFAULT_CACHE_DIR
+    from ragrasp.objects.library import build_object_set
+
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.annulus(r_min=0.5, r_max=1.0, height=0.5, sections=12).export(meshes / "ring.stl")  # non-convex
+    profile = tmp_path / "p.yaml"
+    profile.write_text(f"name: ring\nstorage_root: {tmp_path / 'storage'}\n"
+                       f"objects: {{source: mesh_folder, mesh_dir: {meshes}, scales: [0.08], decomposition: coacd}}\n")
+    before = sorted(DEFAULT_CACHE_DIR.glob("*.npz")) if DEFAULT_CACHE_DIR.is_dir() else []
+    prof = load_profile(profile)
+    assert prof.objects.decomposition_cache == tmp_path / "storage" / "cache" / "decomposition"
+    objects = build_object_set(prof.objects)
+    assert objects.manifest.to_pylist()[0]["status"] == "ok_coacd"
+    assert len(list((tmp_path / "storage" / "cache" / "decomposition").glob("*.npz"))) == 1
+    after = sorted(DEFAULT_CACHE_DIR.glob("*.npz")) if DEFAULT_CACHE_DIR.is_dir() else []
+    assert after == before  # nothing written into the package's storage/
+
+
+@pytest.mark.slow
+def test_stage0_flow_uses_the_profiles_worker_count(prefect_harness, tmp_path):
+    from flows.stage0 import profile_runner, stage0_synthesize
+    from ragrasp.config import load_profile
+
+    profile = tmp_path / "p.yaml"
+    profile.write_text(f"""name: w1
+storage_root: {tmp_path / 'storage'}
+objects: {{source: procedural, n_objects: 1, seed: 0, kinds: [box], scales: [0.06]}}
+evaluation: {{workers: 1}}
+synthesis: {{types: [6], n_inits: 1}}
+""")
+    assert profile_runner(load_profile(profile))._max_workers == 1
+    assert profile_runner(load_profile("tiny"))._max_workers == load_profile("tiny").evaluation.workers == 2
+    summary = stage0_synthesize(str(profile))
+    assert summary["scenes"] == 1
+    assert (tmp_path / "storage" / "runs" / "w1" / "dataset" / "manifest.parquet").exists()

@@ -39,6 +39,8 @@ class ObjectSetConfig(BaseModel):
     scales: AABB half-diagonals [m]; the protocol's floating scales by default.
     mass: every object's mass [kg] (the protocol fixes 0.1 through density).
     decomposition: non-convex meshes: "auto" (CoACD if installed, else convex hull), "coacd", "hull".
+    decomposition_cache: folder of cached CoACD results; a profile sets `<storage_root>/cache/
+        decomposition` (everything a run writes stays under its storage root).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -53,6 +55,7 @@ class ObjectSetConfig(BaseModel):
     mass: float = Field(0.1, gt=0)
     decomposition: Literal["auto", "coacd", "hull"] = "auto"
     coacd: CoacdParams = CoacdParams()
+    decomposition_cache: Path | None = None
 
     @field_validator("kinds")
     @classmethod

@@ -102,9 +102,11 @@ def raw_objects(cfg: ObjectSetConfig) -> Iterable[RawObject | BadObject]:
 def build_object_set(cfg: ObjectSetConfig, cache_dir: str | Path | None = None) -> ObjectSet:
     """Load, make convex, normalise at every scale; record every object x scale in the manifest.
 
-    cache_dir: where CoACD results are cached (default storage/cache/decomposition).
+    cache_dir: where CoACD results are cached (default `cfg.decomposition_cache`, else
+        storage/cache/decomposition of the project).
     Deterministic: the same cfg (and source files) gives identical vertices.
     """
+    cache_dir = cache_dir if cache_dir is not None else cfg.decomposition_cache
     assets: list[ObjectAsset] = []
     bad: list[BadObject] = []
     rows: list[dict] = []
