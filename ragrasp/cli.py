@@ -77,14 +77,29 @@ def cmd_evaluate(args) -> int:
     from ragrasp.sim.report import metrics_markdown
 
     prof = _profile(args)
+    out = _results_path(Path(args.grasps), Path(args.out) if args.out else None)
     grasps = load_grasp_set(args.grasps)
     results = evaluate_grasp_set(grasps, build_object_set(prof.objects).get, prof.evaluation.protocol,
                                  workers=args.workers or prof.evaluation.workers)  # fmt: skip
-    out = Path(args.out) if args.out else Path(args.grasps).with_suffix("").with_name(Path(args.grasps).stem + "_results.parquet")
     write_parquet(results, out)
     print(metrics_markdown(f"evaluation of {args.grasps}", aggregate(results), per_scene(results)))
     print(f"per-grasp results -> {out}")
     return 0
+
+
+def _results_path(grasps: Path, out: Path | None) -> Path:
+    """Where `evaluate` writes; refuses paths that would overwrite or pollute its input."""
+    out = out if out is not None else grasps.with_suffix("").with_name(grasps.stem + "_results.parquet")
+    src, dst = grasps.resolve(), out.resolve()
+    if dst == src:
+        raise RagraspError(f"-o {out}: is the grasp file being evaluated; choose another output file")
+    if src.is_dir() and src in dst.parents:
+        raise RagraspError(f"-o {out}: is inside the grasp folder {grasps} (it would be read as grasps next time)")
+    if dst.is_dir():
+        raise RagraspError(f"-o {out}: is a directory; expected a .parquet file path")
+    if dst.suffix != ".parquet":
+        raise RagraspError(f"-o {out}: expected a .parquet file name for the per-grasp results")
+    return out
 
 
 def cmd_render(args) -> int:
@@ -194,8 +209,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.fn(args)
     except RagraspError as exc:
-        print(f"ragrasp {args.command}: error: {exc}", file=sys.stderr)
+        print(f"ragrasp {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a file where a folder is expected, permissions, a full disk: name the path
+        where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+        print(f"ragrasp {args.command}: error: {where + ': ' if where else ''}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+
+
+def _one_line(exc: BaseException) -> str:
+    """Errors print as one line (pydantic/config messages can span several)."""
+    return " | ".join(line.strip() for line in str(exc).splitlines() if line.strip())
 
 
 if __name__ == "__main__":

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ragrasp.errors import ConfigError
 from ragrasp.objects.config import ObjectSetConfig
@@ -77,6 +78,9 @@ class LearningConfig(BaseModel):
     mode: Literal["base", "completion"] = "base"
 
 
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
 class Profile(BaseModel):
     """Everything one pipeline run needs."""
 
@@ -90,6 +94,15 @@ class Profile(BaseModel):
     evaluation: EvaluationConfig = Field(default_factory=EvaluationConfig)
     synthesis: SynthesisStageConfig = Field(default_factory=SynthesisStageConfig)
     learning: LearningConfig = Field(default_factory=LearningConfig)
+
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, v: str) -> str:
+        """The name is a folder under `<storage_root>/runs/`: one plain path component, nothing else."""
+        if not _NAME.fullmatch(v):
+            raise ValueError(f"profile name {v!r} must be 1-64 letters, digits, '_', '-', '.' starting with a letter "
+                             "or digit (it names the run folder storage_root/runs/<name>)")  # fmt: skip
+        return v
 
     @model_validator(mode="before")
     @classmethod
@@ -153,4 +166,28 @@ def load_profile(name_or_path: str | Path, overrides: dict | None = None) -> Pro
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping at the top level, got {type(data).__name__}")
     data = deep_merge(data, overrides or {})
-    return validate_config(Profile, data, where)
+    prof = validate_config(Profile, data, where)
+    if (where != f"profile '{name_or_path}'" or overrides) and prof.name in builtin_profiles():
+        _refuse_builtin_name_clash(prof, where)
+    return prof
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    return {k2: v2 for k, v in d.items()
+            for k2, v2 in (_flat(v, f"{prefix}{k}.").items() if isinstance(v, dict) else [(f"{prefix}{k}", v)])}  # fmt: skip
+
+
+def _refuse_builtin_name_clash(prof: Profile, where: str) -> None:
+    """A custom profile named like a built-in one would write into that run's folder: refuse.
+
+    Allowed when it is identical to the built-in profile, or keeps its outputs under another
+    storage root (the run folders then differ).
+    """
+    builtin = load_profile(prof.name)
+    if prof.root != builtin.root or prof.version_hash() == builtin.version_hash():
+        return
+    mine, theirs = _flat(prof.model_dump(mode="json")), _flat(builtin.model_dump(mode="json"))
+    differ = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
+    raise ConfigError(f"{where}: name {prof.name!r} is a built-in profile's, but this profile differs from it "
+                      f"({', '.join(differ[:4])}{', ...' if len(differ) > 4 else ''}); its outputs would overwrite "
+                      f"{prof.run_dir}. Give it its own name")  # fmt: skip

@@ -134,4 +134,15 @@ def build_object_set(cfg: ObjectSetConfig, cache_dir: str | Path | None = None) 
         log.warning("skipping bad object %s: %s", raw.object_id, raw.reason)
         bad.append(raw)
         rows.extend(bad_row(raw, s) for s in cfg.scales)
+    if not assets:
+        raise ObjectError(_no_usable_objects(cfg, bad))
     return ObjectSet(assets=assets, manifest=manifest_table(rows), bad=bad)
+
+
+def _no_usable_objects(cfg: ObjectSetConfig, bad: list[BadObject]) -> str:
+    """A run over zero objects would "succeed" with empty results: say why there are none instead."""
+    where = f"mesh_dir {str(cfg.mesh_dir)!r}" if cfg.source == "mesh_folder" else f"source {cfg.source!r}"
+    if not bad:
+        return f"object set ({where}) has no objects (n_objects / limit 0, or no mesh files)"
+    shown = "; ".join(f"{b.object_id}: {b.reason}" for b in bad[:3])
+    return f"object set ({where}) has 0 usable objects: all {len(bad)} are bad ({shown}{'; ...' if len(bad) > 3 else ''})"

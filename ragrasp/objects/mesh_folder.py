@@ -34,7 +34,7 @@ def parse_obj_groups(text: str, *, split_on: tuple[str, ...] = ("o",)) -> list[t
     """
     verts: list[list[float]] = []
     groups: list[tuple[str, list[list[int]]]] = [("default", [])]
-    for line in text.splitlines():
+    for number, line in enumerate(text.splitlines(), 1):
         if not line or line[0] == "#":
             continue
         tok = line.split()
@@ -42,8 +42,12 @@ def parse_obj_groups(text: str, *, split_on: tuple[str, ...] = ("o",)) -> list[t
             continue
         key = tok[0]
         if key == "v":
+            if len(tok) < 4:
+                raise ValueError(f"line {number} {line.strip()!r}: a vertex needs 3 coordinates (file cut mid-line?)")
             verts.append([float(x) for x in tok[1:4]])
         elif key == "f":
+            if len(tok) < 4:
+                raise ValueError(f"line {number} {line.strip()!r}: a face needs >= 3 vertex indices (file cut mid-line?)")
             idx = []
             for t in tok[1:]:
                 i = int(t.split("/", 1)[0])
@@ -86,12 +90,14 @@ def load_mesh_parts(path: str | Path) -> tuple[RawPart, ...]:
     if size == 0:
         raise ObjectError(f"{what}: empty file")
     if path.suffix.lower() == ".obj":
+        text = path.read_text(errors="replace")
         try:
-            groups = parse_obj_groups(path.read_text(errors="replace"))
+            groups = parse_obj_groups(text)
         except (ValueError, IndexError) as e:
             raise ObjectError(f"{what}: unreadable OBJ ({e})") from e
         if not groups:
-            raise ObjectError(f"{what}: empty mesh (no faces)")
+            raise ObjectError(f"{what}: unreadable OBJ (no face records in {size} bytes: corrupt or not an OBJ file)")
+        _check_not_truncated(text, groups, what)
         if len(groups) > 1:
             return tuple(_clean_part(v, f, f"{what}[{name}]") for name, v, f in groups)
     try:
@@ -100,7 +106,21 @@ def load_mesh_parts(path: str | Path) -> tuple[RawPart, ...]:
         raise ObjectError(f"{what}: unreadable ({type(e).__name__}: {e})") from e
     if not isinstance(mesh, trimesh.Trimesh):
         raise ObjectError(f"{what}: unreadable (no triangle mesh, got {type(mesh).__name__})")
+    if len(mesh.faces) == 0:  # a non-empty file that parses to nothing is corrupt, not an "empty mesh"
+        raise ObjectError(f"{what}: unreadable (no triangles parsed from {size} bytes: corrupt, truncated or not a "
+                          f"{path.suffix.lower()} file)")  # fmt: skip
     return (_clean_part(np.asarray(mesh.vertices), np.asarray(mesh.faces), what),)
+
+
+def _check_not_truncated(text: str, groups: list[tuple[str, np.ndarray, np.ndarray]], what: str) -> None:
+    """An OBJ that ends mid-record and is not closed was cut short: refuse it rather than use a
+    fraction of the object (a complete mesh without a final newline is closed and passes)."""
+    last = text.rstrip("\r\n").rsplit("\n", 1)[-1].strip()
+    if text.endswith("\n") or not last.startswith(("f ", "v ")):
+        return
+    if not all(trimesh.Trimesh(v, f, process=True).is_watertight for _, v, f in groups):
+        raise ObjectError(f"{what}: unreadable OBJ (truncated: ends mid-line at {last[:40]!r} and the mesh is not "
+                          "closed)")  # fmt: skip
 
 
 def _object_id(rel: Path) -> str:
@@ -118,15 +138,33 @@ def mesh_files(mesh_dir: str | Path, limit: int | None = None) -> list[Path]:
     return files if limit is None else files[:limit]
 
 
-def mesh_folder_objects(mesh_dir: str | Path, limit: int | None = None) -> Iterator[RawObject | BadObject]:
-    """One RawObject (or BadObject) per mesh file; ids from relative paths, unique."""
-    root = Path(mesh_dir)
-    seen: set[str] = set()
-    for path in mesh_files(root, limit):
-        oid = _object_id(path.relative_to(root))
-        if oid in seen:  # 'a.obj' and 'a.stl'
+def object_ids(root: Path, files: list[Path]) -> list[str]:
+    """Object ids of mesh files, unique or a ConfigError naming the two files that collide.
+
+    'a.obj' next to 'a.stl' (one name, two formats) become 'a' and 'a_stl'. Names that differ only
+    in characters an id cannot hold ('a b.obj', 'a+b.obj' -> 'a_b') are refused: one would
+    silently hide the other, and a renamed file is better than an id nobody recognises.
+    """
+    owner: dict[str, Path] = {}
+    out = []
+    for path in files:
+        rel = path.relative_to(root)
+        oid = _object_id(rel)
+        if oid in owner and owner[oid].with_suffix("") == rel.with_suffix(""):
             oid = f"{oid}_{path.suffix.lower().lstrip('.')}"
-        seen.add(oid)
+        if oid in owner:
+            raise ConfigError(f"mesh_dir {str(root)!r}: {str(owner[oid])!r} and {str(rel)!r} both map to object id "
+                              f"{oid!r} (ids keep letters, digits, '_', '.', '-'); rename one of them")  # fmt: skip
+        owner[oid] = rel
+        out.append(oid)
+    return out
+
+
+def mesh_folder_objects(mesh_dir: str | Path, limit: int | None = None) -> Iterator[RawObject | BadObject]:
+    """One RawObject (or BadObject) per mesh file; ids from relative paths, unique (see `object_ids`)."""
+    root = Path(mesh_dir)
+    files = mesh_files(root, limit)
+    for path, oid in zip(files, object_ids(root, files)):
         try:
             parts = load_mesh_parts(path)
         except ObjectError as e:

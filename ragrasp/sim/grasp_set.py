@@ -97,29 +97,118 @@ def save_grasp_set(grasps: GraspSet, path: str | Path) -> Path:
     raise GraspRecordError(f"{path}: unsupported grasp file type {path.suffix!r} (expected .parquet or .npz)")
 
 
+# A file's wrist quaternions must be unit to this tolerance: normalising a near-zero one would
+# invent a rotation. Joints may exceed the hand's limits by at most this much [rad]: the simulator's
+# limit constraint pulls a pose slightly outside back in, but a pose far outside becomes another
+# pose, and the verdict would be about that one. Peer data and the ground-truth fixtures sit up to
+# 0.15 rad outside the gymnasium model's ranges (their hands use the real Shadow Hand's).
+QUAT_NORM_TOLERANCE = 0.1
+JOINT_LIMIT_TOLERANCE = 0.2
+
+
 def load_grasp_set(path: str | Path) -> GraspSet:
-    """Read a .parquet/.npz grasp file, or every such file in a folder (sorted, concatenated)."""
+    """Read a .parquet/.npz grasp file, or every such file in a folder (sorted, concatenated).
+
+    Files are checked as input, beyond what `GraspSet` checks: at least one record, unique record
+    ids (across a folder too; a file without a record_id column gets '<file stem>/<row>' ids),
+    unit wrist quaternions, joints within the hand's limits (± JOINT_LIMIT_TOLERANCE).
+    """
     path = Path(path)
     if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.suffix in (".parquet", ".npz"))
+        files = sorted(p for p in path.iterdir() if p.suffix in (".parquet", ".npz") and not p.name.startswith("."))
         if not files:
             raise GraspRecordError(f"{path}: folder has no .parquet or .npz grasp files")
-        return GraspSet.concatenate([load_grasp_set(f) for f in files])
+        sets = [_load_file(f, default_ids=f.stem) for f in files]
+        _check_unique_ids(sets)
+        return GraspSet.concatenate(sets)
+    if path.exists() and not path.is_file():
+        raise GraspRecordError(f"{path}: not a grasp file or folder")
+    return _load_file(path, default_ids=None)
+
+
+def _load_file(path: Path, default_ids: str | None) -> GraspSet:
     if not path.exists():
         raise GraspRecordError(f"{path}: grasp file does not exist")
     if path.suffix == ".parquet":
         cols = _parquet_columns(path)
     elif path.suffix == ".npz":
-        with np.load(path, allow_pickle=False) as z:
-            cols = {k: z[k] for k in z.files}
+        cols = _npz_columns(path)
     else:
         raise GraspRecordError(f"{path}: unsupported grasp file type {path.suffix!r} (expected .parquet or .npz)")
     missing = [k for k in ("object_id", "scale", *POSE_KEYS) if k not in cols]
     if missing:
         raise GraspRecordError(f"{path}: missing key(s) {missing}; expected object_id, scale, {', '.join(POSE_KEYS)}")
+    n = len(cols["object_id"])
+    if n == 0:
+        raise GraspRecordError(f"{path}: no grasp records (0 rows)")
     rec = cols.get("record_id")
-    return GraspSet(cols["object_id"], cols["scale"], cols["pregrasp"], cols["grasp"], cols["squeeze"],
-                    None if rec is None else rec, source=str(path))  # fmt: skip
+    if rec is None and default_ids is not None:
+        rec = np.array([f"{default_ids}/{i}" for i in range(n)])
+    _check_file_poses(path, cols, rec)
+    grasps = GraspSet(cols["object_id"], cols["scale"], cols["pregrasp"], cols["grasp"], cols["squeeze"],
+                      None if rec is None else rec, source=str(path))  # fmt: skip
+    _check_unique_ids([grasps])
+    return grasps
+
+
+def _check_file_poses(path: Path, cols: dict[str, np.ndarray], rec: np.ndarray | None) -> None:
+    """Near-zero/non-unit quaternions and joints far outside the limits, named by record and field."""
+    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.hand.constants import JOINT_NAMES
+
+    lo, hi = joint_limits()
+    name = lambda i: repr(str(rec[i])) if rec is not None else f"at row {i}"  # noqa: E731
+    for key in POSE_KEYS:
+        arr = np.asarray(cols[key], dtype=np.float64)
+        if arr.ndim != 2 or arr.shape[1] != POSE_DIM or not np.isfinite(arr).all():
+            continue  # GraspSet names the shape / non-finite problem
+        norms = np.linalg.norm(arr[:, 3:7], axis=1)
+        bad = np.abs(norms - 1.0) > QUAT_NORM_TOLERANCE
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise GraspRecordError(f"{path}: record {name(i)}, field '{key}': wrist quaternion has norm {norms[i]:.3g}, "
+                                   f"expected a unit quaternion (±{QUAT_NORM_TOLERANCE})")  # fmt: skip
+        joints = arr[:, 7:]
+        over = np.maximum(lo - joints, joints - hi)
+        if (over > JOINT_LIMIT_TOLERANCE).any():
+            i, j = map(int, np.unravel_index(np.argmax(over), over.shape))
+            raise GraspRecordError(f"{path}: record {name(i)}, field '{key}': joint {JOINT_NAMES[j]} = "
+                                   f"{joints[i, j]:.4g} rad is outside the hand's limits [{lo[j]:.4g}, {hi[j]:.4g}] "
+                                   f"by more than {JOINT_LIMIT_TOLERANCE} rad")  # fmt: skip
+
+
+def _check_unique_ids(sets: list[GraspSet]) -> None:
+    first: dict[str, str] = {}
+    for s in sets:
+        ids, counts = np.unique(s.record_ids, return_counts=True)
+        if (counts > 1).any():
+            raise GraspRecordError(f"{s.source}: duplicate record id {str(ids[np.argmax(counts > 1)])!r} "
+                                   f"({int(counts.max())} records); record ids must be unique")  # fmt: skip
+        for rid in s.record_ids.tolist():
+            if rid in first:
+                raise GraspRecordError(f"{s.source}: record id {rid!r} also appears in {first[rid]}; "
+                                       "record ids must be unique across the folder")  # fmt: skip
+            first[rid] = s.source
+
+
+def _npz_columns(path: Path) -> dict[str, np.ndarray]:
+    try:
+        z = np.load(path, allow_pickle=False)
+    except Exception as exc:  # not a zip / truncated: numpy raises several types
+        raise GraspRecordError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})") from None
+    cols: dict[str, np.ndarray] = {}
+    with z:
+        for key in z.files:
+            try:
+                cols[key] = z[key]
+            except ValueError as exc:
+                if "allow_pickle" in str(exc):
+                    raise GraspRecordError(f"{path}: field '{key}' holds Python objects (a pickled object array); "
+                                           "expected numeric or string arrays") from None  # fmt: skip
+                raise GraspRecordError(f"{path}: field '{key}' is unreadable ({exc})") from None
+            except Exception as exc:  # noqa: BLE001 - a corrupt member
+                raise GraspRecordError(f"{path}: field '{key}' is unreadable ({type(exc).__name__}: {exc})") from None
+    return cols
 
 
 def _parquet_columns(path: Path) -> dict[str, np.ndarray]:

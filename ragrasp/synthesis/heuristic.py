@@ -16,6 +16,7 @@ import numpy as np
 
 from ragrasp.hand.builder import HAND_BASE, add_floating_hand
 from ragrasp.hand.constants import JOINT_NAMES, PREFIX
+from ragrasp.hand.kinematics import joint_limits
 from ragrasp.hand.pose import joints_to_ctrl, rotation_facing
 from ragrasp.objects.asset import ObjectAsset
 from ragrasp.sim.grasp_set import GraspSet
@@ -119,9 +120,11 @@ def power_grasps(
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, rot.ravel())
         wrist = np.concatenate([-rot @ centre_in_palm, quat])
-        q_grasp = close_fingers(asset, wrist)
+        lo, hi = joint_limits()  # the closed state can sit past soft limits (up to 0.5 rad): keep poses legal
+        q_grasp = np.clip(close_fingers(asset, wrist), lo, hi)
         q_squeeze = q_grasp.copy()
         q_squeeze[[_J[j] for j in SQUEEZE_JOINTS]] += squeeze_delta
+        q_squeeze = np.clip(q_squeeze, lo, hi)
         wrist_pre = clear_pregrasp(asset, wrist, approach, retreat)
         pre.append(np.concatenate([wrist_pre, OPEN_JOINTS]))
         grasp.append(np.concatenate([wrist, q_grasp]))
