@@ -1,10 +1,14 @@
 """Atomic file writes: write to a temporary sibling, then `os.replace` into place.
 
 A crash leaves at most a stray `*.tmp-*` file, never a half-written artifact under the final name.
+The temporary file is made by `mkstemp` (mode 0600, so no one sees it half-written); before the
+rename it gets the mode a plain `open()` would have given (0666 minus the umask), so outputs are as
+readable as any other file the user writes.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import tempfile
@@ -17,16 +21,46 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 
+def current_umask() -> int:
+    """The process umask, read without changing it where Linux allows (/proc), else set-and-restore."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _ensure_dir(folder: Path) -> None:
+    """mkdir -p, but a file in the way is reported as such (mkdir says only "File exists")."""
+    for parent in (folder, *folder.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise NotADirectoryError(errno.ENOTDIR, "is a file, expected a directory", str(parent))
+            break
+    folder.mkdir(parents=True, exist_ok=True)
+
+
+def default_file_mode() -> int:
+    """The mode `open(path, "w")` creates files with: 0666 minus the umask."""
+    return 0o666 & ~current_umask()
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path next to `path`; on clean exit rename it onto `path`."""
     final = Path(path)
-    final.parent.mkdir(parents=True, exist_ok=True)
+    _ensure_dir(final.parent)
     fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.tmp-", dir=final.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        if tmp_path.exists():  # writers may replace the file (e.g. a library writing by name)
+            os.chmod(tmp_path, default_file_mode())
         os.replace(tmp_path, final)
     finally:
         if tmp_path.exists():

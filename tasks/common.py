@@ -41,6 +41,7 @@ from prefect.results import ResultRecord
 from prefect.types._datetime import now
 from prefect.utilities.hashing import hash_objects
 
+from ragrasp.atomic import default_file_mode
 from ragrasp.config import PROJECT_ROOT
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.provenance import code_version, content_fingerprint, latest_mtime_ns
@@ -148,6 +149,7 @@ class ProcessLockManager(FileSystemLockManager):
             try:
                 with os.fdopen(fd, "wb") as f:
                     f.write(pydantic_core.to_json(info))
+                os.chmod(tmp, default_file_mode())  # readable like any file (mkstemp makes 0600)
                 os.link(tmp, lock_path)  # atomic create-with-content: no reader sees an empty lock
             except FileExistsError:
                 if self.is_lock_holder(key, holder):

@@ -14,8 +14,6 @@ import hashlib
 import importlib.util
 import json
 import logging
-import os
-import tempfile
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -24,6 +22,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull, QhullError
 
+from ragrasp.atomic import atomic_path
 from ragrasp.errors import ConfigError, ObjectError
 from ragrasp.objects.config import CoacdParams
 from ragrasp.objects.normalize import RawPart
@@ -102,14 +101,8 @@ def _save_cached(path: Path, parts: tuple[RawPart, ...]) -> None:
     arrays: dict[str, np.ndarray] = {"n_parts": np.array(len(parts))}
     for i, p in enumerate(parts):
         arrays[f"v{i}"], arrays[f"f{i}"] = p.vertices, p.faces
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
 
 
 def _run_coacd(vertices: np.ndarray, faces: np.ndarray, params: CoacdParams) -> tuple[RawPart, ...]:

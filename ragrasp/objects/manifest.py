@@ -7,8 +7,6 @@ atomic (temp file + os.replace) so a crash never leaves a half-written manifest 
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -88,17 +86,9 @@ def manifest_table(rows: list[dict]) -> pa.Table:
 
 def write_manifest(table: pa.Table, path: str | Path) -> Path:
     """Write atomically: Parquet to a temp file in the target directory, then os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    from ragrasp.atomic import write_parquet  # one atomic writer (file modes from the umask)
+
+    return write_parquet(table, path)
 
 
 def read_manifest(path: str | Path) -> pa.Table:

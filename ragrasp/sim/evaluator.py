@@ -106,7 +106,7 @@ def evaluate_grasp_set(
         try:
             assets.append(objects(str(oid), float(scale)))
         except UnknownObjectError as exc:
-            raise UnknownObjectError(f"grasp record {rid!r}: {exc}") from None
+            raise UnknownObjectError(f"grasp record {str(rid)!r}: {exc}") from None
     payloads = _chunks(grasps, assets, workers * chunks_per_worker if workers > 1 else 1, protocol, branching)
     if executor is not None:
         rows = [r for chunk in executor.map(_evaluate_chunk, payloads) for r in chunk]
