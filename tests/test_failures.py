@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from prefect import flow, task
@@ -350,3 +351,35 @@ synthesis: {{types: [6], n_inits: 1}}
     summary = stage0_synthesize(str(profile))
     assert summary["scenes"] == 1
     assert (tmp_path / "storage" / "runs" / "w1" / "dataset" / "manifest.parquet").exists()
+
+
+# ------------------------------------------------------------------------------------------------
+# the scenario on the real evaluate flow: deleted results, a deleted chunk, an edited input
+
+
+@pytest.mark.slow
+def test_evaluate_flow_recovers_deleted_outputs_and_sees_an_edited_grasp_file(prefect_harness, tmp_path,
+                                                                             tiny_profile_yaml):  # fmt: skip
+    from flows.evaluate import evaluate
+    from ragrasp.cli import main
+    from ragrasp.sim.grasp_set import load_grasp_set, save_grasp_set
+
+    grasps, out = tmp_path / "g.parquet", tmp_path / "out"
+    assert main(["grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)]) == 0
+    run = evaluate.with_options(task_runner=ThreadPoolTaskRunner(max_workers=1))
+    first = run(str(grasps), str(tiny_profile_yaml), str(out))
+    results = pq.read_table(out / "results.parquet").to_pylist()
+    chunks = sorted((out / "chunks").glob("*.parquet"))
+    stamp = chunks[1].stat().st_mtime_ns
+
+    (out / "results.parquet").unlink()  # used to fail every rerun with FileNotFoundError
+    chunks[0].unlink()
+    assert run(str(grasps), str(tiny_profile_yaml), str(out)) == first
+    assert json.dumps(pq.read_table(out / "results.parquet").to_pylist()) == json.dumps(results)
+    assert chunks[0].exists() and chunks[1].stat().st_mtime_ns == stamp  # only the missing chunk re-ran
+
+    kept = load_grasp_set(grasps).subset(np.arange(3))  # edit the grasp file in place
+    save_grasp_set(kept, grasps)
+    third = run(str(grasps), str(tiny_profile_yaml), str(out))
+    assert third["n_grasps"] == 3 and first["n_grasps"] == 4
+    assert pq.read_table(out / "results.parquet").column("record_id").to_pylist() == kept.record_ids.tolist()
