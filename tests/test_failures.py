@@ -383,3 +383,24 @@ def test_evaluate_flow_recovers_deleted_outputs_and_sees_an_edited_grasp_file(pr
     third = run(str(grasps), str(tiny_profile_yaml), str(out))
     assert third["n_grasps"] == 3 and first["n_grasps"] == 4
     assert pq.read_table(out / "results.parquet").column("record_id").to_pylist() == kept.record_ids.tolist()
+
+
+def test_tasks_declare_what_they_write_and_read(tmp_path):
+    """The wiring of the generic checks: shards and views (not returned) are declared outputs; the
+    file-reading tasks key on content."""
+    from ragrasp.dataset.store import shard_dir
+    from ragrasp.perception.store import scene_dir
+    from tasks.evaluation import evaluate_chunk, merge_results
+    from tasks.learning import evaluate
+    from tasks.perception import render_views
+    from tasks.synthesis import synthesize
+
+    sid = "box_000/scale060"
+    assert list(synthesize.cache_policy.outputs({"dataset_root": tmp_path, "scene_id": sid})) == [shard_dir(tmp_path, sid)]
+    assert list(render_views.cache_policy.outputs({"root": tmp_path, "scene_ids": [sid]})) == [scene_dir(tmp_path, sid)]
+    assert evaluate_chunk.cache_policy.reads == ("grasp_path",)
+    assert merge_results.cache_policy.reads == ("chunk_paths",)
+    assert evaluate.cache_policy.reads == ("checkpoint",)
+    moved = with_storage(synthesize, tmp_path)
+    assert moved.cache_policy.outputs is synthesize.cache_policy.outputs
+    assert moved.cache_policy.results_dir == tmp_path / "prefect-results"
