@@ -16,7 +16,8 @@ Two failure modes of the plain Prefect setup are closed here, once for every tas
 * **Locks of killed runs are broken.** SERIALIZABLE isolation keeps two pool slots from computing the
   same key at once, but Prefect's file locks never expire, so a run killed with kill -9 left locks
   that hung every rerun. `ProcessLockManager` records the holder's host, boot and PID (with the PID's
-  start time) and treats a lock whose holder process is gone as free.
+  start time) and treats a lock whose holder process is gone as free (a lock without a PID, left by
+  plain Prefect or older code, once it is 6 hours old).
 
 Each task declares its scope once, at its decorator: `@task(**cached_options(code=SYNTHESIS))`;
 `with_storage(task, root)` moves it to another storage root and keeps code/reads/outputs.
@@ -28,6 +29,7 @@ import logging
 import os
 import socket
 import tempfile
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, fields, is_dataclass
 from datetime import timedelta
@@ -102,8 +104,17 @@ class ProcessLockManager(FileSystemLockManager):
     are respected until released or expired, since their holder cannot be checked from here.
     """
 
+    #: A lock without a holder PID (plain Prefect, or this code before PIDs were recorded) cannot be
+    #: checked; it is taken as abandoned once its file is this old [s].
+    legacy_max_age_s: float = 6 * 3600
+
     def _stale(self, info: dict) -> bool:
         pid = info.get("pid")
+        if pid is None and "host" not in info:
+            try:
+                return time.time() - Path(info["path"]).stat().st_mtime > self.legacy_max_age_s
+            except OSError:
+                return False
         if not isinstance(pid, int) or info.get("host") != socket.gethostname():
             return False
         if info.get("boot") and info.get("boot") != _boot_id():
@@ -126,8 +137,8 @@ class ProcessLockManager(FileSystemLockManager):
         if info is None:
             return False
         if self._stale(info) and self._same_holder(key, info):
-            log.warning("breaking lock %s: its holder (pid %s on %s) no longer runs", info["path"], info.get("pid"),
-                        info.get("host"))  # fmt: skip
+            log.warning("breaking lock %s: its holder (pid %s on %s) no longer runs (or, without a pid, is older "
+                        "than %.0f s)", info["path"], info.get("pid"), info.get("host"), self.legacy_max_age_s)  # fmt: skip
             Path(info["path"]).unlink(missing_ok=True)
             self._locks.pop(key, None)
             return False

@@ -75,8 +75,10 @@ def test_reused_pid_and_other_boot_are_stale_other_hosts_are_not(tmp_path):
     _write_lock(locks, "reboot", host=host, boot="another-boot", pid=me, start=_start_ticks(me))
     _write_lock(locks, "remote", host=host + "-elsewhere", boot="x", pid=_dead_pid(), start="1")
     _write_lock(locks, "prefect", expiration=None)  # a plain Prefect lock: no holder we can check
+    old = _write_lock(locks, "old-prefect", expiration=None)
+    os.utime(old, (time.time() - 7 * 3600,) * 2)  # an abandoned lock from before PIDs were recorded
     mgr = ProcessLockManager(locks)
-    assert not mgr.is_locked("reused") and not mgr.is_locked("reboot")
+    assert not mgr.is_locked("reused") and not mgr.is_locked("reboot") and not mgr.is_locked("old-prefect")
     assert mgr.is_locked("remote") and mgr.is_locked("prefect")
 
 
