@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from prefect import flow, task
@@ -74,8 +75,10 @@ def test_reused_pid_and_other_boot_are_stale_other_hosts_are_not(tmp_path):
     _write_lock(locks, "reboot", host=host, boot="another-boot", pid=me, start=_start_ticks(me))
     _write_lock(locks, "remote", host=host + "-elsewhere", boot="x", pid=_dead_pid(), start="1")
     _write_lock(locks, "prefect", expiration=None)  # a plain Prefect lock: no holder we can check
+    old = _write_lock(locks, "old-prefect", expiration=None)
+    os.utime(old, (time.time() - 7 * 3600,) * 2)  # an abandoned lock from before PIDs were recorded
     mgr = ProcessLockManager(locks)
-    assert not mgr.is_locked("reused") and not mgr.is_locked("reboot")
+    assert not mgr.is_locked("reused") and not mgr.is_locked("reboot") and not mgr.is_locked("old-prefect")
     assert mgr.is_locked("remote") and mgr.is_locked("prefect")
 
 
@@ -278,3 +281,128 @@ def test_kill_9_mid_stage_then_resume_matches_a_clean_run(prefect_harness, tmp_p
         str(grasps), str(clean_root / "profile.yaml"), str(clean_root / "out"))
     assert _outputs(killed_root) == _outputs(clean_root)
     assert not [p for p in chunk_dir.parent.rglob("*") if p.name.startswith(".")]  # no temp file left
+
+
+# ------------------------------------------------------------------------------------------------
+# the local server's UI talks to the port it was started on
+
+
+@pytest.mark.server
+@pytest.mark.slow
+def test_prefect_ui_uses_the_servers_port(tmp_path):
+    import urllib.request
+
+    from prefect.testing.utilities import _find_available_port  # noqa: PLC2701 (a free port, as Prefect finds one)
+
+    port = _find_available_port()
+    env = dict(os.environ, PREFECT_HOME=str(tmp_path / "home"), PREFECT_PORT=str(port),
+               RAGRASP_LOGS=str(tmp_path / "logs"), RAGRASP_VENV=sys.prefix)  # fmt: skip
+    env.pop("PREFECT_API_URL", None)
+    script = str(ROOT / "scripts" / "prefect_local.sh")
+    try:
+        up = subprocess.run(["bash", script, "server"], env=env, capture_output=True, text=True, timeout=200)
+        assert up.returncode == 0, up.stdout + up.stderr
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/ui-settings", timeout=10) as resp:
+            settings = json.loads(resp.read())
+        assert settings["api_url"] == f"http://127.0.0.1:{port}/api"
+    finally:
+        subprocess.run(["bash", script, "down"], env=env, capture_output=True, timeout=60)
+
+
+# ------------------------------------------------------------------------------------------------
+# everything a run writes stays under its storage root; knobs come from the profile
+
+
+def test_decomposition_cache_lives_under_the_profiles_storage_root(tmp_path):
+    import trimesh
+
+    from ragrasp.config import load_profile
+    from ragrasp.objects.decompose import DEFAULT_CACHE_DIR
+    from ragrasp.objects.library import build_object_set
+
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.annulus(r_min=0.5, r_max=1.0, height=0.5, sections=12).export(meshes / "ring.stl")  # non-convex
+    profile = tmp_path / "p.yaml"
+    profile.write_text(f"name: ring\nstorage_root: {tmp_path / 'storage'}\n"
+                       f"objects: {{source: mesh_folder, mesh_dir: {meshes}, scales: [0.08], decomposition: coacd}}\n")
+    before = sorted(DEFAULT_CACHE_DIR.glob("*.npz")) if DEFAULT_CACHE_DIR.is_dir() else []
+    prof = load_profile(profile)
+    assert prof.objects.decomposition_cache == tmp_path / "storage" / "cache" / "decomposition"
+    objects = build_object_set(prof.objects)
+    assert objects.manifest.to_pylist()[0]["status"] == "ok_coacd"
+    assert len(list((tmp_path / "storage" / "cache" / "decomposition").glob("*.npz"))) == 1
+    after = sorted(DEFAULT_CACHE_DIR.glob("*.npz")) if DEFAULT_CACHE_DIR.is_dir() else []
+    assert after == before  # nothing written into the package's storage/
+
+
+@pytest.mark.slow
+def test_stage0_flow_uses_the_profiles_worker_count(prefect_harness, tmp_path):
+    from flows.stage0 import profile_runner, stage0_synthesize
+    from ragrasp.config import load_profile
+
+    profile = tmp_path / "p.yaml"
+    profile.write_text(f"""name: w1
+storage_root: {tmp_path / 'storage'}
+objects: {{source: procedural, n_objects: 1, seed: 0, kinds: [box], scales: [0.06]}}
+evaluation: {{workers: 1}}
+synthesis: {{types: [6], n_inits: 1}}
+""")
+    assert profile_runner(load_profile(profile))._max_workers == 1
+    assert profile_runner(load_profile("tiny"))._max_workers == load_profile("tiny").evaluation.workers == 2
+    summary = stage0_synthesize(str(profile))
+    assert summary["scenes"] == 1
+    assert (tmp_path / "storage" / "runs" / "w1" / "dataset" / "manifest.parquet").exists()
+
+
+# ------------------------------------------------------------------------------------------------
+# the issue's scenario on the real evaluate flow: deleted results, a deleted chunk, an edited input
+
+
+@pytest.mark.slow
+def test_evaluate_flow_recovers_deleted_outputs_and_sees_an_edited_grasp_file(prefect_harness, tmp_path,
+                                                                             tiny_profile_yaml):  # fmt: skip
+    from flows.evaluate import evaluate
+    from ragrasp.cli import main
+    from ragrasp.sim.grasp_set import load_grasp_set, save_grasp_set
+
+    grasps, out = tmp_path / "g.parquet", tmp_path / "out"
+    assert main(["grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)]) == 0
+    run = evaluate.with_options(task_runner=ThreadPoolTaskRunner(max_workers=1))
+    first = run(str(grasps), str(tiny_profile_yaml), str(out))
+    results = pq.read_table(out / "results.parquet").to_pylist()
+    chunks = sorted((out / "chunks").glob("*.parquet"))
+    stamp = chunks[1].stat().st_mtime_ns
+
+    (out / "results.parquet").unlink()  # used to fail every rerun with FileNotFoundError
+    chunks[0].unlink()
+    assert run(str(grasps), str(tiny_profile_yaml), str(out)) == first
+    assert json.dumps(pq.read_table(out / "results.parquet").to_pylist()) == json.dumps(results)
+    assert chunks[0].exists() and chunks[1].stat().st_mtime_ns == stamp  # only the missing chunk re-ran
+
+    kept = load_grasp_set(grasps).subset(np.arange(3))  # edit the grasp file in place
+    save_grasp_set(kept, grasps)
+    third = run(str(grasps), str(tiny_profile_yaml), str(out))
+    assert third["n_grasps"] == 3 and first["n_grasps"] == 4
+    assert pq.read_table(out / "results.parquet").column("record_id").to_pylist() == kept.record_ids.tolist()
+
+
+def test_tasks_declare_what_they_write_and_read(tmp_path):
+    """The wiring of the generic checks: shards and views (not returned) are declared outputs; the
+    file-reading tasks key on content."""
+    from ragrasp.dataset.store import shard_dir
+    from ragrasp.perception.store import scene_dir
+    from tasks.evaluation import evaluate_chunk, merge_results
+    from tasks.learning import evaluate
+    from tasks.perception import render_views
+    from tasks.synthesis import synthesize
+
+    sid = "box_000/scale060"
+    assert list(synthesize.cache_policy.outputs({"dataset_root": tmp_path, "scene_id": sid})) == [shard_dir(tmp_path, sid)]
+    assert list(render_views.cache_policy.outputs({"root": tmp_path, "scene_ids": [sid]})) == [scene_dir(tmp_path, sid)]
+    assert evaluate_chunk.cache_policy.reads == ("grasp_path",)
+    assert merge_results.cache_policy.reads == ("chunk_paths",)
+    assert evaluate.cache_policy.reads == ("checkpoint",)
+    moved = with_storage(synthesize, tmp_path)
+    assert moved.cache_policy.outputs is synthesize.cache_policy.outputs
+    assert moved.cache_policy.results_dir == tmp_path / "prefect-results"
