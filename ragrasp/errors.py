@@ -41,3 +41,20 @@ class StoreError(RagraspError, ValueError):
 
 class AssetNotFoundError(RagraspError, FileNotFoundError):
     """A required asset (e.g. the gymnasium-robotics Shadow Hand files) is not installed."""
+
+
+class RecordFormatError(GraspRecordError):
+    """A malformed grasp file or record of a peer format (DexGraspBench, Dexonomy, BODex).
+
+    `file`, `key` and `index` say where; `reason` is a short code for import reports and yield
+    tables ('unreadable', 'missing_key', 'bad_shape', 'non_finite', 'bad_value', 'joint_limits', ...).
+    """
+
+    def __init__(self, file, key: str | None, reason: str, message: str, index: int | None = None):
+        self.file, self.key, self.reason, self.index = str(file), key, reason, index
+        where = f"{file}" + (f", key '{key}'" if key else "") + (f", record {index}" if index is not None else "")
+        super().__init__(f"{where}: {message}")
+
+
+class ImportSourceError(GraspRecordError):
+    """An import source as a whole is unusable: missing, empty, or every file in it is corrupt."""

@@ -25,8 +25,8 @@ from ragrasp.dataset.importers import (
 )
 from ragrasp.dataset.manifest import read_manifest
 from ragrasp.dataset.store import list_shards, read_shard
-from ragrasp.errors import GraspRecordError
-from ragrasp.hand.constants import DGB_JOINT_NAMES, PALM_OFFSET
+from ragrasp.errors import GraspRecordError, ImportSourceError
+from ragrasp.hand.constants import DGB_JOINT_NAMES, JOINT_NAMES, PALM_OFFSET
 from ragrasp.hand.constants import DGB_JOINT_SIGNS
 from ragrasp.hand.kinematics import joint_limits
 from ragrasp.hand.pose import from_dgb_pose, to_dgb_pose
@@ -192,9 +192,11 @@ def test_joint_limits_reject_or_clip(tmp_path):
     assert data.rejected.stage.tolist() == ["import"] and data.rejected.record_id[0].endswith("1.npy")
     assert read_manifest(tmp_path / "store").to_pylist()[0]["n_rejected"] == 1
     clipped = import_dgb(tmp_path / "src", tmp_path / "clipped", clip=True)
-    assert clipped.converted == 3 and clipped.rejected == []
+    assert clipped.converted == 3 and clipped.rejected == [] and clipped.clipped == 1
     data = read_shard(tmp_path / "clipped", "mug_1/scale080")
     assert data.grasp[1, 7 + 3] == pytest.approx(joint_limits()[1][3]) and data.squeeze[1, 7 + 3] == 2.5
+    # the clipped grasp is no longer the pose the source judged: not yet validated; the others keep their flag
+    assert data.source_success.tolist() == [0, -1, 0]
 
 
 def test_import_is_idempotent(tmp_path):
@@ -359,14 +361,123 @@ def test_revalidate_agreement_with_source_flags(tmp_path, capsys):
         rec = {f"{k}_qpos": to_dgb_pose(v) for k, v in poses.items()}
         save(tmp_path / "src" / f"{i}.npy", {**rec, "obj_path": "objects/cube", "obj_scale": cube.scale,
                                              "obj_pose": IDENTITY, "succ_flag": flag})  # fmt: skip
-    strict = import_dgb(tmp_path / "src", tmp_path / "strict")
-    assert strict.converted == 0 and {r.reason for r in strict.rejected} == {"joint_limits"}  # FFJ0 1.68 > 1.571
+    with pytest.raises(ImportSourceError, match="none of the 2 dgb files gave a usable grasp.*joint_limits"):
+        import_dgb(tmp_path / "src", tmp_path / "strict")  # FFJ0 1.68 > 1.571 in both: nothing usable
+    assert not (tmp_path / "strict").exists()
     report = import_dgb(tmp_path / "src", tmp_path / "store", clip=True)
-    assert report.converted == 2 and report.shards == ["cube/scale043"]
+    assert report.converted == 2 and report.shards == ["cube/scale043"] and report.clipped == 2
+    assert "2 clipped onto the joint limits (not yet validated)" in report.summary()
+    assert read_shard(tmp_path / "store", "cube/scale043").source_success.tolist() == [-1, -1]
     result = revalidate(report, lookup_from([cube]), n=2, seed=0)
-    assert (result.n_sampled, result.n_success, result.n_flagged, result.agreement) == (2, 1, 2, 1.0)
-    assert "agreement with the source's success flags 100.0% (2/2)" in capsys.readouterr().out
+    assert (result.n_sampled, result.n_success, result.n_flagged) == (2, 1, 0) and np.isnan(result.agreement)
+    assert "no source success flags to compare" in capsys.readouterr().out
+    flagged = revalidate(read_shard(tmp_path / "store", "cube/scale043").to_grasp_set(), lookup_from([cube]), n=2,
+                         source_success=np.array([1, 0]), verbose=False)  # fmt: skip
+    assert (flagged.n_flagged, flagged.agreement) == (2, 1.0)
     gs = GraspSet(["cube"], [cube.scale], far["pregrasp"][None], far["grasp"][None], far["squeeze"][None])
     single = revalidate(gs, lookup_from([cube]), n=5, source_success=np.array([1]), verbose=False)
     assert (single.n_sampled, single.n_success, single.agreement) == (1, 0, 0.0)
     assert single.results.column("fail_stage").to_pylist() == ["force:-x"]
+
+
+# --- peer data with Menagerie joint ranges, our own data round trip, bad sources -----------------
+
+
+def bodex_like_folder(root: Path, n=200, n_out=4, seed=7):
+    """DGB-layout files like BODex-made Shadow grasps: DGB J3 (our J2) and THJ1 (our THJ0) slightly
+    below 0 (inside Menagerie's -0.262, below gymnasium's 0), plus `n_out` genuinely out of range."""
+    from ragrasp.hand.constants import MENAGERIE_RANGES
+
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array(MENAGERIE_RANGES).T
+    poses = dgb_poses(rng, n)
+    poses[:, 7:] = lo + rng.uniform(0.05, 0.95, size=(n, 22)) * (hi - lo)
+    for name in ("FFJ3", "MFJ3", "RFJ3", "LFJ3", "THJ1"):
+        poses[:, 7 + DGB_JOINT_NAMES.index(name)] = rng.uniform(-0.083, 0.0, size=n)
+    poses[:n_out, 7 + DGB_JOINT_NAMES.index("THJ1")] = -0.40  # past -0.262 too
+    for i in range(n):
+        save(root / "graspdata" / "mug_1" / "scale008_pose000" / f"{i}.npy",
+             dgb_record(poses[i], poses[i], poses[i], succ_flag=True))  # fmt: skip
+    return poses
+
+
+def test_bodex_like_grasps_with_negative_j3_and_thj1_import_without_clip(tmp_path):
+    bodex_like_folder(tmp_path / "src")
+    report = import_dgb(tmp_path / "src", tmp_path / "store")
+    assert report.converted / report.n_files >= 0.95 and report.converted == 196
+    assert [r.reason for r in report.rejected] == ["joint_limits"] * 4
+    assert all("THJ0" in r.detail for r in report.rejected)  # DGB THJ1 = our THJ0 (flipped axis)
+    data = read_shard(tmp_path / "store", "mug_1/scale080")
+    assert (data.source_success == 1).all()  # accepted unchanged, verdict kept
+
+
+def test_our_stage0_data_round_trips_through_dgb_layout(tmp_path):
+    """Synthesized grasps (and older ones left up to 0.01 rad past the limits) export -> import exactly."""
+    from ragrasp.dataset.store import ShardData, write_shard
+    from ragrasp.synthesis.shard import result_to_shard
+    from ragrasp.synthesis.synthesizer import synthesize_scene
+    from tests.shapes import cylinder_asset
+
+    cyl = cylinder_asset()
+    res = synthesize_scene(cyl, types=(1,), n_inits=4, seed=0)
+    assert len(res) >= 2
+    shard = result_to_shard(res, cyl)
+    lo, hi = joint_limits()
+    assert np.all(shard.grasp[:, 7:] >= lo) and np.all(shard.grasp[:, 7:] <= hi)  # clipped at the source
+    old = ShardData(**{**shard.__dict__, "object_id": "oldcyl"})
+    old.grasp = shard.grasp.copy()
+    old.grasp[:, 7 + JOINT_NAMES.index("LFJ4")] = -0.0081  # what main's synthesizer could leave behind
+    for data in (shard, old):
+        write_shard(tmp_path / "a", data)
+    export_dgb(tmp_path / "a", tmp_path / "dgb")
+    report = import_dgb(tmp_path / "dgb", tmp_path / "b")
+    assert report.rejected == [] and report.converted == 2 * len(res)
+    for data in (shard, old):
+        back = read_shard(tmp_path / "b", data.scene_id)
+        for key in ("pregrasp", "grasp", "squeeze"):
+            np.testing.assert_allclose(getattr(back, key), getattr(data, key), atol=1e-12, rtol=0)
+        np.testing.assert_array_equal(back.type_id, data.type_id)
+        assert (back.source_success == 1).all()  # our evaluator's verdicts travel as succ_flag
+
+
+def test_bad_import_sources_give_clear_errors_and_write_nothing(tmp_path):
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ImportSourceError, match=r"empty: no \*\.npy files to import as dgb"):
+        import_dgb(tmp_path / "empty", tmp_path / "store")
+    with pytest.raises(ImportSourceError, match="does not exist"):
+        import_dgb(tmp_path / "missing", tmp_path / "store")
+    for name in ("a.npy", "b.npy"):
+        (tmp_path / "junk" / name).parent.mkdir(exist_ok=True)
+        (tmp_path / "junk" / name).write_bytes(b"\x93NUMPY garbage")
+    with pytest.raises(ImportSourceError, match=r"none of the 2 dgb files.*corrupt files: .*a\.npy, .*b\.npy"):
+        import_dgb(tmp_path / "junk", tmp_path / "store")
+    assert not (tmp_path / "store").exists()
+
+
+def test_import_summary_names_the_corrupt_files(tmp_path):
+    dgb_folder(tmp_path / "src", n=2)
+    bad = tmp_path / "src" / "graspdata" / "mug_1" / "scale008_pose000" / "broken.npy"
+    bad.write_bytes(b"not numpy")
+    save(bad.with_name("nokey.npy"), {"obj_path": "x"})
+    report = import_dgb(tmp_path / "src", tmp_path / "store")
+    assert report.converted == 2 and report.corrupt_files() == [str(bad), str(bad.with_name("nokey.npy"))]
+    assert f"corrupt files (2): {bad}, {bad.with_name('nokey.npy')}" in report.summary()
+
+
+def test_export_of_a_missing_or_empty_root_is_an_error(tmp_path):
+    from ragrasp.errors import StoreError
+
+    with pytest.raises(StoreError, match="does not exist"):
+        export_dgb(tmp_path / "nope", tmp_path / "out")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(StoreError, match="no complete grasp shard"):
+        export_dgb(tmp_path / "empty", tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_format_table_lists_one_reader_per_format():
+    from ragrasp.dataset.formats import FORMATS, format_for
+
+    assert set(FORMATS) == {"dgb", "dexonomy", "bodex"} and FORMATS["bodex"].pattern == "*_grasp.npy"
+    with pytest.raises(GraspRecordError, match="unknown import format 'obj'.*'dgb', 'dexonomy', 'bodex'"):
+        format_for("obj")

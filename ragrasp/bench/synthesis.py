@@ -4,6 +4,7 @@ Runs `synthesize_scene` on the demo object set (54 procedural objects x 4 scales
 by default) over 2 spawn worker processes, one scene per task, and prints
 - a per-type yield table: attempts, attempts that passed each stage, validated;
 - the most common rejection reasons per stage;
+- the label-overlap table (validated grasps of type t whose loaded contacts satisfy type u's rule);
 - throughput (validated grasps per wall-clock second, scenes per minute).
 The last line printed is one JSON object with the keys scenes, scenes_with_grasp_fraction,
 types_with_100, validated, validated_per_s and per_type (type id -> validated count).
@@ -24,6 +25,7 @@ from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.objects.library import build_object_set
 from ragrasp.synthesis.synthesizer import STAGES, synthesize_scene
 from ragrasp.synthesis.templates import DEFAULT_TYPES, TYPE_NAMES
+from ragrasp.synthesis.yield_report import SceneYield, overlap_counts, overlap_markdown
 
 _OBJECTS = None
 
@@ -43,6 +45,7 @@ def _run_scene(args: tuple) -> dict:
         "scene_id": sid,
         "seconds": time.perf_counter() - t0,
         "validated": [int(t) for t in res.type_ids],
+        "also_satisfies": [list(map(int, sat)) for sat in res.also_satisfies],
         "attempts": {int(k): v for k, v in res.attempts.items()},
         "passed": {int(k): v for k, v in res.passed.items()},
         "rejections": [(r["type_id"], r["stage"], r["reason"]) for r in res.rejections.to_pylist()],
@@ -132,6 +135,10 @@ def _report(results: list[dict], types: list[int], wall: float) -> dict:
         stage_s.update(r["stage_seconds"])
     cpu = sum(r["seconds"] for r in results)
     print("\nCPU seconds per stage: " + ", ".join(f"{s} {stage_s[s]:.0f}" for s in cols) + f" (total {cpu:.0f})")
+    yields = [SceneYield(r["scene_id"], r["attempts"], r["passed"], dict(Counter(r["validated"])), {},
+                         overlap_counts(r["validated"], r.get("also_satisfies", [])))  # fmt: skip
+              for r in results]
+    print("\n" + "\n".join(overlap_markdown(yields)))
     n_val = sum(per_type.values())
     with_grasp = sum(1 for r in results if r["validated"])
     empty = [r["scene_id"] for r in results if not r["validated"]]

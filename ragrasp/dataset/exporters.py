@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ragrasp.atomic import atomic_path
+from ragrasp.errors import StoreError
 from ragrasp.hand.pose import to_dgb_pose
 from ragrasp.dataset.schema import UNTYPED, type_folder
 from ragrasp.dataset.store import ShardData, list_shards, read_shard, read_shard_dir
@@ -94,7 +95,15 @@ def export_dgb(
     obj_path: str | Callable[[str], str] | None = None,
     only_valid: bool = False,
 ) -> dict[str, list[Path]]:
-    """Export every complete shard under the dataset `root` (or `scene_ids`) to DGB's layout."""
+    """Export every complete shard under the dataset `root` (or `scene_ids`) to DGB's layout.
+
+    A `root` that does not exist, is not a directory or holds no complete shard raises StoreError
+    (before anything is written): an empty export would look like a dataset with no grasps."""
+    root = Path(root)
+    if not root.is_dir():
+        raise StoreError(f"{root}: no dataset root to export ({'not a directory' if root.exists() else 'does not exist'})")
     sids = list_shards(root) if scene_ids is None else scene_ids
+    if not sids:
+        raise StoreError(f"{root}: no complete grasp shard under {root / 'shards'} to export")
     return {sid: export_shard_dgb(read_shard(root, sid), out, obj_path=obj_path, only_valid=only_valid)
             for sid in sids}  # fmt: skip
