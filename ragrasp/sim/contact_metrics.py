@@ -3,6 +3,14 @@
 The object's geoms get margin = gap = `contact_margin` for the query only, so contacts within
 1 cm are *listed* without becoming active constraints; hand-hand pairs keep margin 0 and so only
 penetrating pairs appear.
+
+Deviation from DexGraspBench (documented, not a bug): CN and CD follow DGB's rules (distinct
+`valid_body_name` bodies within 2 mm; per-finger minimum distance, clipped at 0) but are computed
+on the gymnasium-robotics collision geometry, not DGB's Menagerie meshes. That geometry has no
+knuckle or thumb-base colliders (`thbase` / `thhub` are 1 mm boxes we disable) and thicker thumb
+capsules, so the same grasps give fewer contacts here (3.4 vs DGB's 5.9 on the same BODex grasps,
+as reported in issue #10), and the per-finger distances behind CD / CDC are measured to different
+surfaces. Compare CN / CD / CDC between ragrasp runs, never with numbers DGB reports.
 """
 
 from __future__ import annotations
