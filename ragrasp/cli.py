@@ -7,6 +7,7 @@
     ragrasp render   g.parquet --index 0 -o a.png   PNG of a grasp (hand + object)
     ragrasp import dgb SRC --root R [--revalidate N] DexGraspBench / Dexonomy / BODex files -> store
     ragrasp export --root R -o OUT                  store -> DexGraspBench layout
+    ragrasp grasp mesh.obj -o g.parquet             grasps for your own object (ragrasp.inference)
     ragrasp pipeline --profile tiny                 python -m flows.full_pipeline
     ragrasp bench evaluator                         python -m ragrasp.bench.evaluator
 """
@@ -182,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--root", required=True)
     p.add_argument("--out", "-o", required=True)
     p.add_argument("--only-valid", action="store_true")
+    from ragrasp.inference.cli import add_parser as add_grasp_parser
+
+    add_grasp_parser(sub)
     add("pipeline", cmd_pipeline, "run the Prefect full pipeline")
     p = add("bench", cmd_bench, "benchmarks")
     p.add_argument("which", choices=("evaluator",))

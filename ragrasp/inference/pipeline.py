@@ -1,0 +1,323 @@
+"""`grasp_object`: completion -> grasp-type choice -> GAI sampling from a run's D^succ -> top-k.
+
+The same library calls as Stage III (`ragrasp.gai.sampler.gai_candidates`, `ragrasp.gai.retrieve`),
+on one scene that is not in any store: the user's partial view stands in for a stored view, so the
++Comp model, its retrieval feature and the inversion of retrieved successes see exactly what they
+saw in the pipeline. Why the model is loaded separately (`load_trained`): a robot cell keeps it warm
+and asks for grasps per object, and the ≤ 5 s budget is for the per-object part.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import partial
+
+import numpy as np
+import torch
+
+from ragrasp.dataset.schema import type_name
+from ragrasp.inference.inputs import InputError, UserObject
+from ragrasp.inference.runs import TrainedRun
+
+__all__ = ["GraspRequest", "GraspResult", "LoadedRun", "grasp_object", "load_trained", "type_plan"]
+
+
+@dataclass
+class LoadedRun:
+    """A trained run in memory: +Comp model, retrieval index, D^succ bank, ledger types, DAS net."""
+
+    run: TrainedRun
+    net: object
+    tag: str
+    n_points: int
+    index: object
+    bank: object
+    types: tuple[int, ...]
+    das: object | None
+    seconds: float = 0.0
+
+
+def load_trained(run: TrainedRun) -> LoadedRun:
+    """Load everything `grasp_object` needs from a run (once per process)."""
+    import pyarrow.parquet as pq
+
+    from ragrasp.gai.retrieve import GraspBank
+    from ragrasp.models.sampling import resolve_model
+    from ragrasp.retrieval.index import RetrievalIndex
+
+    t0 = time.perf_counter()
+    net, n_points, tag = resolve_model(run.checkpoint)
+    if getattr(net, "completion", None) is None:
+        raise InputError(f"{run.checkpoint}: the model has no completion network attached; expected the +Comp model")
+    index = RetrievalIndex.load(run.index_dir)
+    types = tuple(sorted({int(t) for t in pq.read_table(run.ledger, columns=["type_id"]).column("type_id").to_pylist()}))
+    das = None
+    if run.das_checkpoint is not None:
+        from ragrasp.das import load_selector
+
+        das = load_selector(run.das_checkpoint)
+    _warm_up()
+    net.exact_copy()  # build the float64 copy now, not inside the per-object timing
+    return LoadedRun(run, net, tag, n_points, index, GraspBank(run.dsucc_root, index), types, das,
+                     time.perf_counter() - t0)  # fmt: skip
+
+
+def _warm_up() -> None:
+    """Pay one-off lazy costs at load time, not per object: torch's first `broadcast_shapes` imports
+    sympy (seconds), the heads' joint limits compile the hand model once."""
+    from ragrasp.hand.kinematics import joint_limits
+
+    torch.broadcast_shapes((1, 2), (2,))
+    joint_limits()
+
+
+@dataclass(frozen=True)
+class GraspRequest:
+    """What to compute. ``type_id``: one type for every grasp; ``types``: "all" or a list (grasps split
+    evenly); neither: DAS when the run has a selector, else all the run's types."""
+
+    k: int = 10
+    type_id: int | None = None
+    types: str | Sequence[int] | None = None
+    candidates_per_grasp: int = 10  # Base's budget: 100 candidates for 10 kept
+    n_retr: int = 100
+    tau: float = 0.5
+    seed: int = 0
+    table_z: float | str | None = None  # tabletop height in the input frame [m] ("bottom": object's lowest point)
+    verify: bool = False
+    n_view_points: int = 4096
+
+
+@dataclass
+class GraspResult:
+    """The top-k grasps (object frame, sorted by decreasing flow log-likelihood) and how they came about."""
+
+    obj: UserObject
+    run: TrainedRun
+    scene_id: str
+    partial: np.ndarray  # (N, 3) the partial view (object frame)
+    completed: np.ndarray  # (M, 3) its completion
+    type_source: str
+    plan: dict[int, int]
+    pregrasp: np.ndarray
+    grasp: np.ndarray
+    squeeze: np.ndarray
+    type_id: np.ndarray
+    log_prob: np.ndarray
+    from_retrieval: dict[int, int]
+    n_candidates: int
+    table_z_obj: float | None = None
+    n_table_dropped: int = 0
+    verdicts: object | None = None  # pyarrow Table of evaluator rows, or None
+    asset: object | None = None  # ObjectAsset used for rendering / verification
+    timings: dict[str, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.log_prob)
+
+    @property
+    def record_ids(self) -> list[str]:
+        return [f"{self.obj.name}:{type_name(int(t))}:{i:02d}" for i, t in enumerate(self.type_id)]
+
+
+def _object_id(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name) or "object"
+
+
+def view_asset(obj: UserObject, points: np.ndarray | None = None):
+    """An ObjectAsset of the user's object for rendering and ray casting: the mesh itself (one part;
+    ray casting and pictures do not need convex parts), or for a cloud the convex hull of ``points``
+    (its completion), which is all we know of the shape."""
+    import trimesh
+
+    from ragrasp.objects.asset import ConvexPart, ObjectAsset
+
+    mesh = obj.mesh if obj.mesh is not None else trimesh.convex.convex_hull(np.asarray(points, dtype=np.float64))
+    lo, hi = mesh.bounds
+    return ObjectAsset(_object_id(obj.name), "user", 0.5 * float(np.linalg.norm(hi - lo)),
+                       (ConvexPart(np.asarray(mesh.vertices), np.asarray(mesh.faces)),), 0.1,
+                       {"kind": obj.kind, "path": str(obj.path)})  # fmt: skip
+
+
+def physics_asset(obj: UserObject, storage_root):
+    """The mesh with convex collision parts (CoACD, cached, as the object library does) for MuJoCo."""
+    from pathlib import Path
+
+    from ragrasp.objects.asset import ConvexPart, ObjectAsset
+    from ragrasp.objects.decompose import collision_parts
+    from ragrasp.objects.normalize import RawPart
+
+    parts, status = collision_parts((RawPart(obj.mesh.vertices, obj.mesh.faces),),
+                                    cache_dir=Path(storage_root) / "cache" / "decomposition")  # fmt: skip
+    lo, hi = obj.mesh.bounds
+    return ObjectAsset(_object_id(obj.name), "user", 0.5 * float(np.linalg.norm(hi - lo)),
+                       tuple(ConvexPart(p.vertices, p.faces) for p in parts), 0.1,
+                       {"kind": "mesh", "path": str(obj.path), "status": status})  # fmt: skip
+
+
+def type_plan(loaded: LoadedRun, req: GraspRequest, feature: np.ndarray, scene_id: str) -> tuple[dict[int, int], str]:
+    """({type id: grasps}, how it was chosen)."""
+    known = loaded.types
+    if req.type_id is not None:
+        if int(req.type_id) not in known:
+            raise InputError(f"--type {req.type_id}: the run {loaded.run.name} has D^succ for types {list(known)} only")
+        return {int(req.type_id): req.k}, f"--type {req.type_id}"
+    if req.types is None and loaded.das is not None:
+        from ragrasp.das import SuccessTable, retrieved_inputs, select_types
+
+        table = SuccessTable.from_ledger(loaded.run.ledger, type_ids=loaded.das.type_ids)
+        s = retrieved_inputs(loaded.das, loaded.index, table, feature[None])
+        picks = select_types(loaded.das, feature[None], s, req.k, req.tau, req.seed, scene_ids=[scene_id])[0]
+        ids, counts = np.unique(picks, return_counts=True)
+        return {int(t): int(c) for t, c in zip(ids, counts)}, f"DAS (tau {req.tau:g})"
+    if req.types is None or req.types == "all":
+        chosen, how = list(known), ("all run types (no DAS selector in this run)" if req.types is None
+                                    else "--types all")  # fmt: skip
+    else:
+        chosen = [int(t) for t in req.types]
+        bad = [t for t in chosen if t not in known]
+        if bad:
+            raise InputError(f"--types {bad}: the run {loaded.run.name} has D^succ for types {list(known)} only")
+        how = "--types " + ",".join(map(str, chosen))
+    chosen = chosen[: req.k]
+    base, extra = divmod(req.k, len(chosen))
+    return {t: base + (1 if i < extra else 0) for i, t in enumerate(chosen)}, how
+
+
+def _centre_on_completion(loaded: LoadedRun, pts: np.ndarray, rounds: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """A captured cloud's origin: the AABB centre of its *completion* (what the object library uses),
+    not of the visible patch, which lies towards the camera. Two fixed-point rounds."""
+    from ragrasp.perception.resample import resample
+
+    shift = np.zeros(3)
+    exact = loaded.net.exact_copy()
+    for r in range(rounds):
+        sub = resample(pts - shift, loaded.n_points, r)
+        with torch.no_grad():
+            dense = exact.prepare_points(sub[None], complete=True)[0].numpy()
+        lo, hi = dense.min(axis=0), dense.max(axis=0)
+        shift = shift + 0.5 * (lo + hi)
+    return (pts - shift).astype(np.float32), shift
+
+
+def hand_min_z(scene, pose: np.ndarray) -> float:
+    """Lowest point of the hand's collision geoms at ``pose`` (object frame), exact per geom shape."""
+    import mujoco
+
+    scene.set_pose(np.asarray(pose, dtype=float))
+    m, d = scene.model, scene.data
+    low = np.inf
+    for g in scene.hand_geom_body:
+        R, p, size, kind = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g], m.geom_size[g], m.geom_type[g]
+        if kind == mujoco.mjtGeom.mjGEOM_MESH:
+            mid = m.geom_dataid[g]
+            v = m.mesh_vert[m.mesh_vertadr[mid] : m.mesh_vertadr[mid] + m.mesh_vertnum[mid]]
+            z = float((v @ R.T + p)[:, 2].min())
+        elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            z = p[2] - size[0]
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            z = p[2] - abs(R[2, 2]) * size[1] - size[0]
+        elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            z = p[2] - abs(R[2, 2]) * size[1] - size[0] * np.sqrt(max(0.0, 1 - R[2, 2] ** 2))
+        else:  # box, ellipsoid (bounded by its box)
+            z = p[2] - float(np.abs(R[2, :]) @ size[:3])
+        low = min(low, float(z))
+    return low
+
+
+def grasp_object(loaded: LoadedRun, obj: UserObject, req: GraspRequest, storage_root=None) -> GraspResult:
+    """Top-``req.k`` GAI grasps for the user's object (see the module docstring)."""
+    from ragrasp.gai.conditioning import SceneClouds, scene_features
+    from ragrasp.gai.retrieve import retrieve
+    from ragrasp.gai.sampler import gai_candidates
+    from ragrasp.perception.store import read_views
+
+    if req.k < 1:
+        raise InputError(f"-k {req.k}: expected at least 1 grasp")
+    if req.verify and obj.mesh is None:
+        raise InputError(f"{obj.path}: --verify needs the object's mesh (a captured cloud has no ground-truth shape)")
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    notes: list[str] = []
+    if obj.mesh is not None:
+        from ragrasp.perception.partial_cloud import render_partial_views
+
+        asset = view_asset(obj)
+        views = render_partial_views(asset, n_views=1, n_points=req.n_view_points, seed=req.seed)
+        obj.points = views.points[0]
+        notes.append(f"partial view rendered ({views.backend}, {len(obj.points)} points)")
+    else:
+        obj.points, shift = _centre_on_completion(loaded, obj.points)
+        obj.offset = obj.offset + shift
+    timings["view"] = time.perf_counter() - t0
+    sid = f"{_object_id(obj.name)}/scale{int(round(obj.half_diagonal * 1000)):03d}"
+    own = {sid: obj.points[None]}
+    store_views = partial(read_views, loaded.run.pointcloud_root)
+    clouds = SceneClouds(loaded.net, lambda s: own[s] if s in own else store_views(s), loaded.n_points, req.seed)
+
+    t1 = time.perf_counter()
+    completed = clouds([sid])[0].numpy()
+    feature = scene_features(loaded.net, clouds, [sid])[0]
+    plan, how = type_plan(loaded, req, feature, sid)
+    timings["completion+types"] = time.perf_counter() - t1
+
+    table_obj = None
+    if req.table_z is not None:
+        shape = obj.mesh.vertices if obj.mesh is not None else completed  # a cloud's bottom: of its completion
+        table_obj = float(shape[:, 2].min()) if req.table_z == "bottom" else float(req.table_z) - float(obj.offset[2])
+    scene = None
+    if table_obj is not None:
+        from ragrasp.sim.protocol import EvalProtocol
+        from ragrasp.sim.scene import GraspScene
+
+        scene = GraspScene.build(view_asset(obj, completed), EvalProtocol())
+
+    t2 = time.perf_counter()
+    groups, from_retr, n_cand, dropped = [], {}, 0, 0
+    for t, k_t in sorted(plan.items()):
+        n_t = k_t * req.candidates_per_grasp
+        got = retrieve(loaded.bank, feature, t, min(req.n_retr, n_t))
+        arrays, k = gai_candidates(loaded.net, clouds, sid, got, n_t, n_t, req.seed)
+        from_retr[t], n_cand = k, n_cand + n_t
+        keep = np.isfinite(arrays["log_prob"])
+        if scene is not None:
+            ok = np.array([min(hand_min_z(scene, arrays[key][i]) for key in ("pregrasp", "grasp", "squeeze")) >= table_obj
+                           for i in range(len(keep))])  # fmt: skip
+            dropped += int((keep & ~ok).sum())
+            keep &= ok
+        rows = np.flatnonzero(keep)[:k_t]
+        if len(rows) < k_t:
+            notes.append(f"type {t}: only {len(rows)} of {k_t} grasps survived" +
+                         (" the tabletop filter" if scene is not None else " (non-finite likelihoods)"))  # fmt: skip
+        groups.append((t, {key: v[rows] for key, v in arrays.items()}))
+    timings["sampling"] = time.perf_counter() - t2
+    cat = lambda key: np.concatenate([g[key] for _, g in groups])  # noqa: E731
+    lp = cat("log_prob")
+    order = np.argsort(-lp, kind="stable")
+    res = GraspResult(obj, loaded.run, sid, obj.points, completed, how, plan, cat("pregrasp")[order],
+                      cat("grasp")[order], cat("squeeze")[order],
+                      np.concatenate([np.full(len(g["log_prob"]), t) for t, g in groups])[order], lp[order],
+                      from_retr, n_cand, table_obj, dropped, notes=notes)  # fmt: skip
+    res.asset = view_asset(obj, completed)
+    if req.verify and len(res):
+        res.verdicts, res.asset = verify(res, storage_root)
+        timings["verify"] = time.perf_counter() - t2 - timings["sampling"]
+    res.timings = timings
+    return res
+
+
+def verify(res: GraspResult, storage_root) -> tuple[object, object]:
+    """The MuJoCo six-force test (DexGraspBench protocol) of every kept grasp on the real mesh."""
+    from ragrasp.sim.evaluator import evaluate_grasp_set, lookup_from
+    from ragrasp.sim.grasp_set import GraspSet
+    from ragrasp.sim.protocol import EvalProtocol
+
+    asset = physics_asset(res.obj, storage_root or ".")
+    n = len(res)
+    gs = GraspSet(np.full(n, asset.object_id), np.full(n, asset.scale), res.pregrasp, res.grasp, res.squeeze,
+                  np.asarray(res.record_ids))  # fmt: skip
+    return evaluate_grasp_set(gs, lookup_from([asset]), EvalProtocol(), workers=1), asset

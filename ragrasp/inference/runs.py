@@ -1,0 +1,94 @@
+"""Which trained run serves `ragrasp grasp`: given explicitly, or the most capable one in storage.
+
+A run directory (``storage/runs/<profile>``) is usable for GAI inference when it has the +Comp model
+(``models/nflow_comp/checkpoint.pt``, completion net attached), the retrieval index
+(``gai/index``) and D^succ (``gai/dsucc``); DAS adds ``das/das/checkpoint.pt``. "Most capable" =
+the most of those stages, then the largest Stage I ledger (more evaluated attempts), then the newest
+checkpoint, so `ragrasp grasp mesh.obj -o g.parquet` picks up the run the README's main command made.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from ragrasp.inference.inputs import InputError
+
+__all__ = ["TrainedRun", "find_runs", "resolve_run"]
+
+COMP_CKPT = Path("models") / "nflow_comp" / "checkpoint.pt"
+DAS_CKPT = Path("das") / "das" / "checkpoint.pt"
+
+
+@dataclass(frozen=True)
+class TrainedRun:
+    """The files of one trained run that inference reads."""
+
+    run_dir: Path
+    checkpoint: Path
+    index_dir: Path
+    dsucc_root: Path
+    ledger: Path
+    das_checkpoint: Path | None
+
+    @property
+    def name(self) -> str:
+        return self.run_dir.name
+
+    @property
+    def pointcloud_root(self) -> Path:
+        """The storage root's view store (``storage/pointclouds``): the training scenes' views."""
+        return self.run_dir.parent.parent / "pointclouds"
+
+    def missing(self) -> list[str]:
+        need = {"+Comp checkpoint": self.checkpoint, "retrieval index": self.index_dir / "index.json",
+                "D^succ": self.dsucc_root, "Stage I ledger": self.ledger}  # fmt: skip
+        return [f"{k} ({p})" for k, p in need.items() if not p.exists()]
+
+    def capability(self) -> tuple:
+        rows = 0
+        if self.ledger.exists():
+            import pyarrow.parquet as pq
+
+            rows = pq.ParquetFile(self.ledger).metadata.num_rows
+        mtime = self.checkpoint.stat().st_mtime if self.checkpoint.exists() else 0.0
+        return (len(self.missing()) == 0, self.das_checkpoint is not None, rows, mtime)
+
+
+def _from_run_dir(run_dir: Path) -> TrainedRun:
+    das = run_dir / DAS_CKPT
+    return TrainedRun(run_dir, run_dir / COMP_CKPT, run_dir / "gai" / "index", run_dir / "gai" / "dsucc",
+                      run_dir / "gai" / "stage1_ledger.parquet", das if das.exists() else None)  # fmt: skip
+
+
+def find_runs(storage_root: str | os.PathLike) -> list[TrainedRun]:
+    """Every run under ``storage_root/runs`` with a +Comp checkpoint, most capable first."""
+    runs_dir = Path(storage_root) / "runs"
+    runs = [_from_run_dir(d) for d in sorted(runs_dir.iterdir()) if (d / COMP_CKPT).exists()] if runs_dir.is_dir() else []
+    return sorted(runs, key=lambda r: r.capability(), reverse=True)
+
+
+def resolve_run(run: str | os.PathLike | None, storage_root: str | os.PathLike) -> TrainedRun:
+    """A run directory, a +Comp checkpoint inside one (``<run>/models/nflow_comp/checkpoint.pt``), or
+    None for the most capable run in storage. Raises InputError naming what is missing."""
+    if run is None:
+        runs = [r for r in find_runs(storage_root) if not r.missing()]
+        if not runs:
+            raise InputError(f"{Path(storage_root) / 'runs'}: no trained run with a +Comp model, retrieval index and "
+                             "D^succ; run `python -m flows.full_pipeline --profile tiny` first or pass --run")  # fmt: skip
+        return runs[0]
+    path = Path(run)
+    if path.is_file():
+        if path.parent.parent.name != "models" or path.parent.parent.parent is None:
+            raise InputError(f"{path}: expected a run's +Comp checkpoint <run>/{COMP_CKPT} (or pass the run directory)")
+        found = _from_run_dir(path.parent.parent.parent)
+        found = TrainedRun(found.run_dir, path, found.index_dir, found.dsucc_root, found.ledger, found.das_checkpoint)
+    elif path.is_dir():
+        found = _from_run_dir(path)
+    else:
+        raise InputError(f"--run {path}: no such run directory or checkpoint")
+    missing = found.missing()
+    if missing:
+        raise InputError(f"--run {path}: not a trained GAI run; missing " + ", ".join(missing))
+    return found

@@ -1,0 +1,182 @@
+"""`ragrasp grasp`: a real (small) trained run built in tmp, the user's mesh / cloud end to end,
+DAS vs explicit types, the tabletop filter, verification, outputs, and one-line errors on bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import torch
+import trimesh
+
+from ragrasp.cli import main as cli_main
+from ragrasp.das import SelectorConfig, SuccessTable, train_selector
+from ragrasp.das.data import LEDGER_SCHEMA
+from ragrasp.gai.conditioning import model_and_clouds, scene_features
+from ragrasp.inference import GraspRequest, InputError, grasp_object, load_trained, load_user_object, resolve_run
+from ragrasp.inference.outputs import write_outputs
+from ragrasp.inference.runs import find_runs
+from ragrasp.models.checkpoints import save_completion_checkpoint
+from ragrasp.models.completion import CompletionConfig, CompletionNet
+from ragrasp.models.sampling import parse_scene_id
+from ragrasp.models.training import TrainConfig, train_model
+from ragrasp.retrieval.index import RetrievalIndex
+from ragrasp.sim.grasp_set import load_grasp_set
+from ragrasp.testing.fixtures import synthetic_fixture
+
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
+
+SMALL = {"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,
+         "encoder": {"out_dim": 16, "n_centres": (8, 4), "k_neighbours": (8, 4), "sa1_widths": (16,),
+                     "sa2_widths": (16,), "global_widths": (16,)}}  # fmt: skip
+TYPES = (1, 2)
+
+
+def _build_run(storage, name: str, das: bool) -> None:
+    """A trained GAI run in the pipeline's layout: +Comp nflow (completion attached), index, D^succ
+    (the synthetic store's valid grasps, so retrieval has successes), ledger, optionally DAS."""
+    run = storage / "runs" / name
+    scenes = synthetic_fixture(run / "gai" / "dsucc", storage / "pointclouds", n_objects=4, type_ids=TYPES,
+                               grasps_per_type=4, n_views=2, n_points_view=256)  # fmt: skip
+    torch.manual_seed(0)
+    comp = save_completion_checkpoint(run / "models" / "completion" / "completion.pt",
+                                      CompletionNet(CompletionConfig(n_coarse=32, fold_grid=2, feat_dim=32, fold_dim=8)))  # fmt: skip
+    cfg = TrainConfig.preset_config("tiny", model=SMALL, batch_size=8, n_points=64, max_iter=4, ckpt_every=100,
+                                    val_batches=0, completion_checkpoint=str(comp))  # fmt: skip
+    ckpt = train_model(cfg, run / "gai" / "dsucc", storage / "pointclouds", run / "models" / "nflow_comp",
+                       train_scenes=scenes, val_scenes=[], progress=False)  # fmt: skip
+    net, _, clouds = model_and_clouds(ckpt, storage / "pointclouds")
+    index = RetrievalIndex(tuple(scenes), tuple(parse_scene_id(s)[0] for s in scenes), scene_features(net, clouds, scenes))
+    index.save(run / "gai" / "index")
+    rows = [{"scene_id": s, "object_id": parse_scene_id(s)[0], "scale": parse_scene_id(s)[1], "type_id": t,
+             "n_generated": 4, "n_evaluated": 4, "n_success": (i + t) % 5} for i, s in enumerate(scenes) for t in TYPES]  # fmt: skip
+    table = pa.Table.from_pylist(rows, schema=pa.schema(LEDGER_SCHEMA))
+    pq.write_table(table, run / "gai" / "stage1_ledger.parquet")
+    if das:
+        sel = SelectorConfig(hidden=32, head_hidden=16, n_blocks=1, batch_size=4, max_iter=20, val_every=100,
+                             ckpt_every=1000, val_fraction=0.25)  # fmt: skip
+        train_selector(sel, index, SuccessTable.from_ledger(table), run / "das" / "das")
+
+
+@pytest.fixture(scope="module")
+def storage(tmp_path_factory):
+    root = tmp_path_factory.mktemp("grasp") / "storage"
+    _build_run(root, "plain", das=False)
+    _build_run(root, "withdas", das=True)
+    return root
+
+
+@pytest.fixture(scope="module")
+def mesh_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("mesh") / "mug_body.stl"
+    trimesh.creation.cylinder(radius=30.0, height=90.0, sections=24).export(path)  # millimetres
+    return path
+
+
+def test_most_capable_run_is_the_one_with_das(storage):
+    runs = find_runs(storage)
+    assert [r.name for r in runs] == ["withdas", "plain"]
+    assert resolve_run(None, storage).name == "withdas"
+    assert resolve_run(storage / "runs" / "plain" / "models" / "nflow_comp" / "checkpoint.pt", storage).name == "plain"
+    with pytest.raises(InputError, match="no trained run"):
+        resolve_run(None, storage / "nowhere")
+
+
+def test_mesh_end_to_end_with_das_retrieval_and_outputs(storage, mesh_file, tmp_path):
+    loaded = load_trained(resolve_run(None, storage))
+    obj = load_user_object(mesh_file, units="mm")
+    assert abs(obj.half_diagonal - 0.5 * np.sqrt(60**2 + 60**2 + 90**2) / 1000) < 1e-3  # real size kept, metres
+    res = grasp_object(loaded, obj, GraspRequest(k=6, seed=3))
+    assert res.type_source.startswith("DAS") and sum(res.plan.values()) == 6 and set(res.plan) <= set(TYPES)
+    assert len(res) == 6 and np.all(np.diff(res.log_prob) <= 0)  # top-k by likelihood
+    assert sum(res.from_retrieval.values()) > 0  # retrieved D^succ successes were inverted and decoded
+    assert res.partial.shape == (4096, 3) and np.isfinite(res.completed).all()
+    again = grasp_object(loaded, load_user_object(mesh_file, units="mm"), GraspRequest(k=6, seed=3))
+    np.testing.assert_array_equal(res.squeeze, again.squeeze)  # seeded
+    paths = write_outputs(res, tmp_path / "out" / "g.parquet")
+    gs = load_grasp_set(paths["grasps"])  # the project's own reader accepts it
+    assert len(gs) == 6 and np.allclose(gs.squeeze, res.squeeze)
+    meta = json.loads(pq.read_schema(paths["grasps"]).metadata[b"ragrasp_grasp"])
+    assert meta["units"] == 1e-3 and len(meta["frame_offset"]) == 3
+    assert len(list((paths["dgb"] / "graspdata").rglob("*.npy"))) == 6
+    assert paths["sheet"].read_bytes()[:4] == b"\x89PNG"
+    assert "DAS" in paths["summary"].read_text()
+
+
+def test_explicit_types_table_filter_and_cloud_input(storage, tmp_path):
+    loaded = load_trained(resolve_run(storage / "runs" / "plain", storage))
+    from ragrasp.perception.store import read_views
+
+    sid = RetrievalIndex.load(storage / "runs" / "plain" / "gai" / "index").scene_ids[0]
+    pts = read_views(storage / "pointclouds", sid).points[0] * 1000 + np.array([10.0, -20.0, 400.0])
+    np.save(tmp_path / "scan.npy", pts)
+    obj = load_user_object(tmp_path / "scan.npy", units="mm")
+    res = grasp_object(loaded, obj, GraspRequest(k=4, type_id=2))
+    assert res.plan == {2: 4} and set(res.type_id.tolist()) == {2}
+    assert abs(res.obj.offset[2] - 0.4) < 0.05  # the origin found on the completion lies near the object
+    allres = grasp_object(loaded, load_user_object(tmp_path / "scan.npy", units="mm"), GraspRequest(k=4, types="all"))
+    assert allres.plan == {1: 2, 2: 2} and "no DAS" not in allres.type_source
+    plain = grasp_object(loaded, load_user_object(tmp_path / "scan.npy", units="mm"), GraspRequest(k=4))
+    assert "no DAS selector" in plain.type_source
+    tab = grasp_object(loaded, load_user_object(tmp_path / "scan.npy", units="mm"), GraspRequest(k=4, type_id=2, table_z=0.0))
+    assert tab.n_table_dropped > 0 or tab.table_z_obj < -0.1
+    from ragrasp.inference.pipeline import hand_min_z
+    from ragrasp.sim.protocol import EvalProtocol
+    from ragrasp.sim.scene import GraspScene
+
+    scene = GraspScene.build(tab.asset, EvalProtocol())
+    assert all(hand_min_z(scene, p) >= tab.table_z_obj for p in tab.squeeze)
+    with pytest.raises(InputError, match="--type 5"):
+        grasp_object(loaded, load_user_object(tmp_path / "scan.npy", units="mm"), GraspRequest(type_id=5))
+    with pytest.raises(InputError, match="--verify needs the object's mesh"):
+        grasp_object(loaded, load_user_object(tmp_path / "scan.npy", units="mm"), GraspRequest(verify=True))
+
+
+def test_verify_runs_the_six_force_test(storage, mesh_file):
+    loaded = load_trained(resolve_run(storage / "runs" / "plain", storage))
+    res = grasp_object(loaded, load_user_object(mesh_file, units="mm"), GraspRequest(k=2, verify=True), storage)
+    stages = res.verdicts.column("fail_stage").to_pylist()
+    assert res.verdicts.num_rows == 2 and all(f in ("", "penetration") or f.startswith("force:") for f in stages)
+    assert res.asset.meta["status"].startswith("ok")  # collision parts from the library's decomposition
+
+
+def _bad_inputs(d):
+    np.save(d / "empty.npy", np.zeros((0, 3)))
+    np.save(d / "few.npy", np.random.default_rng(0).random((50, 3)) * 0.05)
+    a = np.random.default_rng(0).random((500, 3)) * 0.05
+    a[7, 2] = np.inf
+    np.save(d / "nan.npy", a)
+    np.savetxt(d / "huge.xyz", np.random.default_rng(0).random((500, 3)) * 80.0)
+    b1, b2 = trimesh.creation.box((0.05,) * 3), trimesh.creation.box((0.05,) * 3)
+    b2.apply_translation((0.2, 0, 0))
+    trimesh.util.concatenate([b1, b2]).export(d / "two.stl")
+    box = trimesh.creation.box((0.05, 0.06, 0.07))
+    trimesh.Trimesh(box.vertices, box.faces[:-2]).export(d / "open.obj")
+    return {"empty.npy": "empty point cloud", "few.npy": "only 50 points", "nan.npy": "NaN/inf",
+            "huge.xyz": "--units mm", "two.stl": "2 separate bodies", "open.obj": "not watertight",
+            "missing.ply": "no such file"}  # fmt: skip
+
+
+def test_bad_input_is_one_line_naming_the_file_and_writes_nothing(storage, tmp_path, capsys):
+    cases = _bad_inputs(tmp_path)
+    for name, expect in cases.items():
+        out = tmp_path / "o" / f"{name}.parquet"
+        rc = cli_main(["grasp", str(tmp_path / name), "--run", str(storage / "runs" / "plain"), "-o", str(out)])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and len(err.splitlines()) == 1, (name, err)
+        assert name in err and expect in err, (name, err)
+        assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_cli_writes_grasps_for_a_mesh(storage, mesh_file, tmp_path, capsys):
+    out = tmp_path / "cli" / "g.npz"
+    rc = cli_main(["grasp", str(mesh_file), "--units", "mm", "--storage", str(storage), "--types", "1,2", "-k", "4",
+                   "--no-sheet", "-o", str(out)])  # fmt: skip
+    text = capsys.readouterr().out
+    assert rc == 0 and "--types 1,2" in text and "withdas" in text
+    with np.load(out) as z:
+        assert z["squeeze"].shape == (4, 29) and sorted(set(z["type_id"].tolist())) == [1, 2]
+    assert not (tmp_path / "cli" / "g_sheet.png").exists() and (tmp_path / "cli" / "g_dgb").is_dir()
