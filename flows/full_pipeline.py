@@ -70,7 +70,7 @@ def full_pipeline(profile: str = "tiny") -> dict:
                     summary["stage3"] = stage3_stage(prof, trained, s1)
                 print(Path(summary["stage3"]["table4"]).read_text())
     clock.save()
-    summary["report"] = str(report_run(run_dir, run_dir / "report", f"ragrasp run report: profile {prof.name}"))
+    summary["report"] = str(report_run(run_dir, run_dir / "report", f"ragrasp run report: profile {prof.name}", prof.objects))
     print(f"report: {summary['report']}")
     return summary
 

@@ -1,0 +1,96 @@
+"""Pictures for the HTML run report: object thumbnails and the per-type grasp gallery.
+
+Why here and not in `ragrasp.sim.render`: the gallery renders many grasps per scene, so it compiles
+each scene once and keeps one offscreen renderer for all of that scene's grasps (a fresh
+`render_grasp` per picture would rebuild the scene every time); thumbnails are matplotlib drawings
+of the normalised meshes (no GL needed). Every picture is written atomically.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ragrasp.atomic import atomic_path
+from ragrasp.objects.asset import ObjectAsset
+
+__all__ = ["GalleryItem", "object_thumbnail", "render_gallery"]
+
+
+def object_thumbnail(asset: ObjectAsset, path: Path, size_px: int = 160) -> Path:
+    """A shaded drawing of the object's surface mesh (fixed 3/4 view, equal axes)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    mesh = asset.surface_mesh
+    tris = mesh.vertices[mesh.faces]
+    light = np.array([0.4, -0.5, 0.77])
+    shade = 0.35 + 0.65 * np.clip(mesh.face_normals @ (light / np.linalg.norm(light)), 0, 1)
+    fig = plt.figure(figsize=(size_px / 80, size_px / 80), dpi=80)
+    ax = fig.add_subplot(projection="3d")
+    ax.add_collection3d(Poly3DCollection(tris, facecolors=np.c_[0.55 * shade, 0.35 * shade, 0.2 * shade], linewidths=0))
+    r = float(np.abs(mesh.vertices).max())
+    ax.set_xlim(-r, r), ax.set_ylim(-r, r), ax.set_zlim(-r, r)
+    ax.set_box_aspect((1, 1, 1))
+    ax.view_init(elev=25, azim=-60)
+    ax.set_axis_off()
+    fig.subplots_adjust(0, 0, 1, 1)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
+
+
+@dataclass(frozen=True)
+class GalleryItem:
+    """One grasp to picture: scene, pose (29), type, verdict, fail stage ('force:-x' etc.), source."""
+
+    scene_id: str
+    object_id: str
+    scale: float
+    pose: np.ndarray
+    type_id: int
+    success: bool
+    fail_stage: str
+    source: str
+    file: str
+
+
+def render_gallery(items: Iterable[GalleryItem], lookup: Callable[[str, float], ObjectAsset], out_dir: Path,
+                   size: int = 200) -> list[GalleryItem]:  # fmt: skip
+    """Render every item to ``out_dir / item.file`` (one compiled scene + renderer per scene id)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import mujoco
+    from PIL import Image
+
+    from ragrasp.sim.protocol import EvalProtocol
+    from ragrasp.sim.scene import GraspScene
+
+    by_scene: dict[str, list[GalleryItem]] = {}
+    for it in items:
+        by_scene.setdefault(it.scene_id, []).append(it)
+    done = []
+    for sid, group in by_scene.items():
+        scene = GraspScene.build(lookup(group[0].object_id, group[0].scale), EvalProtocol())
+        m, d = scene.model, scene.data
+        m.vis.global_.offwidth, m.vis.global_.offheight = max(m.vis.global_.offwidth, size), max(m.vis.global_.offheight, size)
+        with mujoco.Renderer(m, height=size, width=size) as renderer:
+            option = mujoco.MjvOption()
+            option.geomgroup[:] = [1, 1, 1, 0, 0, 0]
+            for it in group:
+                scene.set_pose(np.asarray(it.pose, dtype=float))
+                cam = mujoco.MjvCamera()
+                cam.lookat[:] = 0.5 * d.xpos[m.body("robot0:palm").id]
+                cam.distance, cam.azimuth, cam.elevation = 0.32, 45.0, -30.0
+                renderer.update_scene(d, camera=cam, scene_option=option)
+                with atomic_path(out_dir / it.file) as tmp:
+                    Image.fromarray(renderer.render()).save(tmp, format="PNG")
+                done.append(it)
+    return done

@@ -1,0 +1,288 @@
+"""The static HTML run report: ``storage/reports/<run>/index.html`` with its images alongside.
+
+Built only from a run directory's artifacts (the same ones `run_report` turns into Markdown), so it
+can be regenerated at any time and opened from disk: no server, no network, no scripts. Sections
+appear when their artifacts exist: objects (thumbnails), Stage 0 yield per type, training curves,
+Table 4 + Fig. 5 (GAI), Table 3 (per type), Table 2 + Fig. 6 (DAS), a gallery of rendered grasps per
+type (successes and typical failures with the force direction they failed under), wall time. The
+function also returns the tables as plain rows, so the pipeline can publish the same content as
+Prefect artifacts (`tasks.reports`).
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import os
+import shutil
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from ragrasp.atomic import atomic_path, write_text
+from ragrasp.dataset.schema import type_name
+from ragrasp.reports.timings import read_timings
+
+__all__ = ["HtmlReport", "report_dir", "write_html_report"]
+
+STYLE = """body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px;color:#222}
+table{border-collapse:collapse;margin:.5em 0 1.5em;font-size:13px}th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}
+th{background:#f0f0f0}td:first-child,th:first-child{text-align:left}figure{display:inline-block;margin:4px;text-align:center;font-size:12px}
+.ok{color:#161}.fail{color:#a11}img{border:1px solid #ddd}h2{border-bottom:1px solid #ddd;margin-top:2em}"""
+
+
+@dataclass
+class HtmlReport:
+    """What was written: the page, its images, and every table as rows (for Prefect artifacts)."""
+
+    page: Path
+    images: list[Path] = field(default_factory=list)
+    tables: dict[str, list[dict]] = field(default_factory=dict)
+    sections: list[str] = field(default_factory=list)
+
+
+def report_dir(run_dir: str | os.PathLike) -> Path:
+    """``storage/reports/<run>`` for ``storage/runs/<run>``."""
+    run_dir = Path(run_dir)
+    return run_dir.parent.parent / "reports" / run_dir.name
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "–" if math.isnan(v) else f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
+    return html.escape(str(v))
+
+
+def _table(rows: list[dict], columns: list[str] | None = None) -> str:
+    if not rows:
+        return "<p><em>no rows</em></p>"
+    cols = columns or list(rows[0])
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
+    body = "".join("<tr>" + "".join(f"<td>{_fmt(r.get(c, ''))}</td>" for c in cols) + "</tr>" for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _img(src: str, alt: str, width: int | None = None) -> str:
+    w = f' width="{width}"' if width else ""
+    return f'<img src="{html.escape(src)}" alt="{html.escape(alt)}"{w}>'
+
+
+class _Builder:
+    def __init__(self, run_dir: Path, out_dir: Path):
+        self.run_dir, self.out_dir = run_dir, out_dir
+        self.parts: list[str] = []
+        self.report = HtmlReport(out_dir / "index.html")
+
+    def copy(self, src: Path, name: str) -> str:
+        dst = self.out_dir / name
+        with atomic_path(dst) as tmp:
+            shutil.copyfile(src, tmp)
+        self.report.images.append(dst)
+        return name
+
+    def section(self, title: str, body: str) -> None:
+        self.report.sections.append(title)
+        self.parts.append(f"<h2>{html.escape(title)}</h2>\n{body}")
+
+    def table(self, key: str, rows: list[dict], columns: list[str] | None = None) -> str:
+        self.report.tables[key] = rows
+        return _table(rows, columns)
+
+
+def _objects(b: _Builder, lookup) -> None:
+    path = b.run_dir / "objects_manifest.parquet"
+    if not path.exists():
+        return
+    rows = pq.read_table(path).to_pylist()
+    good = [r for r in rows if r["status"].startswith("ok")]
+    first = {}
+    for r in good:
+        first.setdefault(r["object_id"], r)
+    figs = []
+    if lookup is not None:
+        from ragrasp.reports.html_figures import object_thumbnail
+
+        (b.out_dir / "objects").mkdir(exist_ok=True)
+        for oid, r in first.items():
+            name = f"objects/{oid}.png"
+            object_thumbnail(lookup(oid, r["scale"]), b.out_dir / name)
+            b.report.images.append(b.out_dir / name)
+            figs.append(f"<figure>{_img(name, oid, 120)}<figcaption>{html.escape(oid)}<br>{r['kind']}</figcaption></figure>")
+    summary = [{"object": oid, "kind": r["kind"], "source": r["source"],
+                "scales": ", ".join(f"{x['scale']:g}" for x in good if x["object_id"] == oid),
+                "parts": r["n_parts"], "status": r["status"]} for oid, r in first.items()]  # fmt: skip
+    bad = [r for r in rows if not r["status"].startswith("ok")]
+    body = "".join(figs) + b.table("objects", summary)
+    if bad:
+        body += f"<p>{len(bad)} bad rows skipped:</p>" + b.table("bad_objects", [{"object": r["object_id"], "reason": r["reason"]} for r in bad])
+    b.section(f"Objects ({len(first)} objects, {len(good)} scenes)", body)
+
+
+def _stage0(b: _Builder) -> None:
+    path = b.run_dir / "dataset" / "manifest.parquet"
+    if not path.exists():
+        return
+    t = pq.read_table(path)
+    per = t.group_by(["type_id", "type_name"]).aggregate([("n_valid", "sum"), ("n_evaluated", "sum"),
+                                                          ("n_success", "sum"), ("n_rejected", "sum")]).sort_by("type_id")  # fmt: skip
+    rows = [{"type": f"{r['type_id']} {r['type_name']}", "validated grasps": r["n_valid_sum"],
+             "evaluated": r["n_evaluated_sum"], "successes": r["n_success_sum"], "rejected attempts": r["n_rejected_sum"],
+             "success %": 100 * r["n_success_sum"] / r["n_evaluated_sum"] if r["n_evaluated_sum"] else float("nan")}
+            for r in per.to_pylist()]  # fmt: skip
+    b.section("Stage 0 yield per type", b.table("stage0_yield", rows))
+
+
+def _curves(b: _Builder) -> None:
+    figs = []
+    for png in sorted(b.run_dir.rglob("losses.png")):
+        rel = png.parent.relative_to(b.run_dir)
+        name = "curves_" + "_".join(rel.parts) + ".png"
+        figs.append(f"<figure>{_img(b.copy(png, name), f'training curve {rel}', 420)}<figcaption>{html.escape(str(rel))}</figcaption></figure>")
+    if figs:
+        b.section("Training curves", "".join(figs))
+
+
+def _parquet_section(b: _Builder, key: str, title: str, table: Path, fig: Path | None = None, note: str = "") -> None:
+    if not table.exists() and not (fig and fig.exists()):
+        return
+    body = f"<p>{note}</p>" if note else ""
+    if table.exists():
+        body += b.table(key, pq.read_table(table).to_pylist())
+    if fig is not None and fig.exists():
+        body += _img(b.copy(fig, fig.name), title, 640)
+    b.section(title, body)
+
+
+def _stage1(b: _Builder) -> None:
+    path = b.run_dir / "gai" / "stage1_ledger.parquet"
+    if not path.exists():
+        return
+    per = pq.read_table(path).group_by("type_id").aggregate([("n_evaluated", "sum"), ("n_success", "sum")]).sort_by("type_id")
+    rows = [{"type": f"{r['type_id']} {type_name(r['type_id'])}", "evaluated": r["n_evaluated_sum"],
+             "successes (D^succ)": r["n_success_sum"],
+             "success %": 100 * r["n_success_sum"] / max(r["n_evaluated_sum"], 1)} for r in per.to_pylist()]  # fmt: skip
+    b.section("Stage I yield per type (D^succ)", b.table("stage1_yield", rows))
+
+
+def _gallery_items(run_dir: Path, per_type: int = 2):
+    """Per type: up to ``per_type`` successes (model results first, then Stage 0's validated grasps)
+    and ``per_type`` failures of the type's most common failing stage, from the evaluated results."""
+    from ragrasp.reports.html_figures import GalleryItem
+
+    sources = [(p, p.stem.removeprefix("results_")) for p in sorted((run_dir / "gai").glob("results_*.parquet"))]
+    rows = []
+    for path, src in sources:
+        t = pq.read_table(path, columns=["scene_id", "object_id", "scale", "success", "fail_stage", "grasp", "type_id"])
+        rows += [dict(r, source=src) for r in t.to_pylist()]
+    by_type: dict[int, list[dict]] = {}
+    for r in rows:
+        by_type.setdefault(int(r["type_id"]), []).append(r)
+    stage0 = _stage0_successes(run_dir / "dataset")
+    items = []
+    for t in sorted(set(by_type) | set(stage0)):
+        rs = by_type.get(t, [])
+        succ = [r for r in rs if r["success"]][:per_type]
+        succ += stage0.get(t, [])[: per_type - len(succ)]
+        fails = [r for r in rs if not r["success"]]
+        if fails:
+            common = Counter(r["fail_stage"] for r in fails).most_common(1)[0][0]
+            fails = [r for r in fails if r["fail_stage"] == common][:per_type]
+        for k, r in enumerate(succ + fails):
+            items.append(GalleryItem(r["scene_id"], r["object_id"], float(r["scale"]), np.asarray(r["grasp"]), t,
+                                     bool(r["success"]), r["fail_stage"], r["source"],
+                                     f"gallery/type{t:02d}_{k}.png"))  # fmt: skip
+    return items
+
+
+def _stage0_successes(root: Path, limit: int = 2) -> dict[int, list[dict]]:
+    from ragrasp.dataset.store import list_shards, read_shard
+
+    out: dict[int, list[dict]] = {}
+    if not (root / "shards").is_dir():
+        return out
+    for sid in list_shards(root):
+        s = read_shard(root, sid)
+        ok = s.evaluated & s.success
+        for i in np.flatnonzero(ok):
+            t = int(s.type_id[i])
+            if len(out.setdefault(t, [])) < limit:
+                out[t].append({"scene_id": sid, "object_id": s.object_id, "scale": s.scale, "success": True,
+                               "fail_stage": "", "grasp": s.grasp[i], "source": "stage 0"})  # fmt: skip
+    return out
+
+
+def _describe(stage: str) -> str:
+    if stage.startswith("force:"):
+        return f"fails under force {stage.split(':', 1)[1]}"
+    return f"fails: {stage}" if stage else "success"
+
+
+def _gallery(b: _Builder, lookup) -> None:
+    if lookup is None:
+        return
+    from ragrasp.reports.html_figures import render_gallery
+
+    items = _gallery_items(b.run_dir)
+    if not items:
+        return
+    (b.out_dir / "gallery").mkdir(exist_ok=True)
+    done = render_gallery(items, lookup, b.out_dir)
+    body, rows = [], []
+    for t in sorted({i.type_id for i in done}):
+        figs = []
+        for it in (i for i in done if i.type_id == t):
+            b.report.images.append(b.out_dir / it.file)
+            cls, cap = ("ok", "success") if it.success else ("fail", _describe(it.fail_stage))
+            figs.append(f'<figure>{_img(it.file, f"type {t} {cap}", 200)}<figcaption class="{cls}">{html.escape(cap)}'
+                        f"<br>{html.escape(it.scene_id)} ({html.escape(it.source)})</figcaption></figure>")  # fmt: skip
+            rows.append({"type": f"{t} {type_name(t)}", "scene": it.scene_id, "source": it.source,
+                         "verdict": cap, "image": it.file})  # fmt: skip
+        body.append(f"<h3>{t} {html.escape(type_name(t))}</h3>" + "".join(figs))
+    b.report.tables["gallery"] = rows
+    b.section("Grasp gallery per type", "<p>Grasp poses; successes, then the type's most common failure "
+              "(the force direction of the six-force test it failed under).</p>" + "".join(body))  # fmt: skip
+
+
+def _timings(b: _Builder) -> None:
+    runs = read_timings(b.run_dir)
+    if runs:
+        rows = [{"started (UTC)": r["started"], "commit": r["commit"],
+                 **{k: round(v / 60, 2) for k, v in r["stages_s"].items()}, "total min": round(r["total_s"] / 60, 2)}
+                for r in runs]  # fmt: skip
+        cols = list(dict.fromkeys(k for r in rows for k in r))
+        b.section("Wall time per stage (minutes)", b.table("timings", rows, cols))
+
+
+def write_html_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None, title: str | None = None,
+                      lookup: Callable | None = None) -> HtmlReport:  # fmt: skip
+    """Write ``index.html`` and its images into ``out_dir`` (default `report_dir`). ``lookup``:
+    (object_id, scale) -> ObjectAsset for thumbnails and the gallery (omitted without one)."""
+    run_dir = Path(run_dir)
+    out_dir = Path(out_dir) if out_dir is not None else report_dir(run_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    b = _Builder(run_dir, out_dir)
+    gai, models = run_dir / "gai", run_dir / "models"
+    _objects(b, lookup)
+    _stage0(b)
+    _curves(b)
+    _parquet_section(b, "table4", "Table 4: GAI ablation (held-out objects)", gai / "table4.parquet", gai / "fig5" / "fig5.png",
+                     "GSR/OSR in [0, 1], distances in mm, D = diversity; _lo/_hi: 95 % bootstrap over objects. "
+                     "The figure is Fig. 5: +Comp with and without GAI over training iterations.")  # fmt: skip
+    _parquet_section(b, "table3", "Table 3: per-type success, type-unconditioned", models / "table3.parquet")
+    _stage1(b)
+    t2 = next(iter(sorted(run_dir.rglob("table2.parquet"))), None)
+    f6 = next(iter(sorted(run_dir.rglob("fig6.png"))), None)
+    if t2 is not None or f6 is not None:
+        _parquet_section(b, "table2", "Table 2 + Fig. 6: DAS type selection", t2 or run_dir / "-", f6)
+    _gallery(b, lookup)
+    _timings(b)
+    head = f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title or run_dir.name)}</title>"
+    page = (f"{head}<style>{STYLE}</style></head><body><h1>{html.escape(title or 'Run report: ' + run_dir.name)}</h1>"
+            f"<p>Built from <code>{html.escape(str(run_dir))}</code> by <code>ragrasp.reports.html_report</code>.</p>"
+            + "\n".join(b.parts) + "</body></html>\n")  # fmt: skip
+    write_text(page, b.report.page)
+    return b.report

@@ -1,0 +1,87 @@
+"""The static HTML run report, opened in headless Chromium: every image loads, every table has rows,
+no console error, nothing fetched from outside the report folder."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from ragrasp.atomic import write_parquet
+from ragrasp.config import load_profile
+from ragrasp.gai.ablation import BASE, GAI, write_ablation
+from ragrasp.objects.config import ObjectSetConfig
+from ragrasp.objects.library import build_object_set
+from ragrasp.objects.manifest import write_manifest
+from ragrasp.reports.html_check import check_in_browser, chromium_path
+from ragrasp.reports.html_report import report_dir, write_html_report
+from ragrasp.reports.run_report import write_run_report
+from ragrasp.reports.timings import StageClock
+from ragrasp.sim.evaluator import evaluate_grasp_set
+from ragrasp.synthesis.heuristic import power_grasps
+from ragrasp.sim.grasp_set import GraspSet
+
+needs_chromium = pytest.mark.skipif(chromium_path() is None, reason="chromium not installed (scripts/setup.sh)")
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    """A run directory with real artifacts: object manifest, evaluated grasps as two methods' results
+    (heuristic power grasps, typed 1 / 2), the Table 4 writer on them, and a stage clock."""
+    run = tmp_path_factory.mktemp("html") / "storage" / "runs" / "small"
+    cfg = ObjectSetConfig(source="procedural", n_objects=2, seed=0, kinds=("box", "cylinder"), scales=(0.06,))
+    objects = build_object_set(cfg)
+    write_manifest(objects.manifest, run / "objects_manifest.parquet")
+    grasps = GraspSet.concatenate([power_grasps(a, 3, seed=k) for k, a in enumerate(objects)])
+    table = evaluate_grasp_set(grasps, objects.get, workers=1)
+    table = table.append_column("type_id", pa.array(np.arange(table.num_rows) % 2 + 1, pa.int64()))
+    for name in ("results_base.parquet", "results_base_comp_data_ret.parquet"):
+        write_parquet(table, run / "gai" / name)
+    write_ablation({BASE: table, GAI: table}, run / "gai", n_boot=50, seed=0)
+    clock = StageClock(run, "small")
+    with clock.stage("objects"):
+        pass
+    clock.save()
+    return run, objects
+
+
+@needs_chromium
+def test_small_run_report_loads_cleanly_in_chromium(small_run):
+    run, objects = small_run
+    rep = write_html_report(run, lookup=objects.get, title="small")
+    assert rep.page == report_dir(run) / "index.html" and rep.page.exists()
+    assert {"table4", "gallery", "objects", "timings"} <= set(rep.tables)
+    assert any(s.startswith("Grasp gallery") for s in rep.sections)
+    seen = check_in_browser(rep.page)
+    assert len(seen.images) == len(rep.images) >= 2 + len(rep.tables["gallery"])  # thumbnails + gallery
+    assert seen.broken_images == [] and seen.empty_tables == 0 and len(seen.table_rows) >= 3
+    assert seen.console_errors == []
+    assert all(u.startswith(rep.page.parent.as_uri()) for u in seen.requests)  # self-contained: no network
+    assert "fails under force" in rep.page.read_text() or "fails: penetration" in rep.page.read_text()
+    # the check can fail: a missing image is seen by the browser, and logged as a console error
+    victim = rep.images[-1]
+    moved = victim.with_suffix(".bak")
+    shutil.move(victim, moved)
+    try:
+        broken = check_in_browser(rep.page)
+        assert broken.broken_images == [victim.name if victim.parent == rep.page.parent else
+                                        str(victim.relative_to(rep.page.parent))]  # fmt: skip
+        assert broken.console_errors
+    finally:
+        shutil.move(moved, victim)
+    assert write_run_report(run, run / "report").exists()  # the Markdown report still works alongside
+
+
+@needs_chromium
+def test_real_tiny_run_report(tmp_path):
+    """The pipeline's own tiny run, when this checkout has one (python -m flows.full_pipeline --profile tiny)."""
+    prof = load_profile("tiny")
+    if not (prof.run_dir / "gai" / "table4.parquet").exists():
+        pytest.skip("no tiny run in storage/ (run the full pipeline first)")
+    rep = write_html_report(prof.run_dir, tmp_path / "r", lookup=build_object_set(prof.objects).get)
+    seen = check_in_browser(rep.page, screenshot=tmp_path / "shot.png", max_height=2000)
+    assert seen.broken_images == [] and seen.empty_tables == 0 and seen.console_errors == []
+    assert {"Training curves", "Stage 0 yield per type"} <= set(seen.sections)
+    assert (tmp_path / "shot.png").read_bytes()[:4] == b"\x89PNG"
