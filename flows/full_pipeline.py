@@ -86,7 +86,7 @@ def full_pipeline(profile: str = "tiny") -> dict:
                     if summary["stage2"]:
                         print(Path(summary["stage2"]["table2"]).read_text())
     clock.save()
-    summary["report"] = str(report_run(run_dir, run_dir / "report", f"ragrasp run report: profile {prof.name}"))
+    summary["report"] = str(report_run(run_dir, run_dir / "report", f"ragrasp run report: profile {prof.name}", prof.objects))
     print(f"report: {summary['report']}")
     return summary
 
