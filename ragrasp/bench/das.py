@@ -6,19 +6,14 @@ one JSON object from Stage II's own outputs (`<run>/das/table2.parquet`, `fig6.p
 single_gsr / single_d (the single-label classifier), das_gsr / das_d (DAS at tau = 1.0, exact
 probabilities: by construction the single-label head, see `ragrasp.das.select`), das_f32_gsr /
 das_f32_d (tau = 1.0 with float32 sigmoids, the saturation behaviour), random_gsr / random_d,
-oracle_gsr, tau_sweep (list of {tau, gsr, d, types_per_object}) and minutes.
+oracle_gsr, tau_sweep (list of {tau, gsr, d, types_per_object}), minutes and first_run_minutes.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import time
-
 import pyarrow.parquet as pq
 
-from ragrasp.bench.gai import run_pipeline
-from ragrasp.config import load_profile
+from ragrasp.bench.gai import pipeline_bench
 
 
 def summarize(run_dir) -> dict:
@@ -35,19 +30,7 @@ def summarize(run_dir) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--profile", default="gai")
-    ap.add_argument("--summary-only", action="store_true", help="only read an existing run's outputs")
-    a = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    if not a.summary_only and (rc := run_pipeline(a.profile)) != 0:
-        return rc
-    out = summarize(load_profile(a.profile).run_dir)
-    out["minutes"] = round((time.perf_counter() - t0) / 60.0, 2)
-    for k, v in out.items():
-        print(f"{k:>14}: {v}")
-    print(json.dumps(out))
-    return 0
+    return pipeline_bench(__doc__, summarize, argv)
 
 
 if __name__ == "__main__":

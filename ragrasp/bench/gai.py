@@ -63,8 +63,10 @@ def summarize(run_dir: Path) -> dict:
             "retrieved_fraction": _retrieved_fraction(gai / "samples_gai")}  # fmt: skip
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def pipeline_bench(doc: str, summarize_run, argv: list[str] | None = None) -> int:
+    """The shared command line of the pipeline benchmarks: run (or reuse) the profile's pipeline, read
+    the figures with ``summarize_run(run_dir)``, print them and, as the last line, their JSON."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--profile", default="gai")
     ap.add_argument("--summary-only", action="store_true", help="only read an existing run's outputs")
     a = ap.parse_args(argv)
@@ -72,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     if not a.summary_only and (rc := run_pipeline(a.profile)) != 0:
         return rc
-    out = summarize(prof.run_dir)
+    out = summarize_run(prof.run_dir)
     out["minutes"] = round((time.perf_counter() - t0) / 60.0, 2)
     runs = read_timings(prof.run_dir)
     out["first_run_minutes"] = round(runs[0]["total_s"] / 60.0, 2) if runs else float("nan")
@@ -80,6 +82,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{k:>20}: {v}")
     print(json.dumps(out))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return pipeline_bench(__doc__, summarize, argv)
 
 
 if __name__ == "__main__":
