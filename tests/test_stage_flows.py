@@ -103,7 +103,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
         shard = read_shard(s1.succ_root, r["scene_id"])
         assert r["n_evaluated"] == r["n_generated"] == prof.stage1.n_pred
         assert r["n_success"] == int((shard.type_id == r["type_id"]).sum())
-        assert shard.success.all() and set(shard.source) == {"model"}
+        assert shard.success.all() and set(shard.source) <= {"model"}  # successes only (often none on 3 objects)
         assert len(shard) + len(shard.rejected) == prof.stage1.n_pred * len(run.types)
 
     # Table 4: four rows, same candidate budget; verdicts were written to the samples stores only
