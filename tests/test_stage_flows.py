@@ -117,7 +117,10 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert sorted(list_shards(gai_store)) == sorted(run.held_out)
     assert all(read_shard(gai_store, s).evaluated.all() for s in run.held_out)
     assert {parse_scene_id(s)[0] for s in list_shards(s1.succ_root)} == train  # unchanged by Stage III
-    assert 0.0 < s3["retrieved_fraction"]["Base+Comp+Data+Ret"] <= 1.0
+    fractions = s3["retrieved_fraction"]
+    assert 0.0 < fractions["Base+Comp+Ret"] <= 1.0  # Stage 0 grasps of every type exist
+    n_succ = sum(len(read_shard(s1.succ_root, s)) for s in list_shards(s1.succ_root))
+    assert (fractions["Base+Comp+Data+Ret"] > 0.0) == (n_succ > 0) and fractions["Base+Comp+Data+Ret"] <= 1.0
     assert s3.get("fig5") and (prof.run_dir / "gai" / "fig5" / "fig5.png").stat().st_size > 1000
 
     # Stage II: every selector sampled under the same budget; tau = 1.1 is exactly the single-label head
