@@ -207,7 +207,10 @@ def _fingerprint_inputs(inputs: dict[str, Any], reads: tuple[str, ...]) -> dict[
     """Content fingerprints of the declared file inputs and of mesh folders behind object sets."""
     out: dict[str, Any] = {}
     for name in reads:
-        value = inputs.get(name)
+        if name not in inputs:
+            raise ValueError(f"cached_options(reads=...) names {name!r}, which is not a parameter of the task "
+                             f"(parameters: {sorted(inputs)})")  # fmt: skip
+        value = inputs[name]
         paths = value if isinstance(value, (list, tuple)) else [value]
         out[name] = [content_fingerprint(Path(p)) if p is not None else None for p in paths]
     for name, value in inputs.items():
