@@ -17,7 +17,12 @@ from ragrasp.sim.rollout import simulate_grasp
 from ragrasp.sim.scene import GraspScene
 from tests.shapes import box_asset, cylinder_asset
 
-FIXTURES = json.loads((Path(__file__).parent / "fixtures" / "ground_truth_grasps.json").read_text())
+FIXTURE_DIR = Path(__file__).parent / "fixtures"
+FIXTURES = json.loads((FIXTURE_DIR / "ground_truth_grasps.json").read_text())
+#: One cube grasp per force direction that holds the earlier trials and fails that one
+#: (tests/fixtures/make_force_failures.py explains how they were found and regenerates them).
+FORCE_FAILURES = json.loads((FIXTURE_DIR / "force_failures.json").read_text())["grasps"]
+AXES = ("-x", "+x", "-y", "+y", "-z", "+z")
 CUBE, CYLINDER = box_asset(), cylinder_asset()
 LOOKUP = lookup_from([CUBE, CYLINDER])
 
@@ -76,8 +81,30 @@ def test_branching_equals_naive_rerun():
     scene = GraspScene.build(CYLINDER)
     fast = simulate_grasp(scene, pre, grasp, squeeze)
     naive = simulate_grasp(scene, pre, grasp, squeeze, branching=False)
-    assert (fast.success, fast.delta_pos, fast.delta_angle) == (naive.success, naive.delta_pos, naive.delta_angle)
+    assert (fast.success, fast.fail_stage, fast.delta_pos, fast.delta_angle) == (
+        naive.success, naive.fail_stage, naive.delta_pos, naive.delta_angle)  # fmt: skip
     assert naive.steps == 6 * 700 and fast.steps == 3200
+
+
+def test_branching_equals_naive_for_grasps_failing_at_each_direction():
+    """Trial k of the branched rollout starts from the restored squeezed state, the naive one from a
+    fresh approach: only a grasp that holds trials 0..k-1 and fails trial k compares the two for
+    trial k. The verdict, fail stage and displacements must be bit-identical for every k."""
+    gs = GraspSet.concatenate([
+        one(CUBE, *(np.array(FORCE_FAILURES[a][key]) for key in ("pregrasp", "grasp", "squeeze")), rid=a) for a in AXES
+    ])  # fmt: skip
+    fast = evaluate_grasp_set(gs, LOOKUP, workers=1).to_pylist()
+    naive = evaluate_grasp_set(gs, LOOKUP, workers=1, branching=False).to_pylist()
+    p = EvalProtocol()
+    for k, (axis, f, n) in enumerate(zip(AXES, fast, naive)):
+        assert f["fail_stage"] == f"force:{axis}", f"fixture {axis} no longer fails there: regenerate it ({f})"
+        assert not f["success"] and not (f["delta_pos"] < p.max_displacement and f["delta_angle"] < p.max_rotation_deg)
+        for key in ("success", "fail_stage", "delta_pos", "delta_angle", "max_delta_pos"):
+            assert f[key] == n[key], (axis, key, f[key], n[key])
+        # trials 0..k-1 ran all their checks, trial k stopped after c of them; naive re-ran k approaches
+        checks = (f["steps"] - p.approach_steps - k * p.hold_steps) / p.steps_per_check
+        assert checks == int(checks) and 1 <= checks <= p.hold_checks, (axis, f["steps"])
+        assert n["steps"] == f["steps"] + k * p.approach_steps, axis
 
 
 def ground_truth_set():
