@@ -158,11 +158,29 @@ def test_parts_are_closed_and_convex(proc_set):
 
 
 def test_mass_is_fixed_through_density(proc_set):
+    """Known answers: a 4 x 6 x 8 cm box has volume 1.92e-4 m^3, so 0.1 kg needs 520.83 kg/m^3, and
+    MuJoCo must then weigh it at 0.1 kg with the box inertia m (b^2 + c^2) / 12. A wrong volume
+    (a non-watertight part, a double-counted part, a sign) changes the simulated mass."""
+    from tests.shapes import box_asset
+
+    box = box_asset((0.02, 0.03, 0.04))
+    assert box.volume == pytest.approx(1.92e-4, rel=1e-12)
+    assert box.density == pytest.approx(0.1 / 1.92e-4, rel=1e-12)
+    spec = mujoco.MjSpec()
+    add_object_body(spec, box)
+    model = spec.compile()
+    body = model.body("object").id
+    assert model.body_mass[body] == pytest.approx(0.1, rel=1e-9)
+    expected_inertia = 0.1 / 12 * np.array([0.06**2 + 0.08**2, 0.04**2 + 0.08**2, 0.04**2 + 0.06**2])
+    np.testing.assert_allclose(np.sort(model.body_inertia[body]), np.sort(expected_inertia), rtol=1e-9)
     for a in proc_set.assets:
         assert a.mass == 0.1
-        assert a.density * a.volume == pytest.approx(0.1, rel=1e-12)
     heavy = build_object_set(ObjectSetConfig(n_objects=2, mass=0.03, scales=(0.08,)))
-    assert all(a.density * a.volume == pytest.approx(0.03) for a in heavy.assets)
+    for a in heavy.assets:  # the configured mass reaches the simulator, not just the asset
+        spec = mujoco.MjSpec()
+        add_object_body(spec, a)
+        model = spec.compile()
+        assert model.body_mass[model.body("object").id] == pytest.approx(0.03, rel=0.02), a.scene_id
 
 
 def test_every_asset_compiles_in_mujoco_with_mass_0_1(proc_set):

@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from prefect import flow
@@ -9,6 +10,7 @@ from prefect.task_runners import ThreadPoolTaskRunner
 
 from ragrasp.config import load_profile
 from ragrasp.dataset.store import list_shards, read_shard
+from ragrasp.synthesis.synthesizer import STAGES
 from ragrasp.synthesis.yield_report import yield_markdown, yield_rows
 from tasks.objects import build_objects
 from tasks.synthesis import manifest, synthesize
@@ -39,11 +41,22 @@ def test_synthesize_task_writes_a_synth_shard_and_yield(stage_profile):
     shard = read_shard(prof.dataset_root, scenes[0])
     assert len(shard) == y.validated_total and (shard.source == "synth").all()
     assert len(shard) + len(shard.rejected) == sum(y.attempts.values())  # every attempt accounted for
-    if len(shard):
-        assert shard.success.all()  # only validated grasps are stored
+    # this seeded case validates grasps (2 Palmar Pinch when written): an empty shard would make the
+    # checks below vacuous, so it is a failure, not a skip
+    assert len(shard) > 0, y
+    assert shard.success.all()  # only validated grasps are stored
+    ids, counts = np.unique(shard.type_id, return_counts=True)
+    assert dict(zip(ids.tolist(), counts.tolist())) == {t: n for t, n in y.validated.items() if n}
     rows = yield_rows([y])
     assert [r["type_id"] for r in rows] == [6, 9, 11] and all(r["attempts"] == 2 for r in rows)
-    assert "validated" in yield_markdown("t", [y])
+    for r in rows:  # a funnel: each stage passes at most what the previous one did; the last is `validated`
+        funnel = [r["attempts"]] + [r[f"passed_{stage}"] for stage in STAGES]
+        assert funnel == sorted(funnel, reverse=True) and funnel[-1] == r["validated"] == y.validated.get(r["type_id"], 0)
+    md = yield_markdown("t", [y])
+    for r in rows:
+        cells = [f"{r['type_id']} {r['type_name']}", r["attempts"], *(r[f"passed_{s}"] for s in STAGES), r["scenes_with_type"]]
+        assert "| " + " | ".join(map(str, cells)) + " |" in md
+    assert f"1 scenes, 1 with >= 1 validated grasp, {len(shard)} validated grasps" in md
     table = pq.read_table(manifest.fn(prof.dataset_root))
     assert set(table.column("type_id").to_pylist()) == {6, 9, 11}
 
