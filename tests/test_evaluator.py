@@ -206,3 +206,26 @@ def test_two_threads_evaluate_the_same_scene_like_one():
     for t in both:
         assert t.column("success").to_pylist() == serial.column("success").to_pylist()
         np.testing.assert_array_equal(t.column("delta_pos").to_numpy(), serial.column("delta_pos").to_numpy())
+
+
+def test_bench_mixed_set_is_seeded_noise_on_heuristic_grasps():
+    """The evaluator benchmark's mixed set: reproducible from its seed, one wrist shift per grasp
+    (pre-grasp, grasp and squeeze move together), legal joints, and different seeds differ."""
+    from types import SimpleNamespace
+
+    from ragrasp.bench.evaluator import mixed_grasps
+    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.synthesis.heuristic import power_grasps
+
+    objects = SimpleNamespace(assets=[CUBE])
+    a, b, c = mixed_grasps(4, 0, objects), mixed_grasps(4, 0, objects), mixed_grasps(4, 1, objects)
+    for key in ("pregrasp", "grasp", "squeeze"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+    assert not np.array_equal(a.grasp, c.grasp)
+    clean = power_grasps(CUBE, 4, seed=99)
+    shift = a.grasp[:, :3] - clean.grasp[:, :3]
+    assert np.all(np.abs(shift) > 0)
+    np.testing.assert_allclose(a.pregrasp[:, :3] - clean.pregrasp[:, :3], shift, atol=1e-15)
+    np.testing.assert_allclose(a.squeeze[:, :3] - clean.squeeze[:, :3], shift, atol=1e-15)
+    lo, hi = joint_limits()
+    assert np.all((a.grasp[:, 7:] >= lo) & (a.grasp[:, 7:] <= hi) & (a.squeeze[:, 7:] >= lo) & (a.squeeze[:, 7:] <= hi))

@@ -88,7 +88,7 @@ def test_sampler_modes(store, tmp_path):
     np.testing.assert_array_equal(pts, load_scene_points(read_views(root / "pc", scenes[0]), scenes[0], 64, seed=0))
 
 
-def test_evaluation_table_has_table3_columns(tmp_path):
+def test_evaluation_tables_agree_with_the_evaluated_grasps(tmp_path):
     from ragrasp.models.pairs import sample_complete_surface
     from ragrasp.objects.config import ObjectSetConfig
     from ragrasp.objects.library import build_object_set
@@ -106,7 +106,12 @@ def test_evaluation_table_has_table3_columns(tmp_path):
                             n=6, keep=1, workers=1)  # fmt: skip
         assert tuple(ev.per_type.column_names) == PER_TYPE_COLUMNS
         assert ev.per_type.column("type_name").to_pylist() == ["Large_Diameter", "Small_Diameter", "all"]
-        assert ev.results.num_rows == 2 and "type_id" in ev.results.column_names
+        assert ev.results.num_rows == 2 and ev.results.column("type_id").to_pylist() == [1, 2]
+        ok = np.asarray(ev.results.column("success").to_pylist(), dtype=float)
+        assert ev.per_type.column("gsr").to_pylist() == [ok[0], ok[1], ok.mean()]  # one grasp per type
+        assert ev.per_type.column("n_grasps").to_pylist() == [1, 1, 2]
+        pd_mm = 1000 * np.asarray(ev.results.column("pd").to_pylist())
+        np.testing.assert_allclose(ev.per_type.column("pd_mm").to_numpy(), [pd_mm[0], pd_mm[1], pd_mm.mean()])
         assert pq.read_table(ev.per_type_path).num_rows == 3 and ev.markdown_path.read_text().startswith("# ")
         shard = read_shard(ev.samples_root, asset.scene_id)
         assert shard.evaluated.all() and set(shard.source) == {"model"}  # verdicts written back
@@ -114,7 +119,52 @@ def test_evaluation_table_has_table3_columns(tmp_path):
     wide = table3(tables)
     assert wide.column_names == ["method", "avg_success", "Large Diameter", "Small Diameter"]
     assert wide.column("method").to_pylist() == ["nflow", "diffusion"]
+    for row, kind in zip(wide.to_pylist(), ("nflow", "diffusion")):
+        gsr = tables[kind].column("gsr").to_pylist()[:2]
+        assert [row["Large Diameter"], row["Small Diameter"]] == [100 * g for g in gsr]
+        assert row["avg_success"] == pytest.approx(50 * (gsr[0] + gsr[1]))
     md = table3_markdown(tables)
     assert "| Method | Avg. Success↑ | Large Diameter | Small Diameter |" in md and "GSR↑ | OSR↑" in md
     pq_path, md_path = write_table3(tables, tmp_path / "eval")
     assert pq.read_table(pq_path).num_rows == 2 and md_path.exists()
+
+
+def _results(rows):
+    """A results table with just the columns the per-type aggregation reads; rows: (type, scene, success, pd)."""
+    import pyarrow as pa
+
+    from ragrasp.sim.metrics import MEAN_COLUMNS
+
+    n = len(rows)
+    grasp = np.zeros((n, 29))
+    grasp[:, 3] = 1.0
+    grasp[:, 7:] = np.arange(n)[:, None] * np.linspace(0.1, 1.0, 22)  # distinct poses so D is defined
+    cols = {"type_id": pa.array([r[0] for r in rows], pa.int64()), "scene_id": [r[1] for r in rows],
+            "success": [r[2] for r in rows], "grasp": grasp.tolist()}  # fmt: skip
+    for name in MEAN_COLUMNS:
+        cols[name] = [float(r[3]) if name == "pd" else 0.0 for r in rows]
+    return pa.table(cols)
+
+
+def test_table3_known_answer():
+    """Hand-made verdicts with known rates: per-type GSR / OSR / PD, the pooled row, Table 3's average
+    over types (not over grasps) and a missing type shown as a dash, not 0."""
+    from ragrasp.models.evaluation import per_type_table
+
+    a = per_type_table(_results([(1, "s1", True, 0.001), (1, "s1", False, 0.002), (1, "s2", False, 0.003),
+                                 (2, "s1", True, 0.004), (2, "s2", True, 0.005), (2, "s2", False, 0.006)]), "A")  # fmt: skip
+    assert a.column("type_id").to_pylist() == [1, 2, -1]
+    assert a.column("type_name").to_pylist() == ["Large_Diameter", "Small_Diameter", "all"]
+    assert a.column("n_grasps").to_pylist() == [3, 3, 6] and a.column("n_scenes").to_pylist() == [2, 2, 2]
+    assert a.column("gsr").to_pylist() == pytest.approx([1 / 3, 2 / 3, 1 / 2])
+    assert a.column("osr").to_pylist() == pytest.approx([1 / 2, 1.0, 1.0])
+    assert a.column("pd_mm").to_pylist() == pytest.approx([2.0, 5.0, 3.5])
+    b = per_type_table(_results([(1, "s3", True, 0.0), (1, "s3", True, 0.0), (1, "s4", False, 0.0),
+                                 (1, "s4", False, 0.0)]), "B")  # fmt: skip
+    wide = table3({"A": a, "B": b}).to_pylist()
+    assert wide[0] == pytest.approx({"method": "A", "avg_success": 50.0, "Large Diameter": 100 / 3,
+                                     "Small Diameter": 200 / 3})  # fmt: skip
+    assert wide[1]["avg_success"] == 50.0 and wide[1]["Large Diameter"] == 50.0 and np.isnan(wide[1]["Small Diameter"])
+    md = table3_markdown({"A": a, "B": b})
+    assert "| A | 50.0 | 33.3 | 66.7 |" in md and "| B | 50.0 | 50.0 | – |" in md
+    assert "| A | 50.0 | 100.0 | 0.00 | 3.50 | 0.00 |" in md  # pooled: GSR, OSR, CDC, PD, SPD
