@@ -62,3 +62,43 @@ def test_task_scopes_survive_with_storage(tmp_path):
     moved = with_storage(synthesize, tmp_path)
     assert code_scope(moved) == SYNTHESIS
     assert moved.cache_policy.lock_manager.lock_files_directory == (tmp_path / "prefect-locks").resolve()
+
+
+def _tiny_package(root: Path) -> Path:
+    """A minimal ragrasp-shaped source tree with fixed contents (the BASE units plus one sub-package)."""
+    files = {
+        "__init__.py": "", "config.py": "X = 1\n", "errors.py": "", "atomic.py": "", "validation.py": "",
+        "profiles/tiny.yaml": "name: tiny\n", "sim/__init__.py": "", "sim/run.py": "from ragrasp import errors\n",
+    }  # fmt: skip
+    for rel, text in files.items():
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(text)
+    return root
+
+
+def test_code_version_known_answer_and_what_it_ignores(tmp_path):
+    """The exact version of a fixed tree: sha256 over (relative posix path, bytes) of each file in sorted
+    order, first 16 hex digits (checked by hand with hashlib). It is the cache-key format: a change here
+    invalidates every cache, so it must be deliberate. It depends on file contents and relative paths
+    only, not on where the tree lives, its mtimes, bytecode or non-source files."""
+    pkg = _tiny_package(tmp_path / "a" / "ragrasp")
+    assert code_version(package=pkg) == "d3990a222f297e60"
+    assert code_version("sim", package=pkg) == code_version(package=pkg)  # sim + BASE is the whole tree
+    elsewhere = _tiny_package(tmp_path / "b" / "deeper" / "ragrasp")
+    assert code_version(package=elsewhere) == code_version(package=pkg)
+    (pkg / "sim" / "__pycache__").mkdir()
+    (pkg / "sim" / "__pycache__" / "run.cpython-313.pyc").write_bytes(b"\0junk")
+    (pkg / "notes.txt").write_text("not source\n")
+    assert code_version(package=pkg) == "d3990a222f297e60"
+    (pkg / "sim" / "run.py").rename(pkg / "sim" / "walk.py")  # same bytes, another module name
+    assert code_version(package=pkg) != "d3990a222f297e60"
+
+
+def test_installed_code_version_equals_a_copy_of_the_sources(package_copy):
+    """The memoised version of the installed package is the version of its sources: a fresh copy
+    hashes the same (a cache key must not depend on the checkout's location), and edits show."""
+    assert len(code_version()) == 16 and int(code_version(), 16) >= 0
+    assert code_version(package=package_copy) == code_version()
+    assert code_version(*SYNTH, package=package_copy) == code_version(*SYNTH)
+    (package_copy / "cli.py").write_text((package_copy / "cli.py").read_text() + "\n# edited\n")
+    assert code_version(package=package_copy) != code_version()

@@ -10,7 +10,6 @@ from prefect.task_runners import ThreadPoolTaskRunner
 
 from ragrasp.config import load_profile
 from ragrasp.perception.store import list_scenes
-from ragrasp.provenance import code_version
 from tasks.evaluation import evaluate_chunk, merge_results
 from tasks.grasps import builtin_grasps
 from tasks.objects import build_objects
@@ -30,10 +29,6 @@ def test_task_functions_chain(tmp_path, tiny_profile_yaml):
              for a in (0, 2)]  # fmt: skip
     merged = pq.read_table(merge_results.fn(parts, tmp_path / "all.parquet"))
     assert merged.num_rows == 4 and merged.schema.metadata[b"protocol_hash"]
-
-
-def test_code_version_is_stable_and_covers_the_library():
-    assert code_version() == code_version() and len(code_version()) == 16
 
 
 @pytest.mark.slow
