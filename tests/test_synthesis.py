@@ -295,8 +295,12 @@ def test_synthesis_is_deterministic_per_seed(synthesized):
     assert again.rejections.equals(first.rejections)
     other = synthesize_scene(CYLINDER, types=(1,), n_inits=4, seed=1)
     same_types = synthesize_scene(CYLINDER, types=(1,), n_inits=4, seed=0)
-    assert len(same_types) > 0
-    assert not np.array_equal(other.grasps.grasp, same_types.grasps.grasp) or len(other) != len(same_types)
+    # compare every attempt that reached the evaluator (not only the validated ones, which could be
+    # none): the seed must change each attempt's initialisation, not just which attempts validate
+    assert other.evaluated is not None and same_types.evaluated is not None
+    assert len(other.evaluated) > 0 and len(same_types.evaluated) > 0, (other.passed, same_types.passed)
+    gap = np.linalg.norm(other.evaluated.grasp[:, None, :] - same_types.evaluated.grasp[None], axis=-1)
+    assert gap.min() > 1e-3
 
 
 def test_manifest_success_rates_count_evaluator_failures_of_a_real_shard(tmp_path):
