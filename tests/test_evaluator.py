@@ -17,7 +17,12 @@ from ragrasp.sim.rollout import simulate_grasp
 from ragrasp.sim.scene import GraspScene
 from tests.shapes import box_asset, cylinder_asset
 
-FIXTURES = json.loads((Path(__file__).parent / "fixtures" / "ground_truth_grasps.json").read_text())
+FIXTURE_DIR = Path(__file__).parent / "fixtures"
+FIXTURES = json.loads((FIXTURE_DIR / "ground_truth_grasps.json").read_text())
+#: One cube grasp per force direction that holds the earlier trials and fails that one
+#: (tests/fixtures/make_force_failures.py explains how they were found and regenerates them).
+FORCE_FAILURES = json.loads((FIXTURE_DIR / "force_failures.json").read_text())["grasps"]
+AXES = ("-x", "+x", "-y", "+y", "-z", "+z")
 CUBE, CYLINDER = box_asset(), cylinder_asset()
 LOOKUP = lookup_from([CUBE, CYLINDER])
 
@@ -76,8 +81,30 @@ def test_branching_equals_naive_rerun():
     scene = GraspScene.build(CYLINDER)
     fast = simulate_grasp(scene, pre, grasp, squeeze)
     naive = simulate_grasp(scene, pre, grasp, squeeze, branching=False)
-    assert (fast.success, fast.delta_pos, fast.delta_angle) == (naive.success, naive.delta_pos, naive.delta_angle)
+    assert (fast.success, fast.fail_stage, fast.delta_pos, fast.delta_angle) == (
+        naive.success, naive.fail_stage, naive.delta_pos, naive.delta_angle)  # fmt: skip
     assert naive.steps == 6 * 700 and fast.steps == 3200
+
+
+def test_branching_equals_naive_for_grasps_failing_at_each_direction():
+    """Trial k of the branched rollout starts from the restored squeezed state, the naive one from a
+    fresh approach: only a grasp that holds trials 0..k-1 and fails trial k compares the two for
+    trial k. The verdict, fail stage and displacements must be bit-identical for every k."""
+    gs = GraspSet.concatenate([
+        one(CUBE, *(np.array(FORCE_FAILURES[a][key]) for key in ("pregrasp", "grasp", "squeeze")), rid=a) for a in AXES
+    ])  # fmt: skip
+    fast = evaluate_grasp_set(gs, LOOKUP, workers=1).to_pylist()
+    naive = evaluate_grasp_set(gs, LOOKUP, workers=1, branching=False).to_pylist()
+    p = EvalProtocol()
+    for k, (axis, f, n) in enumerate(zip(AXES, fast, naive)):
+        assert f["fail_stage"] == f"force:{axis}", f"fixture {axis} no longer fails there: regenerate it ({f})"
+        assert not f["success"] and not (f["delta_pos"] < p.max_displacement and f["delta_angle"] < p.max_rotation_deg)
+        for key in ("success", "fail_stage", "delta_pos", "delta_angle", "max_delta_pos"):
+            assert f[key] == n[key], (axis, key, f[key], n[key])
+        # trials 0..k-1 ran all their checks, trial k stopped after c of them; naive re-ran k approaches
+        checks = (f["steps"] - p.approach_steps - k * p.hold_steps) / p.steps_per_check
+        assert checks == int(checks) and 1 <= checks <= p.hold_checks, (axis, f["steps"])
+        assert n["steps"] == f["steps"] + k * p.approach_steps, axis
 
 
 def ground_truth_set():
@@ -179,3 +206,26 @@ def test_two_threads_evaluate_the_same_scene_like_one():
     for t in both:
         assert t.column("success").to_pylist() == serial.column("success").to_pylist()
         np.testing.assert_array_equal(t.column("delta_pos").to_numpy(), serial.column("delta_pos").to_numpy())
+
+
+def test_bench_mixed_set_is_seeded_noise_on_heuristic_grasps():
+    """The evaluator benchmark's mixed set: reproducible from its seed, one wrist shift per grasp
+    (pre-grasp, grasp and squeeze move together), legal joints, and different seeds differ."""
+    from types import SimpleNamespace
+
+    from ragrasp.bench.evaluator import mixed_grasps
+    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.synthesis.heuristic import power_grasps
+
+    objects = SimpleNamespace(assets=[CUBE])
+    a, b, c = mixed_grasps(4, 0, objects), mixed_grasps(4, 0, objects), mixed_grasps(4, 1, objects)
+    for key in ("pregrasp", "grasp", "squeeze"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+    assert not np.array_equal(a.grasp, c.grasp)
+    clean = power_grasps(CUBE, 4, seed=99)
+    shift = a.grasp[:, :3] - clean.grasp[:, :3]
+    assert np.all(np.abs(shift) > 0)
+    np.testing.assert_allclose(a.pregrasp[:, :3] - clean.pregrasp[:, :3], shift, atol=1e-15)
+    np.testing.assert_allclose(a.squeeze[:, :3] - clean.squeeze[:, :3], shift, atol=1e-15)
+    lo, hi = joint_limits()
+    assert np.all((a.grasp[:, 7:] >= lo) & (a.grasp[:, 7:] <= hi) & (a.squeeze[:, 7:] >= lo) & (a.squeeze[:, 7:] <= hi))
