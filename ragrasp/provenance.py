@@ -4,8 +4,9 @@ Prefect's TASK_SOURCE hashes only a task's own body; an edit to a library functi
 otherwise be served stale from the cache. Hashing *every* ragrasp file closes that gap but makes any
 edit anywhere (a model layer, a benchmark) re-run 25-minute Stage 0 synthesis. So a version is
 *scoped*: `code_version("synthesis", "sim")` hashes those sub-packages, the modules everything uses
-(`BASE`), and every ragrasp module they import, found by reading their import statements (so a
-forgotten dependency cannot be served stale either). `code_version()` with no arguments hashes all
+(`BASE`), and every ragrasp module they import, found by reading their import statements module by
+module (so a forgotten dependency cannot be served stale either, and importing one config module of
+a package does not pull in the whole package). `code_version()` with no arguments hashes all
 of ragrasp, as before.
 """
 
@@ -33,33 +34,56 @@ def _unit_files(unit: str, package: Path) -> list[Path]:
     raise ValueError(f"code_version: ragrasp has no sub-package or module {unit!r} (looked in {package})")
 
 
-def _imported_units(path: Path) -> set[str]:
-    """Top-level ragrasp units a Python file imports (absolute imports, also ones inside functions)."""
+def _imported_modules(path: Path) -> set[str]:
+    """ragrasp modules a Python file imports (absolute imports, also ones inside functions). For
+    ``from ragrasp.x import y`` both ``ragrasp.x`` and ``ragrasp.x.y`` are listed: y may be a submodule."""
     if path.suffix != ".py":
         return set()
-    units: set[str] = set()
+    names: set[str] = set()
     for node in ast.walk(ast.parse(path.read_bytes(), filename=str(path))):
         if isinstance(node, ast.Import):
-            names = [a.name for a in node.names]
+            names.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names = [node.module] if node.module != "ragrasp" else [f"ragrasp.{a.name}" for a in node.names]
+            names.add(node.module)
+            names.update(f"{node.module}.{a.name}" for a in node.names)
+    return {n for n in names if n == "ragrasp" or n.startswith("ragrasp.")}
+
+
+def _module_files(name: str, package: Path) -> list[Path]:
+    """The files importing module ``name`` executes: the ``__init__`` of every package on its path and
+    the module itself (a trailing attribute name, e.g. a class, resolves to nothing)."""
+    files, here = [], package
+    for part in name.split(".")[1:]:
+        here = here / part
+        if here.is_dir():
+            if (here / "__init__.py").is_file():
+                files.append(here / "__init__.py")
+        elif here.with_suffix(".py").is_file():
+            files.append(here.with_suffix(".py"))
+            break
         else:
+            break
+    return files
+
+
+def _scope_files(packages: tuple[str, ...], package: Path) -> set[Path]:
+    """The named units (whole) + `BASE` + every ragrasp module they import, followed module by module:
+    importing ``ragrasp.gai.config`` pulls in that file (and ``gai/__init__.py``), not all of ``gai``."""
+    files: set[Path] = set()
+    todo = [f for unit in dict.fromkeys((*packages, *BASE)) for f in _unit_files(unit, package)]
+    while todo:
+        path = todo.pop()
+        if path in files:
             continue
-        units.update(n.split(".")[1] for n in names if n.startswith("ragrasp."))
-    return units
+        files.add(path)
+        for name in _imported_modules(path):
+            todo.extend(f for f in _module_files(name, package) if f not in files)
+    return files
 
 
 def code_units(*packages: str, package: Path = _PACKAGE) -> tuple[str, ...]:
-    """The units `code_version(*packages)` hashes: `packages` + `BASE` + everything they import."""
-    todo, seen = list(dict.fromkeys((*packages, *BASE))), set()
-    while todo:
-        unit = todo.pop()
-        if unit in seen:
-            continue
-        seen.add(unit)
-        for path in _unit_files(unit, package):
-            todo.extend(_imported_units(path) - seen)
-    return tuple(sorted(seen))
+    """The top-level units (sub-packages / modules) `code_version(*packages)` hashes files of."""
+    return tuple(sorted({p.relative_to(package).parts[0].removesuffix(".py") for p in _scope_files(packages, package)}))
 
 
 def _digest(files: list[Path], package: Path) -> str:
@@ -74,7 +98,7 @@ def _version(packages: tuple[str, ...], package: Path) -> str:
     if not packages:
         files = [p for p in package.rglob("*") if p.suffix in _SUFFIXES and "__pycache__" not in p.parts]
     else:
-        files = [f for unit in code_units(*packages, package=package) for f in _unit_files(unit, package)]
+        files = sorted(_scope_files(packages, package))
     return _digest(files, package)
 
 
