@@ -385,3 +385,46 @@ def test_validated_grasps_satisfy_their_rule_under_load(synthesized):
             assert int(tid) in res.also_satisfies[k]
         labelled = [r for r in res.rejections.to_pylist() if r["stage"] == "label"]
         assert all(r["reason"].startswith("squeezed contacts: ") for r in labelled)
+
+
+# ---------------------------------------------------------------------------------------------
+# the ledger and the stage list
+
+
+def test_ledger_owns_counts_rejections_and_timings():
+    from ragrasp.synthesis.ledger import REJECTION_COLUMNS, Ledger, Rejection
+
+    led = Ledger("obj@1.00", ("fit", "refine", "evaluator"))
+    led.open_type(8, 3)
+    led.passes(8, "fit", 3)
+    assert led.record(8, 0, "refine", object()) is True
+    assert led.record(8, 1, "refine", Rejection("joint limits exceeded")) is False
+    led.reject(8, 2, "fit", "too few inits")
+    with led.timed("refine"):
+        sum(range(1000))
+    assert led.attempts == {8: 3} and led.passed[8] == {"fit": 3, "refine": 1, "evaluator": 0}
+    assert led.seconds["refine"] > 0 and led.seconds["fit"] == 0
+    table = led.rejection_table()
+    assert table.column_names == list(REJECTION_COLUMNS)
+    assert table.to_pylist() == [
+        {"scene_id": "obj@1.00", "type_id": 8, "attempt": 1, "stage": "refine", "reason": "joint limits exceeded"},
+        {"scene_id": "obj@1.00", "type_id": 8, "attempt": 2, "stage": "fit", "reason": "too few inits"},
+    ]
+    with pytest.raises(KeyError, match="unknown stage 'label'.*fit"):
+        led.reject(8, 0, "label", "x")
+    with pytest.raises(KeyError, match="type 3 was not opened"):
+        led.passes(3, "fit")
+
+
+def test_stage_list_matches_the_ledger_stages_and_rejects_with_reasons():
+    from ragrasp.synthesis.ledger import Rejection
+    from ragrasp.synthesis.stages import CANDIDATE_STAGES, Candidate, SynthesisContext, contact_groups_stage
+    from ragrasp.sim.protocol import EvalProtocol
+    from ragrasp.synthesis.synthesizer import SynthesisConfig
+
+    assert STAGES == ("fit", *(n for n, _ in CANDIDATE_STAGES), "evaluator")
+    ctx = SynthesisContext.build(CUBE, SynthesisConfig(), EvalProtocol(), seed=0)
+    tmpl = templates_for(1)[0]
+    bare = Candidate(1, 0, tmpl, np.eye(3), np.zeros(3), grasp=np.zeros(29), touching=())
+    out = contact_groups_stage(bare, ctx)
+    assert isinstance(out, Rejection) and out.reason.startswith("no contact on ")
