@@ -40,9 +40,9 @@ class LearningRun:
 
 
 def train_configs(prof: Profile) -> dict[str, TrainConfig]:
+    """One TrainConfig per method: the profile's preset with its typed ``train_overrides``."""
     cfg = prof.learning
-    return {m: TrainConfig.preset_config(cfg.preset, **{**cfg.train_overrides, "model": {
-        **cfg.train_overrides.get("model", {}), "kind": m}}) for m in cfg.methods}  # fmt: skip
+    return {m: TrainConfig.from_overrides(cfg.preset, cfg.train_overrides, m) for m in cfg.methods}
 
 
 def learning_stage(prof: Profile) -> LearningRun | None:

@@ -7,8 +7,6 @@ object, and its `version_hash()` goes into every cache key so a changed number r
 
 from __future__ import annotations
 
-import hashlib
-import json
 import re
 from importlib import resources
 from pathlib import Path
@@ -19,9 +17,11 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from ragrasp.errors import ConfigError
 from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage2Config, Stage3Config
+from ragrasp.models.train_settings import PresetName, TrainOverrides
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
-from ragrasp.validation import deep_merge, validate_config
+from ragrasp.synthesis.config import SynthesisConfig
+from ragrasp.validation import Versioned, deep_merge, validate_config
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,7 +55,8 @@ class EvaluationConfig(BaseModel):
 
 
 class SynthesisStageConfig(BaseModel):
-    """Stage 0: which grasp types, how many fitted inits per (scene, type), seed."""
+    """Stage 0: which grasp types, how many fitted inits per (scene, type), seed, and the
+    synthesizer's own settings (`synthesizer`: fit / refine / pregrasp / thresholds, YAML-reachable)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -63,6 +64,7 @@ class SynthesisStageConfig(BaseModel):
     types: tuple[int, ...] | None = None  # None: every type the synthesizer has templates for
     n_inits: int = Field(8, ge=1)
     seed: int = 0
+    synthesizer: SynthesisConfig = Field(default_factory=SynthesisConfig)
 
 
 class LearningConfig(BaseModel):
@@ -71,9 +73,9 @@ class LearningConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     enabled: bool = True
-    preset: Literal["tiny", "demo", "full"] = "tiny"
+    preset: PresetName = "tiny"
     methods: tuple[Literal["nflow", "diffusion"], ...] = ("nflow", "diffusion")
-    train_overrides: dict = Field(default_factory=dict)  # nested TrainConfig overrides
+    train_overrides: TrainOverrides = Field(default_factory=TrainOverrides)  # typed; unset = the preset's
     n_candidates: int = Field(100, ge=1)
     keep: int = Field(10, ge=1)
     mode: Literal["base", "completion"] = "base"
@@ -82,7 +84,7 @@ class LearningConfig(BaseModel):
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 
 
-class Profile(BaseModel):
+class Profile(Versioned, BaseModel):
     """Everything one pipeline run needs."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -124,10 +126,6 @@ class Profile(BaseModel):
         elif isinstance(objects, dict):
             objects = {"decomposition_cache": root / "cache" / "decomposition", **objects}
         return {**data, "objects": objects}
-
-    def version_hash(self) -> str:
-        blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
 
     @property
     def root(self) -> Path:

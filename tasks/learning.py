@@ -10,9 +10,10 @@ import torch
 from prefect import task
 from prefect.artifacts import create_markdown_artifact, create_table_artifact
 
+from ragrasp.dataset.fingerprint import valid_grasps_fingerprint
 from ragrasp.dataset.manifest import read_manifest
 from ragrasp.models.evaluation import evaluate_model, write_table3
-from ragrasp.models.training import TrainConfig, split_scenes, train_model, training_cache_key
+from ragrasp.models.training import TrainConfig, split_scenes, train_model
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
 from tasks.common import LEARNING, cached_options
@@ -21,12 +22,16 @@ from tasks.objects import object_set
 
 @task(name="split-dataset")
 def split(dataset_root: Path, held_out_fraction: float, seed: int) -> tuple[list[str], list[str], list[int], str]:
-    """(train scenes, held-out scenes, grasp types with valid training grasps, data fingerprint)."""
+    """(train scenes, held-out scenes, grasp types with valid training grasps, data key).
+
+    The data key is ``<default TrainConfig hash>-<fingerprint of the training scenes' valid grasps>``,
+    read straight from the shards (`valid_grasps_fingerprint`, equal to the dataset's fingerprint):
+    no dataset is built to compute it."""
     train, held_out = split_scenes(dataset_root, held_out_fraction, seed)
     table = read_manifest(dataset_root).to_pylist()
     train_objects = {s.split("/")[0] for s in train}
     types = sorted({r["type_id"] for r in table if r["object_id"] in train_objects and r["n_valid"] > 0})
-    return train, held_out, types, training_cache_key(TrainConfig(), dataset_root, train)
+    return train, held_out, types, f"{TrainConfig().version_hash()}-{valid_grasps_fingerprint(dataset_root, train)}"
 
 
 @task(name="train-model", **cached_options(code=LEARNING))

@@ -29,7 +29,8 @@ def synthesize(objects_cfg: ObjectSetConfig, scene_id: str, cfg: SynthesisStageC
                dataset_root: Path) -> SceneYield:  # fmt: skip
     """Synthesize + validate typed grasps for one scene and store them as its 'synth' shard."""
     asset = object_set(objects_cfg).by_scene_id(scene_id)
-    result = synthesize_scene(asset, cfg.types or DEFAULT_TYPES, cfg.n_inits, seed=cfg.seed, protocol=protocol)
+    result = synthesize_scene(asset, cfg.types or DEFAULT_TYPES, cfg.n_inits, seed=cfg.seed, protocol=protocol,
+                              config=cfg.synthesizer)
     write_shard(dataset_root, result_to_shard(result, asset), overwrite=True)
     return scene_yield(result)
 

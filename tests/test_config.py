@@ -40,3 +40,66 @@ def test_yaml_file_and_hash(tmp_path, tiny_profile_yaml):
     bad.write_text("- just\n- a list\n")
     with pytest.raises(ConfigError, match="mapping"):
         load_profile(bad)
+
+
+# ---------------------------------------------------------------------------------------------
+# one typed config tree
+
+
+def test_profile_reaches_the_synthesizer_settings():
+    from ragrasp.synthesis.config import SynthesisConfig
+    from ragrasp.synthesis.fit import FitConfig
+
+    prof = load_profile("tiny")
+    assert prof.synthesis.synthesizer == SynthesisConfig()  # the default changes nothing
+    tuned = load_profile("tiny", {"name": "tuned", "synthesis": {"synthesizer": {
+        "fit": {"iterations": 7}, "refine": {"outer": 9}, "qp_tol": 0.03}}})  # fmt: skip
+    syn = tuned.synthesis.synthesizer
+    assert isinstance(syn.fit, FitConfig) and syn.fit.iterations == 7 and syn.refine.outer == 9
+    assert syn.qp_tol == 0.03 and syn.fit.n_rolls == FitConfig().n_rolls
+    assert tuned.version_hash() != prof.version_hash()
+    with pytest.raises(ConfigError, match="synthesis.synthesizer.fit.iteration.*iterations"):
+        load_profile("tiny", {"synthesis": {"synthesizer": {"fit": {"iteration": 7}}}})
+
+
+def test_train_overrides_are_typed_and_mean_what_the_dicts_meant():
+    from flows.learning import train_configs
+    from ragrasp.models.train_config import PRESETS, TrainConfig
+    from ragrasp.models.train_settings import PresetName
+    from typing import get_args
+
+    assert tuple(PRESETS) == get_args(PresetName)
+    gai = load_profile("gai")
+    ov = {"batch_size": 64, "n_points": 512, "max_iter": 800, "val_every": 160, "val_batches": 2, "ckpt_every": 160}
+    assert gai.learning.train_overrides.as_dict() == ov
+    old = TrainConfig.preset_config("demo", **{**ov, "model": {"kind": "nflow"}})  # what the dict override built
+    assert train_configs(gai)["nflow"] == old and train_configs(gai)["nflow"].version_hash() == old.version_hash()
+    tuned = load_profile("tiny", {"name": "tuned", "learning": {"train_overrides": {"max_iter": 6,
+                                                                                  "model": {"flow_layers": 2}}}})
+    cfgs = train_configs(tuned)
+    assert cfgs["nflow"].max_iter == 6 and cfgs["nflow"].model.flow_layers == 2
+    assert cfgs["diffusion"].max_iter == 6 and cfgs["diffusion"].model.kind == "diffusion"
+    with pytest.raises(ConfigError, match="learning.train_overrides.max_iters.*max_iter"):
+        load_profile("tiny", {"learning": {"train_overrides": {"max_iters": 6}}})
+    with pytest.raises(ConfigError, match="learning.train_overrides.batch_size"):
+        load_profile("tiny", {"learning": {"train_overrides": {"batch_size": 1}}})  # ge=2, as TrainConfig
+    with pytest.raises(ConfigError, match="learning.preset"):
+        load_profile("tiny", {"learning": {"preset": "huge"}})
+
+
+def test_version_hash_is_defined_once():
+    import hashlib
+    import json
+
+    from ragrasp.models.completion import CompletionRunConfig
+    from ragrasp.models.train_config import TrainConfig
+    from ragrasp.sim.protocol import EvalProtocol
+    from ragrasp.validation import Versioned, config_hash
+
+    for cfg in (load_profile("tiny"), TrainConfig(), TrainConfig().model, EvalProtocol(), CompletionRunConfig()):
+        assert isinstance(cfg, Versioned)
+        assert "version_hash" not in type(cfg).__dict__  # nobody re-implements it
+    p = EvalProtocol()
+    want = hashlib.sha256(json.dumps(p.model_dump(mode="json"), sort_keys=True).encode()).hexdigest()[:16]
+    assert p.version_hash() == config_hash(p.model_dump(mode="json")) == want  # the pre-refactor formula
+    assert EvalProtocol(hold_checks=3).version_hash() != p.version_hash()

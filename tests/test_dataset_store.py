@@ -286,3 +286,35 @@ def test_torch_dataset_filters(tmp_path):
     bad = GraspDataset(tmp_path, lambda sid: np.zeros((0, 10, 3)))
     with pytest.raises(StoreError, match="expected \\(V, N, 3\\)"):
         bad[0]
+
+
+def test_valid_grasps_fingerprint_equals_the_datasets_without_building_one(tmp_path):
+    from ragrasp.dataset.fingerprint import valid_grasps_fingerprint
+    from ragrasp.models.data import TrajectoryDataset
+    from ragrasp.testing.fixtures import synthetic_fixture
+
+    ds, pc = tmp_path / "ds", tmp_path / "pc"
+    scenes = synthetic_fixture(ds, pc, n_objects=3, grasps_per_type=3, n_views=1, n_points_view=16)
+    # one evaluated shard with failures: only its successes count
+    rng = np.random.default_rng(3)
+    p = random_poses(rng, 4)
+    ev = pa.table({"record_id": [str(i) for i in range(4)], "success": [True, False, True, False],
+                   **{k: [0.0] * 4 for k in ("delta_pos", "delta_angle", "pd", "spd", "contact_dist", "cdc")},
+                   "contact_num": [0] * 4,
+                   "fail_stage": ["", "hold", "", "hold"]})  # fmt: skip
+    write_shard(ds, make_shard("mixed", 0.06, p, p, p, np.array([1, 1, 2, 2]), source="synth", evaluation=ev))
+    sids = list_shards(ds)
+    dummy = lambda sid: np.zeros((1, 1, 3), np.float32)  # noqa: E731
+    for ids, types in ((None, None), (scenes[:2], None), (sids, (2,)), ([], None)):
+        want = TrajectoryDataset(ds, dummy, scene_ids=ids, types=types).fingerprint()
+        assert valid_grasps_fingerprint(ds, ids, types) == want
+    before = valid_grasps_fingerprint(ds)
+    p2 = p.copy()
+    p2[1, 7] += 0.01  # a failed grasp moves: the training data is the same
+    write_shard(ds, make_shard("mixed", 0.06, p, p2, p, np.array([1, 1, 2, 2]), source="synth", evaluation=ev),
+                overwrite=True)  # fmt: skip
+    assert valid_grasps_fingerprint(ds) == before
+    p2[0, 7] += 0.01  # a valid one moves: new data
+    write_shard(ds, make_shard("mixed", 0.06, p, p2, p, np.array([1, 1, 2, 2]), source="synth", evaluation=ev),
+                overwrite=True)  # fmt: skip
+    assert valid_grasps_fingerprint(ds) != before

@@ -21,7 +21,6 @@ refuses another config or other data. Curves: ``losses.parquet`` and ``losses.pn
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import time
@@ -36,6 +35,7 @@ from ragrasp.atomic import atomic_path, write_parquet, write_text
 from ragrasp.das.data import DasTrainingData, SuccessTable, build_training_data
 from ragrasp.das.model import SelectorConfig, TypeSelectorNet
 from ragrasp.retrieval.index import RetrievalIndex
+from ragrasp.validation import config_hash as _config_hash
 
 __all__ = ["CHECKPOINT_NAME", "config_hash", "load_selector", "selector_targets", "split_objects", "train_selector"]
 
@@ -47,8 +47,8 @@ PLOT_NAME = "losses.png"
 
 
 def config_hash(cfg: SelectorConfig) -> str:
-    blob = json.dumps(cfg.model_dump(mode="json"), sort_keys=True).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]
+    """The selector run's config hash (`ragrasp.validation.config_hash`, as every config's)."""
+    return _config_hash(cfg.model_dump(mode="json"))
 
 
 def selector_targets(rates: np.ndarray, cfg: SelectorConfig) -> dict[str, np.ndarray]:

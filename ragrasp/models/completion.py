@@ -48,6 +48,7 @@ from ragrasp.models.nets.completion import (
     nearest_sq_dist,
 )
 from ragrasp.models.pairs import CompletionPairs, PairConfig, build_pairs_for
+from ragrasp.validation import Versioned
 
 __all__ = [
     "CHECKPOINT_VERSION",
@@ -190,7 +191,7 @@ def train_completion(
 
 
 @dataclass(frozen=True)
-class CompletionRunConfig:
+class CompletionRunConfig(Versioned):
     """Everything that determines a completion run: network, pairs, schedule."""
 
     net: CompletionConfig = field(default_factory=CompletionConfig)
@@ -200,8 +201,8 @@ class CompletionRunConfig:
     def as_dict(self) -> dict:
         return {"net": asdict(self.net), "pairs": asdict(self.pairs), "train": asdict(self.train)}
 
-    def version_hash(self) -> str:
-        return hashlib.sha256(json.dumps(self.as_dict(), sort_keys=True).encode()).hexdigest()[:16]
+    def hash_payload(self) -> dict:
+        return self.as_dict()
 
 
 def _pairs_fingerprint(pairs: CompletionPairs) -> str:

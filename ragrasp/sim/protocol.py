@@ -9,19 +9,17 @@ displacement < 5 cm and rotation < 15 deg; > 1 cm penetration at the pre-grasp p
 
 from __future__ import annotations
 
-import hashlib
-import json
-
 from pydantic import BaseModel, ConfigDict, Field
 
 from ragrasp.hand.params import HandParams
+from ragrasp.validation import Versioned
 
 DGB_DIRECTIONS: tuple[tuple[float, float, float], ...] = (
     (-1.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0), (0.0, 0.0, 1.0),
 )  # fmt: skip
 
 
-class EvalProtocol(BaseModel):
+class EvalProtocol(Versioned, BaseModel):
     """The evaluator's configuration; `version_hash()` keys caches on it."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -48,11 +46,6 @@ class EvalProtocol(BaseModel):
 
     contact_margin: float = 0.01  # metric query margin at the grasp pose [m]
     contact_touch_dist: float = 0.002  # |dist| below which a body counts for CN [m]
-
-    def version_hash(self) -> str:
-        """Stable short hash of every number (cache keys, result provenance)."""
-        blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
 
     @property
     def approach_steps(self) -> int:

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from pydantic import ConfigDict
+
 from ragrasp.synthesis.fit import FitConfig
 from ragrasp.synthesis.pregrasp import PregraspConfig
 from ragrasp.synthesis.refine import RefineConfig
@@ -20,6 +22,9 @@ __all__ = ["SynthesisConfig"]
 
 @dataclass(frozen=True)
 class SynthesisConfig:
+    """Stage-0 synthesizer settings; a profile reaches them as `synthesis.synthesizer`."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")  # profile YAML: unknown keys fail
     fit: FitConfig = field(default_factory=FitConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     pregrasp: PregraspConfig = field(default_factory=PregraspConfig)

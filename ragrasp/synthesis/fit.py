@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import ConfigDict
 from scipy.spatial.transform import Rotation
 
 from ragrasp.synthesis.qp import solve_contact_qp
@@ -32,6 +33,7 @@ MAX_DN2 = 0.3  # ||n_obj + R m||^2 (32 deg)
 
 @dataclass(frozen=True)
 class FitConfig:
+    __pydantic_config__ = ConfigDict(extra="forbid")  # profile YAML: unknown keys fail
     n_points: int = 64  # surface points per type
     n_rolls: int = 8
     iterations: int = 25

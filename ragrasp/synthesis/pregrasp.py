@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import ConfigDict
 
 from ragrasp.hand.kinematics import joint_limits
 from ragrasp.synthesis.refine import SynthesisScene
@@ -24,6 +25,7 @@ from ragrasp.synthesis.refine import SynthesisScene
 
 @dataclass(frozen=True)
 class PregraspConfig:
+    __pydantic_config__ = ConfigDict(extra="forbid")  # profile YAML: unknown keys fail
     margin: float = 0.04  # inflated object margin [m]
     ramp_outer: int = 10
     outer: int = 20

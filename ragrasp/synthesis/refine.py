@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from pydantic import ConfigDict
 from scipy.spatial.transform import Rotation
 
 from ragrasp.hand.builder import HAND_BASE, add_floating_hand
@@ -44,6 +45,7 @@ SOFT_WELD_SOLIMP = (0.01, 0.095, 1.0, 0.5, 2.0)
 
 @dataclass(frozen=True)
 class RefineConfig:
+    __pydantic_config__ = ConfigDict(extra="forbid")  # profile YAML: unknown keys fail
     outer: int = 20
     inner: int = 10
     k_normal: float = 500.0  # [N/m]

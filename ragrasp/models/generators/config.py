@@ -14,15 +14,13 @@ list of allowed ones.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import fields
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from ragrasp.models.nets.encoder import EncoderConfig
-from ragrasp.validation import validate_config
+from ragrasp.validation import Versioned, validate_config
 
 __all__ = [
     "DiffusionConfig",
@@ -34,7 +32,7 @@ __all__ = [
 ]
 
 
-class GeneratorConfig(BaseModel):
+class GeneratorConfig(Versioned, BaseModel):
     """Settings every generator kind shares: encoder, type embedding, pose heads."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -62,10 +60,6 @@ class GeneratorConfig(BaseModel):
         if unknown:
             raise ValueError(f"unknown encoder setting(s) {unknown}; EncoderConfig has {sorted(known)}")
         return EncoderConfig(**self.encoder)
-
-    def version_hash(self) -> str:
-        blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
 
 
 class NFlowConfig(GeneratorConfig):
