@@ -384,3 +384,25 @@ def write_shard(root: str | os.PathLike, data: ShardData, *, overwrite: bool = F
     path = shard_dir(root, data.scene_id)
     return publish_dir(path, lambda tmp: _write_group(tmp, data), overwrite=overwrite,
                        is_complete=lambda: is_complete(root, data.scene_id))  # fmt: skip
+
+
+class GraspStore:
+    """The grasp store under one dataset root as a `ragrasp.store_api.SceneStore` of `ShardData`
+    (the functions above do the work; `MemoryStore(check_id=shard_dir)` is its in-memory twin)."""
+
+    def __init__(self, root: str | os.PathLike) -> None:
+        self.root = Path(root)
+
+    def is_complete(self, scene_id: str) -> bool:
+        return is_complete(self.root, scene_id)
+
+    def list(self, *, include_incomplete: bool = False) -> list[str]:
+        return list_shards(self.root, include_incomplete=include_incomplete)
+
+    def read(self, scene_id: str) -> ShardData:
+        return read_shard(self.root, scene_id)
+
+    def write(self, scene_id: str, item: ShardData, *, overwrite: bool = False) -> bool:
+        if shard_dir(self.root, scene_id) and item.scene_id != scene_id:  # an invalid id fails first
+            raise StoreError(f"GraspStore.write: shard of {item.scene_id!r} given for scene {scene_id!r}")
+        return write_shard(self.root, item, overwrite=overwrite)

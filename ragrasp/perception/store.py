@@ -226,3 +226,24 @@ def ensure_views(
     views = render_partial_views(asset, n_views=n_views, n_points=n_points, seed=seed, backend=backend)
     write_views(root, views, scene_id=sid, overwrite=True)
     return views
+
+
+class ViewStore:
+    """The view store under one root as a `ragrasp.store_api.SceneStore` of `PartialViews`
+    (the functions above do the work; `MemoryStore(check_id=scene_dir-like)` is its in-memory twin).
+    ``ViewStore(root).read`` is also the ``views_for`` callable the datasets take."""
+
+    def __init__(self, root: str | os.PathLike) -> None:
+        self.root = Path(root)
+
+    def is_complete(self, scene_id: str) -> bool:
+        return is_complete(self.root, scene_id)
+
+    def list(self, *, include_incomplete: bool = False) -> list[str]:
+        return list_scenes(self.root, include_incomplete=include_incomplete)
+
+    def read(self, scene_id: str) -> PartialViews:
+        return read_views(self.root, scene_id)
+
+    def write(self, scene_id: str, item: PartialViews, *, overwrite: bool = False) -> bool:
+        return write_views(self.root, item, scene_id=scene_id, overwrite=overwrite)
