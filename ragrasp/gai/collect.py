@@ -9,7 +9,10 @@ the MuJoCo evaluator, and the successes become the scene's shard in the D^succ d
 ``n_generated`` / ``n_evaluated`` / ``n_success``: the denominators the type selector (Stage II)
 needs are *all evaluated attempts*, not only the stored successes.
 
-A scene whose shard is complete is left alone (a rerun resumes); `read_ledger` gathers the ledger rows
+The loop is Stage 0's, reused rather than copied: the evaluator stage (`ragrasp.synthesis.stages.judge`),
+the attempt `Ledger` (stages ``generate`` -> ``eval``; its counts are the ledger rows, its rejections
+the shard's rejected rows) and the store's shard writer. A scene whose shard is complete is left
+alone (a rerun resumes); `read_ledger` gathers the ledger rows
 of every shard into one table (the contract of `ragrasp.das`).
 """
 
@@ -29,17 +32,22 @@ from ragrasp.gai.conditioning import SceneClouds
 from ragrasp.gai.config import Stage1Config
 from ragrasp.perception.partial_cloud import derive_seed
 from ragrasp.sim.grasp_set import GraspSet
+from ragrasp.synthesis.ledger import Ledger, Rejection
+from ragrasp.synthesis.stages import judge
 
 __all__ = ["LEDGER_COLUMNS", "collect_scene", "ledger_table", "read_ledger"]
 
 LEDGER_COLUMNS = ("scene_id", "object_id", "scale", "type_id", "n_generated", "n_evaluated", "n_success")
+#: Stage I's attempt ledger stages: every generated grasp is evaluated; rejections say ``eval``.
+STAGE1_STAGES = ("generate", "eval")
 
 
 def collect_scene(model, tag: str, clouds: SceneClouds, asset, type_ids: Iterable[int], cfg: Stage1Config,
                   succ_root: str | os.PathLike, protocol=None, *, workers: int = 1, overwrite: bool = False) -> list[dict]:  # fmt: skip
-    """Generate, evaluate and store one training scene; returns its ledger rows (one per type)."""
-    from ragrasp.sim.evaluator import evaluate_grasp_set, lookup_from
+    """Generate, evaluate and store one training scene; returns its ledger rows (one per type).
 
+    Shares Stage 0's evaluator stage (`judge`) and attempt `Ledger` (stages ``generate`` -> ``eval``);
+    the shard goes through the same store writer (`make_shard` / `write_shard`)."""
     sid = asset.scene_id
     if not overwrite and is_complete(succ_root, sid):
         return list(read_shard(succ_root, sid).attrs["ledger"])
@@ -52,28 +60,34 @@ def collect_scene(model, tag: str, clouds: SceneClouds, asset, type_ids: Iterabl
     arrays = out.numpy()  # (1, T, n_pred, ...)
     flat = lambda k: arrays[k][0].reshape(len(types) * cfg.n_pred, -1)  # noqa: E731
     tids = np.repeat(np.asarray(types), cfg.n_pred)
-    rids = np.asarray([f"{tag}:{type_folder(t)}:{r:03d}" for t in types for r in range(cfg.n_pred)])
+    ranks = np.tile(np.arange(cfg.n_pred), len(types))
+    rid = lambda t, r: f"{tag}:{type_folder(t)}:{r:03d}"  # noqa: E731
+    rids = np.asarray([rid(t, r) for t, r in zip(tids, ranks)])
     n = len(tids)
     grasps = GraspSet(np.repeat(asset.object_id, n), np.full(n, asset.scale), flat("pregrasp"), flat("grasp"),
                       flat("squeeze"), rids, source=sid)  # fmt: skip
-    table = evaluate_grasp_set(grasps, lookup_from([asset]), protocol, workers=workers)
-    ok = table.column("success").to_numpy(zero_copy_only=False).astype(bool)
-    stages = [s or "" for s in table.column("fail_stage").to_pylist()]
-    ledger = [{"scene_id": sid, "object_id": asset.object_id, "scale": float(asset.scale), "type_id": t,
-               "n_generated": cfg.n_pred, "n_evaluated": int((tids == t).sum()),
-               "n_success": int(ok[tids == t].sum())} for t in types]  # fmt: skip
+    ledger = Ledger(sid, STAGE1_STAGES)
+    for t in types:
+        ledger.open_type(t, cfg.n_pred)
+        ledger.passes(t, "generate", int((tids == t).sum()))
+    table, ok = judge(grasps, asset, protocol, workers)
+    for t, r, good, why in zip(tids, ranks, ok, table.column("fail_stage").to_pylist()):
+        ledger.record(int(t), int(r), "eval", None if good else Rejection(why or "failed"))
+    rows = [{"scene_id": sid, "object_id": asset.object_id, "scale": float(asset.scale), "type_id": t,
+             "n_generated": ledger.attempts[t], "n_evaluated": ledger.passed[t]["generate"],
+             "n_success": ledger.passed[t]["eval"]} for t in types]  # fmt: skip
     keep = np.flatnonzero(ok)
-    rejected = [{"record_id": rids[i], "type_id": int(tids[i]), "stage": "eval", "reason": stages[i] or "failed"}
-                for i in np.flatnonzero(~ok)]  # fmt: skip
+    rejected = [{"record_id": rid(t, k), "type_id": t, "stage": stage, "reason": reason}
+                for _, t, k, stage, reason in ledger.rows]  # fmt: skip
     log_prob = arrays["log_prob"][0].reshape(-1)
     shard = make_shard(asset.object_id, asset.scale, flat("pregrasp")[keep], flat("grasp")[keep], flat("squeeze")[keep],
                        tids[keep], source="model", record_id=rids[keep], evaluation=table.take(keep),
                        rejected=rejected,
-                       attrs={"model": tag, "stage": "stage1", "ledger": ledger, "seed": int(cfg.seed),
+                       attrs={"model": tag, "stage": "stage1", "ledger": rows, "seed": int(cfg.seed),
                               "n_pred": int(cfg.n_pred), "n_candidates": int(cfg.n_pred * cfg.candidates_factor),
                               "log_prob": [float(log_prob[i]) for i in keep]})  # fmt: skip
     write_shard(succ_root, shard, overwrite=True)
-    return ledger
+    return rows
 
 
 def ledger_table(rows: Iterable[dict]) -> pa.Table:

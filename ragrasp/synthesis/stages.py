@@ -45,7 +45,7 @@ from ragrasp.synthesis.templates import templates_for
 from ragrasp.synthesis.type_rules import rule_for, satisfied_types, squeezed_zones
 
 __all__ = ["CANDIDATE_STAGES", "Candidate", "SynthesisContext", "evaluate_candidates", "evaluator_reason",
-           "fit_candidates"]  # fmt: skip
+           "fit_candidates", "judge"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -195,11 +195,19 @@ def evaluate_candidates(cands: Sequence[Candidate], ctx: SynthesisContext,
     grasps = GraspSet([a.object_id] * n, [a.scale] * n, np.array([c.pregrasp for c in cands]),
                       np.array([c.grasp for c in cands]), np.array([c.squeeze for c in cands]),
                       [ctx.record_id(c) for c in cands])  # fmt: skip
-    table = evaluate_grasp_set(grasps, lookup_from([a]), ctx.protocol, workers=workers)
+    table, success = judge(grasps, a, ctx.protocol, workers)
     verdicts: list[Candidate | Rejection] = []
-    for i, (c, ok) in enumerate(zip(cands, table.column("success").to_pylist())):
+    for i, (c, ok) in enumerate(zip(cands, success)):
         verdicts.append(c if ok else Rejection(evaluator_reason(table.slice(i, 1).to_pylist()[0])))
     return grasps, table, verdicts
+
+
+def judge(grasps: GraspSet, asset: ObjectAsset, protocol: EvalProtocol | None,
+          workers: int = 1) -> tuple[pa.Table, np.ndarray]:  # fmt: skip
+    """The evaluator stage's core, shared with Stage I (`ragrasp.gai.collect`): every grasp of one
+    scene in one `evaluate_grasp_set` call; (the evaluator table, its success column as bools)."""
+    table = evaluate_grasp_set(grasps, lookup_from([asset]), protocol, workers=workers)
+    return table, table.column("success").to_numpy(zero_copy_only=False).astype(bool)
 
 
 def _fit_reason(fit, cfg: FitConfig) -> str:
