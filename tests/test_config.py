@@ -96,7 +96,10 @@ def test_version_hash_is_defined_once():
     from ragrasp.sim.protocol import EvalProtocol
     from ragrasp.validation import Versioned, config_hash
 
-    for cfg in (load_profile("tiny"), TrainConfig(), TrainConfig().model, EvalProtocol(), CompletionRunConfig()):
+    from ragrasp.das.model import SelectorConfig
+
+    for cfg in (load_profile("tiny"), TrainConfig(), TrainConfig().model, EvalProtocol(), CompletionRunConfig(),
+                SelectorConfig()):  # fmt: skip
         assert isinstance(cfg, Versioned)
         assert "version_hash" not in type(cfg).__dict__  # nobody re-implements it
     p = EvalProtocol()

@@ -20,10 +20,12 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
+from ragrasp.validation import Versioned
+
 __all__ = ["SelectorConfig", "TypeSelectorNet"]
 
 
-class SelectorConfig(BaseModel):
+class SelectorConfig(Versioned, BaseModel):
     """Everything that determines a selector training run (its hash keys caches and resumes)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)

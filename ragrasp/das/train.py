@@ -35,7 +35,6 @@ from ragrasp.atomic import atomic_path, write_parquet, write_text
 from ragrasp.das.data import DasTrainingData, SuccessTable, build_training_data
 from ragrasp.das.model import SelectorConfig, TypeSelectorNet
 from ragrasp.retrieval.index import RetrievalIndex
-from ragrasp.validation import config_hash as _config_hash
 
 __all__ = ["CHECKPOINT_NAME", "config_hash", "load_selector", "selector_targets", "split_objects", "train_selector"]
 
@@ -47,8 +46,8 @@ PLOT_NAME = "losses.png"
 
 
 def config_hash(cfg: SelectorConfig) -> str:
-    """The selector run's config hash (`ragrasp.validation.config_hash`, as every config's)."""
-    return _config_hash(cfg.model_dump(mode="json"))
+    """The selector run's config hash (= `cfg.version_hash()`, defined once in `ragrasp.validation`)."""
+    return cfg.version_hash()
 
 
 def selector_targets(rates: np.ndarray, cfg: SelectorConfig) -> dict[str, np.ndarray]:
