@@ -21,7 +21,6 @@ refuses another config or other data. Curves: ``losses.parquet`` and ``losses.pn
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import time
@@ -47,8 +46,8 @@ PLOT_NAME = "losses.png"
 
 
 def config_hash(cfg: SelectorConfig) -> str:
-    blob = json.dumps(cfg.model_dump(mode="json"), sort_keys=True).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]
+    """The selector run's config hash (= `cfg.version_hash()`, defined once in `ragrasp.validation`)."""
+    return cfg.version_hash()
 
 
 def selector_targets(rates: np.ndarray, cfg: SelectorConfig) -> dict[str, np.ndarray]:
