@@ -119,6 +119,15 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
         assert shard.success.all() and set(shard.source) <= {"model"}  # successes only (often none on 3 objects)
         assert len(shard) + len(shard.rejected) == prof.stage1.n_pred * len(run.types)
 
+    # the dataset manifest over D^succ counts the evaluator failures too: its rates are the ledger's
+    from ragrasp.dataset.manifest import build_manifest
+
+    scenes = {(r["scene_id"], r["type_id"]): r for r in build_manifest(s1.succ_root, write=False).scenes.to_pylist()}
+    for r in ledger.to_pylist():
+        m = scenes.get((r["scene_id"], r["type_id"]))
+        if m is not None:
+            assert m["success_rate"] == pytest.approx(r["n_success"] / r["n_evaluated"])
+
     # Table 4: four rows, same candidate budget; verdicts were written to the samples stores only
     t4 = {r["method"]: r for r in pq.read_table(prof.run_dir / "gai" / "table4.parquet").to_pylist()}
     assert list(t4) == ["Base", "Base+Comp", "Base+Comp+Ret", "Base+Comp+Data+Ret"]

@@ -26,6 +26,7 @@ import numpy as np
 import pyarrow as pa
 import torch
 
+from ragrasp.dataset.manifest import EVALUATOR_STAGE
 from ragrasp.dataset.schema import type_folder
 from ragrasp.dataset.store import is_complete, list_shards, make_shard, read_shard, write_shard
 from ragrasp.gai.conditioning import SceneClouds
@@ -38,15 +39,16 @@ from ragrasp.synthesis.stages import judge
 __all__ = ["LEDGER_COLUMNS", "collect_scene", "ledger_table", "read_ledger"]
 
 LEDGER_COLUMNS = ("scene_id", "object_id", "scale", "type_id", "n_generated", "n_evaluated", "n_success")
-#: Stage I's attempt ledger stages: every generated grasp is evaluated; rejections say ``eval``.
-STAGE1_STAGES = ("generate", "eval")
+#: Stage I's attempt ledger stages: every generated grasp is evaluated; rejections say ``evaluator``,
+#: the stage name Stage 0 and the dataset manifest use, so a manifest over D^succ counts them as evaluated.
+STAGE1_STAGES = ("generate", EVALUATOR_STAGE)
 
 
 def collect_scene(model, tag: str, clouds: SceneClouds, asset, type_ids: Iterable[int], cfg: Stage1Config,
                   succ_root: str | os.PathLike, protocol=None, *, workers: int = 1, overwrite: bool = False) -> list[dict]:  # fmt: skip
     """Generate, evaluate and store one training scene; returns its ledger rows (one per type).
 
-    Shares Stage 0's evaluator stage (`judge`) and attempt `Ledger` (stages ``generate`` -> ``eval``);
+    Shares Stage 0's evaluator stage (`judge`) and attempt `Ledger` (stages ``generate`` -> ``evaluator``);
     the shard goes through the same store writer (`make_shard` / `write_shard`)."""
     sid = asset.scene_id
     if not overwrite and is_complete(succ_root, sid):
@@ -72,10 +74,10 @@ def collect_scene(model, tag: str, clouds: SceneClouds, asset, type_ids: Iterabl
         ledger.passes(t, "generate", int((tids == t).sum()))
     table, ok = judge(grasps, asset, protocol, workers)
     for t, r, good, why in zip(tids, ranks, ok, table.column("fail_stage").to_pylist()):
-        ledger.record(int(t), int(r), "eval", None if good else Rejection(why or "failed"))
+        ledger.record(int(t), int(r), EVALUATOR_STAGE, None if good else Rejection(why or "failed"))
     rows = [{"scene_id": sid, "object_id": asset.object_id, "scale": float(asset.scale), "type_id": t,
              "n_generated": ledger.attempts[t], "n_evaluated": ledger.passed[t]["generate"],
-             "n_success": ledger.passed[t]["eval"]} for t in types]  # fmt: skip
+             "n_success": ledger.passed[t][EVALUATOR_STAGE]} for t in types]  # fmt: skip
     keep = np.flatnonzero(ok)
     rejected = [{"record_id": rid(t, k), "type_id": t, "stage": stage, "reason": reason}
                 for _, t, k, stage, reason in ledger.rows]  # fmt: skip
