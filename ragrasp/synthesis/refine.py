@@ -74,6 +74,9 @@ class SynthesisScene:
         self.target = int(m.body(SYN_TARGET).mocapid[0])
         self.joint_qadr = np.array([m.jnt_qposadr[m.joint(PREFIX + n).id] for n in JOINT_NAMES])
         self.joint_dadr = np.array([m.jnt_dofadr[m.joint(PREFIX + n).id] for n in JOINT_NAMES])
+        ids = [m.joint(PREFIX + n).id for n in JOINT_NAMES]
+        self.joint_lo, self.joint_hi = m.jnt_range[ids, 0].copy(), m.jnt_range[ids, 1].copy()
+        self.hard_limits = False  # hold the joints inside their ranges after every step (see `settle`)
         obj = m.body("object").id
         self.object_geoms = np.flatnonzero(m.geom_bodyid == obj)
         self.body_id = {m.body(i).name.removeprefix(PREFIX): i for i in range(m.nbody)}
@@ -110,6 +113,8 @@ class SynthesisScene:
             d.ctrl[:] = CTRL_MATRIX @ d.qpos[self.joint_qadr]
             d.qvel[self.joint_dadr] = 0.0
             mujoco.mj_step(m, d)
+            if self.hard_limits:
+                d.qpos[self.joint_qadr] = np.clip(d.qpos[self.joint_qadr], self.joint_lo, self.joint_hi)
 
     def contact_points(self, tmpl: GraspTemplate) -> np.ndarray:
         """World positions (C, 3) of the template's pad points at the current state."""
@@ -177,22 +182,43 @@ def wrist_pose(rot: np.ndarray, pos: np.ndarray, joints: np.ndarray) -> np.ndarr
 
 def refine(scene: SynthesisScene, tmpl: GraspTemplate, rot: np.ndarray, pos: np.ndarray) -> RefineOutcome:
     """Spring-refine one fitted init (wrist rotation/position in the object frame)."""
+    return _spring_loop(scene, tmpl, wrist_pose(rot, pos, tmpl.joints), scene.cfg.outer, scene.cfg.min_outer)
+
+
+def settle(scene: SynthesisScene, tmpl: GraspTemplate, pose: np.ndarray, outer: int = 6) -> RefineOutcome:
+    """Continue the springs from `pose` with the joints held inside their ranges (hard limits).
+
+    MuJoCo's limits are soft, so `refine` can leave a joint up to ~0.02 rad past its range.
+    Clipping such a pose and stopping there can make fingers collide (measured: Power Sphere on
+    a 7 cm cube, the little finger's LFJ3 / LFJ4 clipped by 0.013-0.018 rad then met the middle
+    finger, 1.5 mm). Settling the clipped pose lets the other joints and the wrist adapt."""
+    clipped = pose.copy()
+    clipped[7:] = np.clip(pose[7:], scene.joint_lo, scene.joint_hi)
+    scene.hard_limits = True
+    try:
+        return _spring_loop(scene, tmpl, clipped, outer, min(outer, 2))
+    finally:
+        scene.hard_limits = False
+
+
+def _spring_loop(scene: SynthesisScene, tmpl: GraspTemplate, start: np.ndarray, outer: int,
+                 min_outer: int) -> RefineOutcome:  # fmt: skip
     cfg = scene.cfg
     m, d = scene.model, scene.data
-    scene.set_state(wrist_pose(rot, pos, tmpl.joints))
+    scene.set_state(start)
     bodies = [scene.body_id[c.body] for c in tmpl.contacts]
     local = [np.asarray(c.point) for c in tmpl.contacts]
     gain = [cfg.palm_gain if c.body in ("palm", "lfmetacarpal") else 1.0 for c in tmpl.contacts]
     prev = np.inf
     res = np.zeros(len(bodies))
     k = 0
-    for k in range(1, cfg.outer + 1):
+    for k in range(1, outer + 1):
         x = scene.contact_points(tmpl)
         q = scene.sdf.query(x)
         target, n = q.closest, q.normal
         res = np.abs(q.dist)
         score = float(res.mean() + res.max())
-        if prev - score < cfg.early_tol and k > cfg.min_outer and not _penetrating(scene):
+        if prev - score < cfg.early_tol and k > min_outer and not _penetrating(scene):
             break
         prev = score
         for _ in range(cfg.inner):

@@ -9,8 +9,8 @@ Per object x scale scene and grasp type, `n_inits` attempts run through the stag
    thinned to `n_inits` by farthest-point sampling over their object-frame contacts (missing
    ones are rejected here with the dominant filter as reason);
 2. refine: MuJoCo contact springs with the object pinned (`refine.py`); rejected on joint limits
-   (more than `joint_tol` past them; within it the joints are clipped onto the range, so every
-   stored grasp lies inside the hand's limits) and on hand-object or hand-hand penetration, read
+   (more than `joint_tol` past them; within it the pose is settled again with the joints held
+   inside their ranges (`refine.settle`), so every stored grasp lies inside the hand's limits) and on hand-object or hand-hand penetration, read
    in the test scene at the (clipped) grasp pose;
 3. contact_groups: the actual MuJoCo contacts (|dist| < 2 mm) at the grasp pose in the test
    scene must cover every required group of the type (`labels.py`), else the label is dropped;
@@ -49,7 +49,7 @@ from ragrasp.synthesis.fit import FitConfig, farthest_point_selection, fit_type
 from ragrasp.synthesis.labels import missing_groups, query_contacts
 from ragrasp.synthesis.pregrasp import PregraspConfig, inflate_pregrasp
 from ragrasp.synthesis.qp import solve_contact_qp
-from ragrasp.synthesis.refine import RefineConfig, SynthesisScene, refine
+from ragrasp.synthesis.refine import RefineConfig, SynthesisScene, refine, settle
 from ragrasp.synthesis.sdf import ObjectSDF, sample_surface
 from ragrasp.synthesis.squeeze import squeeze_pose
 from ragrasp.synthesis.templates import DEFAULT_TYPES, TYPE_NAMES, templates_for
@@ -167,10 +167,12 @@ def synthesize_scene(
                 seconds["refine"] += time.perf_counter() - t0
                 reject(tid, k, "refine", "joint limits exceeded")
                 continue
-            # MuJoCo's soft limits let the springs push a joint up to ~0.01 rad past its range: the
-            # stored grasp is clipped onto the range so exported data re-imports (and re-validates)
-            # as exactly what the evaluator saw.
-            grasp[7:] = np.clip(j, lo, hi)
+            if np.any(j < lo) or np.any(j > hi):
+                # MuJoCo's soft limits let the springs park a joint up to joint_tol past its range:
+                # settle the clipped pose with hard limits, so every stored grasp is inside the
+                # limits (exports re-import exactly) and its contacts were settled there.
+                grasp = settle(syn, tmpl, grasp).pose.copy()
+            grasp[7:] = np.clip(grasp[7:], lo, hi)
             cq = query_contacts(test, grasp, cfg.touch)
             seconds["refine"] += time.perf_counter() - t0
             if cq.min_hand_object < -cfg.max_penetration:
