@@ -300,6 +300,6 @@ def revalidate(
 
 __all__ = [
     "FORMATS", "LIMIT_TOL", "ConvertedFile", "ImportReport", "RecordFormatError", "RejectedRecord", "Revalidation",
-    "import_bodex", "import_dataset", "import_dexonomy", "import_dgb", "ingest", "read_bodex_file",
-    "read_dexonomy_file", "read_dgb_file", "revalidate",
+    "bodex_to_dgb", "import_bodex", "import_dataset", "import_dexonomy", "import_dgb", "ingest", "object_id_from_path",
+    "read_bodex_file", "read_dexonomy_file", "read_dgb_file", "revalidate", "scale_from_tag", "to_object_frame",
 ]  # fmt: skip
