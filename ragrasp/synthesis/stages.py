@@ -38,7 +38,7 @@ from ragrasp.synthesis.labels import missing_groups, query_contacts
 from ragrasp.synthesis.ledger import Rejection
 from ragrasp.synthesis.pregrasp import inflate_pregrasp
 from ragrasp.synthesis.qp import solve_contact_qp
-from ragrasp.synthesis.refine import SynthesisScene, refine
+from ragrasp.synthesis.refine import SynthesisScene, refine, settle
 from ragrasp.synthesis.sdf import ObjectSDF, sample_surface
 from ragrasp.synthesis.squeeze import squeeze_pose
 from ragrasp.synthesis.templates import templates_for
@@ -112,17 +112,19 @@ def fit_candidates(type_id: int, n_inits: int, ctx: SynthesisContext) -> tuple[l
 
 
 def refine_stage(c: Candidate, ctx: SynthesisContext) -> Candidate | Rejection:
-    """Refine: contact springs, joint-limit check (clip within `joint_tol`), penetration checks."""
+    """Refine: contact springs, joint-limit check (re-settle with hard limits within `joint_tol`), penetration."""
     cfg = ctx.cfg
     out = refine(ctx.syn, c.template, c.rot, c.pos)
     grasp = out.pose.copy()
     j = grasp[7:]
     if np.any(j < ctx.lo - cfg.joint_tol) or np.any(j > ctx.hi + cfg.joint_tol):
         return Rejection("joint limits exceeded")
-    # MuJoCo's soft limits let the springs push a joint up to ~0.01 rad past its range: the stored
-    # grasp is clipped onto the range so exported data re-imports (and re-validates) as exactly
-    # what the evaluator saw.
-    grasp[7:] = np.clip(j, ctx.lo, ctx.hi)
+    if np.any(j < ctx.lo) or np.any(j > ctx.hi):
+        # MuJoCo's soft limits let the springs park a joint up to joint_tol past its range: settle
+        # the clipped pose with hard limits, so every stored grasp is inside the limits (exports
+        # re-import exactly) and its contacts were settled there.
+        grasp = settle(ctx.syn, c.template, grasp).pose.copy()
+    grasp[7:] = np.clip(grasp[7:], ctx.lo, ctx.hi)
     cq = query_contacts(ctx.test, grasp, cfg.touch)
     if cq.min_hand_object < -cfg.max_penetration:
         return Rejection(f"hand-object penetration {-cq.min_hand_object * 1000:.1f} mm")

@@ -9,8 +9,9 @@ Per object x scale scene and grasp type, `n_inits` attempts run through the stag
    thinned to `n_inits` by farthest-point sampling over their object-frame contacts (missing
    ones are rejected here with the dominant filter as reason);
 2. refine: MuJoCo contact springs with the object pinned (`refine.py`); rejected on joint limits
-   (more than `joint_tol` past them; within it the joints are clipped onto the range, so every
-   stored grasp lies inside the hand's limits) and on hand-object or hand-hand penetration, read
+   (more than `joint_tol` past them; within it the pose is settled again with the joints held
+   inside their ranges (`refine.settle`), so every stored grasp lies inside the hand's limits) and
+   on hand-object or hand-hand penetration, read
    in the test scene at the (clipped) grasp pose;
 3. contact_groups: the actual MuJoCo contacts (|dist| < 2 mm) at the grasp pose in the test
    scene must cover every required group of the type (`labels.py`), else the label is dropped;
