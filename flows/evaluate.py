@@ -12,6 +12,8 @@ from pathlib import Path
 from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
 
+from flows.progress import gather
+from flows.runners import add_runner_args, execution_from_args, with_runner
 from ragrasp.config import Profile, load_profile
 from tasks.common import with_storage
 from tasks.evaluation import count_grasps, evaluate_chunk, merge_results, report_metrics
@@ -27,7 +29,8 @@ def evaluate_stage(profile: Profile, grasp_path: Path, out_dir: Path, title: str
                         out_dir / "chunks" / f"results_{start:07d}.parquet")  # fmt: skip
         for start in range(0, n, step)
     ]
-    merged = with_storage(merge_results, profile.root)([f.result() for f in futures], out_dir / "results.parquet")
+    chunks = gather(futures, f"{title}: evaluation", unit="chunks")
+    merged = with_storage(merge_results, profile.root)(chunks, out_dir / "results.parquet")
     return merged, report_metrics(merged, title)
 
 
@@ -47,5 +50,6 @@ if __name__ == "__main__":
     ap.add_argument("--grasps", required=True)
     ap.add_argument("--profile", default="tiny")
     ap.add_argument("--out-dir", default=None)
+    add_runner_args(ap)
     a = ap.parse_args()
-    evaluate(a.grasps, a.profile, a.out_dir)
+    with_runner(evaluate, execution_from_args(load_profile(a.profile), a))(a.grasps, a.profile, a.out_dir)

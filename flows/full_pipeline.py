@@ -20,6 +20,8 @@ from flows.evaluate import evaluate_stage
 from flows.gai import stage1_stage, stage3_stage
 from flows.learning import COMP_METHOD, learning_stage
 from flows.perception import chunks, submit_views
+from flows.progress import gather
+from flows.runners import add_runner_args, execution_from_args, with_runner
 from flows.stage0 import synthesis_stage
 from ragrasp.config import load_profile
 from tasks.common import with_storage
@@ -43,7 +45,7 @@ def full_pipeline(profile: str = "tiny") -> dict:
                                                       run_dir / "builtin_grasps" / f"part_{k:04d}.parquet")  # fmt: skip
             for k, chunk in enumerate(chunks(scene_ids, 4))
         ]
-        rendered = [v for f in views for v in f.result()]
+        rendered = [v for chunk in gather(views, f"{prof.name} partial views", unit="chunks") for v in chunk]
         print(f"point clouds: {len(rendered)} scenes in {prof.pointcloud_root}")
     with clock.stage("built-in grasps"):
         [f.result() for f in grasp_files]
@@ -78,4 +80,6 @@ def full_pipeline(profile: str = "tiny") -> dict:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="Run every ragrasp stage for one profile")
     ap.add_argument("--profile", default="tiny", help="built-in profile name (tiny, demo, full) or a YAML path")
-    full_pipeline(ap.parse_args().profile)
+    add_runner_args(ap)
+    a = ap.parse_args()
+    with_runner(full_pipeline, execution_from_args(load_profile(a.profile), a))(a.profile)

@@ -21,6 +21,8 @@ from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.learning import COMP_METHOD, LearningRun, learning_stage
 from flows.perception import submit_views
+from flows.progress import gather
+from flows.runners import add_runner_args, execution_from_args, with_runner
 from ragrasp.config import Profile, load_profile
 from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
 from ragrasp.models.training import list_snapshots
@@ -56,7 +58,8 @@ def stage1_stage(prof: Profile, run: LearningRun) -> Stage1Outputs:
     futures = [collect.submit(ckpt, prof.objects, sid, run.types, prof.stage1, prof.pointcloud_root, succ_root,
                               prof.evaluation.protocol) for sid in run.train_scenes]  # fmt: skip
     index = with_storage(index_task, prof.root).submit(ckpt, run.train_scenes, prof.pointcloud_root, out / "index")
-    ledger = ledger_task([f.result() for f in futures], out / "stage1_ledger.parquet", prof.name)
+    ledger = ledger_task(gather(futures, f"{prof.name} stage I collection", unit="scenes"), out / "stage1_ledger.parquet",
+                         prof.name)  # fmt: skip
     return Stage1Outputs(succ_root, ledger, index.result())
 
 
@@ -75,7 +78,7 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     evals = {m: evaluate.submit(f, run.held_out, prof.objects, prof.evaluation.protocol,
                                 out / f"results_{m.replace('+', '_').lower()}.parquet") for m, f in samples.items()}  # fmt: skip
     results = {BASE: run.results["nflow"], BASE_COMP: run.results[COMP_METHOD]}
-    results.update({m: f.result() for m, f in evals.items()})
+    results.update(zip(evals, gather(list(evals.values()), f"{prof.name} stage III evaluation", unit="methods")))
     fractions = {m: f.result()[1] for m, f in samples.items()}
     table = table4_task(results, out, cfg, f"{prof.name} GAI ablation (paper Table 4)")
     summary = {"table4": str(table["markdown"]), "paired": table["paired"], "retrieved_fraction": fractions,
@@ -167,8 +170,10 @@ if __name__ == "__main__":
     ap.add_argument("--profile", default="tiny")
     ap.add_argument("--objects", default=None, help="stage3: sample this profile's object set instead of held-out scenes")
     ap.add_argument("--no-evaluate", action="store_true", help="stage3 --objects: sample only")
+    add_runner_args(ap)
     a = ap.parse_args()
+    ex = execution_from_args(load_profile(a.profile), a)
     if a.stage == "stage1":
-        stage1_collect(a.profile)
+        with_runner(stage1_collect, ex)(a.profile)
     else:
-        stage3_sample(a.profile, a.objects, not a.no_evaluate)
+        with_runner(stage3_sample, ex)(a.profile, a.objects, not a.no_evaluate)

@@ -9,9 +9,10 @@ from __future__ import annotations
 import argparse
 
 from prefect import flow
-from prefect.artifacts import create_progress_artifact, update_progress_artifact
 from prefect.task_runners import ProcessPoolTaskRunner
 
+from flows.progress import gather
+from flows.runners import add_runner_args, execution_from_args, with_runner
 from ragrasp.config import Profile, load_profile
 from tasks.common import with_storage
 from tasks.objects import build_objects
@@ -23,11 +24,7 @@ def synthesis_stage(prof: Profile, scene_ids: list[str]) -> dict:
     task = with_storage(synthesize, prof.root)
     futures = [task.submit(prof.objects, sid, prof.synthesis, prof.evaluation.protocol, prof.dataset_root)
                for sid in scene_ids]  # fmt: skip
-    progress = create_progress_artifact(progress=0.0, key=f"{prof.name}-stage0-progress", description="scenes done")
-    yields = []
-    for k, fut in enumerate(futures, 1):
-        yields.append(fut.result())
-        update_progress_artifact(artifact_id=progress, progress=100.0 * k / len(futures))
+    yields = gather(futures, f"{prof.name} stage0 synthesis", unit="scenes")
     manifest(prof.dataset_root)
     return report_yield(yields, f"{prof.name} stage0")
 
@@ -44,4 +41,6 @@ def stage0_synthesize(profile: str = "tiny") -> dict:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="Stage 0: synthesize typed training grasps")
     ap.add_argument("--profile", default="tiny")
-    stage0_synthesize(ap.parse_args().profile)
+    add_runner_args(ap)
+    a = ap.parse_args()
+    with_runner(stage0_synthesize, execution_from_args(load_profile(a.profile), a))(a.profile)

@@ -78,6 +78,19 @@ class LearningConfig(BaseModel):
     mode: Literal["base", "completion"] = "base"
 
 
+class ExecutionConfig(BaseModel):
+    """Where the CPU-heavy fan-outs run (flows.runners.task_runner): ``process`` = a local process
+    pool of ``workers``; ``dask`` = Prefect's Dask task runner on the cluster at ``dask_address``
+    (``tcp://host:8786``) or, without one, a local cluster of ``workers`` single-threaded processes.
+    Not part of `Profile.version_hash`: where a task runs never changes its result, so caches are shared."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    runner: Literal["process", "dask"] = "process"
+    workers: int = Field(2, ge=1)
+    dask_address: str | None = None
+
+
 class Profile(BaseModel):
     """Everything one pipeline run needs."""
 
@@ -94,9 +107,10 @@ class Profile(BaseModel):
     completion: CompletionStageConfig = Field(default_factory=CompletionStageConfig)
     stage1: Stage1Config = Field(default_factory=Stage1Config)
     stage3: Stage3Config = Field(default_factory=Stage3Config)
+    execution: ExecutionConfig = Field(default_factory=ExecutionConfig)
 
     def version_hash(self) -> str:
-        blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()
+        blob = json.dumps(self.model_dump(mode="json", exclude={"execution"}), sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
     @property
