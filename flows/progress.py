@@ -18,7 +18,7 @@ __all__ = ["gather"]
 
 
 def _key(text: str) -> str:
-    return "".join(c if c.isalnum() else "-" for c in text.lower()).strip("-")[:100]
+    return "-".join("".join(c if c.isalnum() else " " for c in text.lower()).split())[:100]
 
 
 def _eta(done: int, total: int, elapsed: float) -> str:
