@@ -3,7 +3,9 @@
 objects -> partial point clouds -> built-in grasp set -> evaluation -> Stage 0 (typed grasp
 synthesis -> dataset store -> manifest) -> training (completion on the training split, nflow +
 diffusion on raw views, the +Comp nflow on completed clouds; held-out Table 3) -> Stage I (D^succ,
-attempt ledger, retrieval index) -> Stage III (GAI sampling, the Table-4 ablation, Fig. 5).
+attempt ledger, retrieval index) -> Stage III (GAI sampling, the Table-4 ablation, Fig. 5) -> Stage II
+(DAS and the baseline selectors, type-conditioned GAI evaluation: Table 2, Fig. 6) -> report.
+Stage II runs after Stage III because its oracle row reads Stage III's type-unconditioned verdicts.
 
     python -m flows.full_pipeline --profile tiny
 """
@@ -11,13 +13,16 @@ attempt ledger, retrieval index) -> Stage III (GAI sampling, the Table-4 ablatio
 from __future__ import annotations
 
 import argparse
+import hashlib
 from pathlib import Path
 
 from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.evaluate import evaluate_stage
+from flows.das import stage2_stage
 from flows.gai import stage1_stage, stage3_stage
+from ragrasp.gai.ablation import GAI
 from flows.learning import COMP_METHOD, learning_stage
 from flows.perception import chunks, submit_views
 from flows.progress import gather
@@ -31,6 +36,10 @@ from tasks.reports import report_run
 from tasks.objects import build_objects
 
 
+def _digest(*configs) -> str:
+    return hashlib.sha256("|".join(c.model_dump_json() for c in configs).encode()).hexdigest()[:12]
+
+
 @flow(name="full-pipeline", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
 def full_pipeline(profile: str = "tiny") -> dict:
     prof = load_profile(profile)
@@ -40,16 +49,18 @@ def full_pipeline(profile: str = "tiny") -> dict:
         manifest, scene_ids = with_storage(build_objects, root)(prof.objects, run_dir / "objects_manifest.parquet")
         print(f"objects: {len(scene_ids)} scenes, manifest {manifest}")
         views = submit_views(prof, scene_ids)
+        # one folder per (object set, built-in grasp settings): a changed profile never evaluates stale parts
+        builtin_dir = run_dir / "builtin_grasps" / _digest(prof.objects, prof.builtin_grasps)
         grasp_files = [
             with_storage(builtin_grasps, root).submit(prof.objects, chunk, prof.builtin_grasps,
-                                                      run_dir / "builtin_grasps" / f"part_{k:04d}.parquet")  # fmt: skip
+                                                      builtin_dir / f"part_{k:04d}.parquet")  # fmt: skip
             for k, chunk in enumerate(chunks(scene_ids, 4))
         ]
         rendered = [v for chunk in gather(views, f"{prof.name} partial views", unit="chunks") for v in chunk]
         print(f"point clouds: {len(rendered)} scenes in {prof.pointcloud_root}")
     with clock.stage("built-in grasps"):
         [f.result() for f in grasp_files]
-        results, agg = evaluate_stage(prof, run_dir / "builtin_grasps", run_dir / "evaluation",
+        results, agg = evaluate_stage(prof, builtin_dir, run_dir / "evaluation",
                                       f"{prof.name} builtin grasps")  # fmt: skip
         print(f"evaluation: {results}\n" + "\n".join(f"  {k}: {v}" for k, v in agg.items()))
     summary = {"builtin": agg}
@@ -71,6 +82,11 @@ def full_pipeline(profile: str = "tiny") -> dict:
                 with clock.stage("stage III + ablation"):
                     summary["stage3"] = stage3_stage(prof, trained, s1)
                 print(Path(summary["stage3"]["table4"]).read_text())
+                if prof.stage2.enabled:
+                    with clock.stage("stage II + type-conditioned"):
+                        summary["stage2"] = stage2_stage(prof, trained, s1, Path(summary["stage3"]["results"][GAI]))
+                    if summary["stage2"]:
+                        print(Path(summary["stage2"]["table2"]).read_text())
     clock.save()
     summary["report"] = str(report_run(run_dir, run_dir / "report", f"ragrasp run report: profile {prof.name}", prof.objects))
     print(f"report: {summary['report']}")

@@ -9,15 +9,16 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ragrasp.errors import ConfigError
-from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage3Config
+from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage2Config, Stage3Config
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
 from ragrasp.validation import deep_merge, validate_config
@@ -91,6 +92,9 @@ class ExecutionConfig(BaseModel):
     dask_address: str | None = None
 
 
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
 class Profile(BaseModel):
     """Everything one pipeline run needs."""
 
@@ -106,8 +110,34 @@ class Profile(BaseModel):
     learning: LearningConfig = Field(default_factory=LearningConfig)
     completion: CompletionStageConfig = Field(default_factory=CompletionStageConfig)
     stage1: Stage1Config = Field(default_factory=Stage1Config)
+    stage2: Stage2Config = Field(default_factory=Stage2Config)
     stage3: Stage3Config = Field(default_factory=Stage3Config)
     execution: ExecutionConfig = Field(default_factory=ExecutionConfig)
+
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, v: str) -> str:
+        """The name is a folder under `<storage_root>/runs/`: one plain path component, nothing else."""
+        if not _NAME.fullmatch(v):
+            raise ValueError(f"profile name {v!r} must be 1-64 letters, digits, '_', '-', '.' starting with a letter "
+                             "or digit (it names the run folder storage_root/runs/<name>)")  # fmt: skip
+        return v
+
+    @model_validator(mode="before")
+    @classmethod
+    def _caches_under_storage_root(cls, data):
+        """Put the CoACD cache under this profile's storage root unless the YAML says otherwise."""
+        if not isinstance(data, dict):
+            return data
+        root = Path(data.get("storage_root", "storage"))
+        root = root if root.is_absolute() else PROJECT_ROOT / root
+        objects = data.get("objects", {})
+        if isinstance(objects, ObjectSetConfig):
+            if objects.decomposition_cache is None:
+                objects = objects.model_copy(update={"decomposition_cache": root / "cache" / "decomposition"})
+        elif isinstance(objects, dict):
+            objects = {"decomposition_cache": root / "cache" / "decomposition", **objects}
+        return {**data, "objects": objects}
 
     def version_hash(self) -> str:
         blob = json.dumps(self.model_dump(mode="json", exclude={"execution"}), sort_keys=True).encode()
@@ -155,4 +185,28 @@ def load_profile(name_or_path: str | Path, overrides: dict | None = None) -> Pro
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping at the top level, got {type(data).__name__}")
     data = deep_merge(data, overrides or {})
-    return validate_config(Profile, data, where)
+    prof = validate_config(Profile, data, where)
+    if (where != f"profile '{name_or_path}'" or overrides) and prof.name in builtin_profiles():
+        _refuse_builtin_name_clash(prof, where)
+    return prof
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    return {k2: v2 for k, v in d.items()
+            for k2, v2 in (_flat(v, f"{prefix}{k}.").items() if isinstance(v, dict) else [(f"{prefix}{k}", v)])}  # fmt: skip
+
+
+def _refuse_builtin_name_clash(prof: Profile, where: str) -> None:
+    """A custom profile named like a built-in one would write into that run's folder: refuse.
+
+    Allowed when it is identical to the built-in profile, or keeps its outputs under another
+    storage root (the run folders then differ).
+    """
+    builtin = load_profile(prof.name)
+    if prof.root != builtin.root or prof.version_hash() == builtin.version_hash():
+        return
+    mine, theirs = _flat(prof.model_dump(mode="json")), _flat(builtin.model_dump(mode="json"))
+    differ = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
+    raise ConfigError(f"{where}: name {prof.name!r} is a built-in profile's, but this profile differs from it "
+                      f"({', '.join(differ[:4])}{', ...' if len(differ) > 4 else ''}); its outputs would overwrite "
+                      f"{prof.run_dir}. Give it its own name")  # fmt: skip

@@ -38,6 +38,16 @@ def _retrieved_fraction(samples_root: Path) -> float:
     return got / total if total else float("nan")
 
 
+def run_pipeline(profile: str) -> int:
+    """`python -m flows.full_pipeline --profile <profile>` in a subprocess (cached stages are reused)."""
+    env = dict(os.environ)
+    env.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180")
+    proc = subprocess.run([sys.executable, "-m", "flows.full_pipeline", "--profile", profile], cwd=PROJECT_ROOT, env=env)
+    if proc.returncode != 0:
+        print(f"bench: the pipeline failed (exit {proc.returncode})", file=sys.stderr)
+    return proc.returncode
+
+
 def summarize(run_dir: Path) -> dict:
     """The benchmark's figures from a finished run directory."""
     gai = run_dir / "gai"
@@ -53,22 +63,18 @@ def summarize(run_dir: Path) -> dict:
             "retrieved_fraction": _retrieved_fraction(gai / "samples_gai")}  # fmt: skip
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def pipeline_bench(doc: str, summarize_run, argv: list[str] | None = None) -> int:
+    """The shared command line of the pipeline benchmarks: run (or reuse) the profile's pipeline, read
+    the figures with ``summarize_run(run_dir)``, print them and, as the last line, their JSON."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--profile", default="gai")
     ap.add_argument("--summary-only", action="store_true", help="only read an existing run's outputs")
     a = ap.parse_args(argv)
     prof = load_profile(a.profile)
     t0 = time.perf_counter()
-    if not a.summary_only:
-        env = dict(os.environ)
-        env.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180")
-        proc = subprocess.run([sys.executable, "-m", "flows.full_pipeline", "--profile", a.profile], cwd=PROJECT_ROOT,
-                              env=env)  # fmt: skip
-        if proc.returncode != 0:
-            print(f"bench.gai: the pipeline failed (exit {proc.returncode})", file=sys.stderr)
-            return proc.returncode
-    out = summarize(prof.run_dir)
+    if not a.summary_only and (rc := run_pipeline(a.profile)) != 0:
+        return rc
+    out = summarize_run(prof.run_dir)
     out["minutes"] = round((time.perf_counter() - t0) / 60.0, 2)
     runs = read_timings(prof.run_dir)
     out["first_run_minutes"] = round(runs[0]["total_s"] / 60.0, 2) if runs else float("nan")
@@ -76,6 +82,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{k:>20}: {v}")
     print(json.dumps(out))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return pipeline_bench(__doc__, summarize, argv)
 
 
 if __name__ == "__main__":
