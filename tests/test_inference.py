@@ -46,7 +46,8 @@ def _build_run(storage, name: str, das: bool) -> None:
                                       CompletionNet(CompletionConfig(n_coarse=32, fold_grid=2, feat_dim=32, fold_dim=8)))  # fmt: skip
     cfg = TrainConfig.preset_config("tiny", model=SMALL, batch_size=8, n_points=64, max_iter=4, ckpt_every=100,
                                     val_batches=0, completion_checkpoint=str(comp))  # fmt: skip
-    ckpt = train_model(cfg, run / "gai" / "dsucc", storage / "pointclouds", run / "models" / "nflow_comp",
+    out = run / "models" / "nflow_comp" / ("data-0123456789abcdef" if das else "")  # both layouts of the pipeline
+    ckpt = train_model(cfg, run / "gai" / "dsucc", storage / "pointclouds", out,
                        train_scenes=scenes, val_scenes=[], progress=False)  # fmt: skip
     net, _, clouds = model_and_clouds(ckpt, storage / "pointclouds")
     index = RetrievalIndex(tuple(scenes), tuple(parse_scene_id(s)[0] for s in scenes), scene_features(net, clouds, scenes))
@@ -81,6 +82,8 @@ def test_most_capable_run_is_the_one_with_das(storage):
     assert [r.name for r in runs] == ["withdas", "plain"]
     assert resolve_run(None, storage).name == "withdas"
     assert resolve_run(storage / "runs" / "plain" / "models" / "nflow_comp" / "checkpoint.pt", storage).name == "plain"
+    keyed = storage / "runs" / "withdas" / "models" / "nflow_comp" / "data-0123456789abcdef" / "checkpoint.pt"
+    assert runs[0].checkpoint == keyed and resolve_run(keyed, storage).checkpoint == keyed
     with pytest.raises(InputError, match="no trained run"):
         resolve_run(None, storage / "nowhere")
 

@@ -1,7 +1,7 @@
 """Which trained run serves `ragrasp grasp`: given explicitly, or the most capable one in storage.
 
 A run directory (``storage/runs/<profile>``) is usable for GAI inference when it has the +Comp model
-(``models/nflow_comp/checkpoint.pt``, completion net attached), the retrieval index
+(``models/nflow_comp/[data-<fingerprint>/]checkpoint.pt``, completion net attached), the retrieval index
 (``gai/index``) and D^succ (``gai/dsucc``); DAS adds ``das/das/checkpoint.pt``. "Most capable" =
 the most of those stages, then the largest Stage I ledger (more evaluated attempts), then the newest
 checkpoint, so `ragrasp grasp mesh.obj -o g.parquet` picks up the run the README's main command made.
@@ -56,17 +56,26 @@ class TrainedRun:
         return (len(self.missing()) == 0, self.das_checkpoint is not None, rows, mtime)
 
 
-def _from_run_dir(run_dir: Path) -> TrainedRun:
+def comp_checkpoint(run_dir: Path) -> Path:
+    """The run's +Comp checkpoint: ``models/nflow_comp/checkpoint.pt``, or, where training folders are
+    keyed on the data (``models/nflow_comp/data-<fingerprint>/``), the most recently written one."""
+    flat = run_dir / COMP_CKPT
+    keyed = sorted(flat.parent.glob("data-*/checkpoint.pt"), key=lambda p: p.stat().st_mtime)
+    return keyed[-1] if keyed else flat
+
+
+def _from_run_dir(run_dir: Path, checkpoint: Path | None = None) -> TrainedRun:
     das = run_dir / DAS_CKPT
-    return TrainedRun(run_dir, run_dir / COMP_CKPT, run_dir / "gai" / "index", run_dir / "gai" / "dsucc",
-                      run_dir / "gai" / "stage1_ledger.parquet", das if das.exists() else None)  # fmt: skip
+    return TrainedRun(run_dir, checkpoint or comp_checkpoint(run_dir), run_dir / "gai" / "index",
+                      run_dir / "gai" / "dsucc", run_dir / "gai" / "stage1_ledger.parquet",
+                      das if das.exists() else None)  # fmt: skip
 
 
 def find_runs(storage_root: str | os.PathLike) -> list[TrainedRun]:
     """Every run under ``storage_root/runs`` with a +Comp checkpoint, most capable first."""
     runs_dir = Path(storage_root) / "runs"
-    runs = [_from_run_dir(d) for d in sorted(runs_dir.iterdir()) if (d / COMP_CKPT).exists()] if runs_dir.is_dir() else []
-    return sorted(runs, key=lambda r: r.capability(), reverse=True)
+    runs = [_from_run_dir(d) for d in sorted(runs_dir.iterdir()) if d.is_dir()] if runs_dir.is_dir() else []
+    return sorted([r for r in runs if r.checkpoint.exists()], key=lambda r: r.capability(), reverse=True)
 
 
 def resolve_run(run: str | os.PathLike | None, storage_root: str | os.PathLike) -> TrainedRun:
@@ -80,10 +89,10 @@ def resolve_run(run: str | os.PathLike | None, storage_root: str | os.PathLike) 
         return runs[0]
     path = Path(run)
     if path.is_file():
-        if path.parent.parent.name != "models" or path.parent.parent.parent is None:
+        models = next((p for p in path.resolve().parents if p.name == "models"), None)
+        if models is None:
             raise InputError(f"{path}: expected a run's +Comp checkpoint <run>/{COMP_CKPT} (or pass the run directory)")
-        found = _from_run_dir(path.parent.parent.parent)
-        found = TrainedRun(found.run_dir, path, found.index_dir, found.dsucc_root, found.ledger, found.das_checkpoint)
+        found = _from_run_dir(models.parent, path)
     elif path.is_dir():
         found = _from_run_dir(path)
     else:
