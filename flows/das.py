@@ -18,6 +18,8 @@ from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.gai import Stage1Outputs, budget, gai_dir, stage1_stage, stage3_stage, trained_run
 from flows.learning import COMP_METHOD, LearningRun
+from flows.progress import gather
+from flows.runners import add_runner_args, execution_from_args, with_runner
 from ragrasp.config import Profile, load_profile
 from ragrasp.das import SelectorConfig
 from ragrasp.models.sampling import parse_scene_id
@@ -53,7 +55,8 @@ def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_resu
             by_hash[key] = evaluate.submit(samples, run.held_out, prof.objects, prof.evaluation.protocol,
                                            out / "results" / f"{key}.parquet")  # fmt: skip
         results[name] = by_hash[key]
-    paths = {name: f.result() for name, f in results.items()}
+    done = dict(zip(by_hash, gather(list(by_hash.values()), f"{prof.name} stage II evaluation", unit="plans")))
+    paths = {name: done[plan_hash(plans[name])] for name in results}
     taus = {f"das_tau{t:g}": float(t) for t in cfg.taus}
     report = table2_task(paths, taus, out, prof.stage3.bootstrap, cfg.seed, f"{prof.name} type-conditioned (Table 2)")
     print(f"stage 2: {len(plans)} selectors, {len(by_hash)} distinct plans sampled")
@@ -76,4 +79,6 @@ def stage2_das(profile: str = "tiny") -> dict:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="RAGrasp Stage II: DAS and the type-conditioned evaluation")
     ap.add_argument("--profile", default="tiny")
-    stage2_das(ap.parse_args().profile)
+    add_runner_args(ap)
+    a = ap.parse_args()
+    with_runner(stage2_das, execution_from_args(load_profile(a.profile), a))(a.profile)
