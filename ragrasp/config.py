@@ -81,6 +81,19 @@ class LearningConfig(BaseModel):
     mode: Literal["base", "completion"] = "base"
 
 
+class ExecutionConfig(BaseModel):
+    """Where the CPU-heavy fan-outs run (flows.runners.task_runner): ``process`` = a local process
+    pool of ``workers``; ``dask`` = Prefect's Dask task runner on the cluster at ``dask_address``
+    (``tcp://host:8786``) or, without one, a local cluster of ``workers`` single-threaded processes.
+    Not part of `Profile.version_hash`: where a task runs never changes its result, so caches are shared."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    runner: Literal["process", "dask"] = "process"
+    workers: int = Field(2, ge=1)
+    dask_address: str | None = None
+
+
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 
 
@@ -101,6 +114,7 @@ class Profile(Versioned, BaseModel):
     stage1: Stage1Config = Field(default_factory=Stage1Config)
     stage2: Stage2Config = Field(default_factory=Stage2Config)
     stage3: Stage3Config = Field(default_factory=Stage3Config)
+    execution: ExecutionConfig = Field(default_factory=ExecutionConfig)
 
     @field_validator("name")
     @classmethod
@@ -126,6 +140,10 @@ class Profile(Versioned, BaseModel):
         elif isinstance(objects, dict):
             objects = {"decomposition_cache": root / "cache" / "decomposition", **objects}
         return {**data, "objects": objects}
+
+    def hash_payload(self) -> dict:
+        """Every setting except `execution` (where tasks run never changes what they compute)."""
+        return self.model_dump(mode="json", exclude={"execution"})
 
     @property
     def root(self) -> Path:
