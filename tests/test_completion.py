@@ -225,9 +225,13 @@ def test_bench_smoke(capsys):
     assert main(["--n-objects", "18", "--views", "2", "--completion-steps", "3", "--encoder-steps", "2",
                  "--no-extras"]) == 0  # fmt: skip
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    for key in ("held_out_chamfer_mm", "baseline_partial_chamfer_mm",
-                "retrieval_same_object_rate_with_completion", "retrieval_same_object_rate_without"):  # fmt: skip
-        assert summary[key] is not None and summary[key] >= 0
+    # a partial view misses the unseen side: its Chamfer distance to the complete surface is millimetres,
+    # not 0 (a bug comparing a cloud with itself) and not metres (a units bug)
+    assert 1.0 < summary["baseline_partial_chamfer_mm"] < 50.0
+    assert 0.0 < summary["held_out_chamfer_mm"] < 200.0
+    for key in ("retrieval_same_object_rate_with_completion", "retrieval_same_object_rate_without"):
+        assert 0.0 <= summary[key] <= 1.0  # a rate over the 36 queries (printed to 4 decimals)
+        assert min(abs(summary[key] - k / 36) for k in range(37)) < 1e-4
     assert summary["n_held_out_objects"] == 9 and summary["n_queries"] == 9 * 2 * 2
 
 
