@@ -39,13 +39,24 @@ def test_shared_or_imported_edit_changes_synthesis_scope(package_copy, edited):
 
 
 def test_imports_are_followed(package_copy):
-    """A scope that names only `objects` still covers what objects imports (validation, errors)."""
+    """A scope covers what its packages import, module by module: Stage 0 reaches `config`, which
+    imports two small torch-free settings modules (`gai/config.py`, `models/train_settings.py`), but
+    not the model code itself; a new import of model code pulls that file in."""
     units = code_units("synthesis", package=package_copy)
     assert {"synthesis", "sim", "hand", "objects", "dataset", "errors", "atomic", "profiles"} <= set(units)
-    assert "models" not in units and "bench" not in units
-    # a new import from synthesis into models pulls models into the synthesis scope
+    assert "bench" not in units and "das" not in units
+
+    def edit_changes_synthesis_scope(rel: str) -> bool:
+        before = code_version("synthesis", package=package_copy)
+        path = package_copy / rel
+        path.write_text(path.read_text() + "\n# edited\n")
+        return code_version("synthesis", package=package_copy) != before
+
+    assert not edit_changes_synthesis_scope("models/training.py")
+    assert not edit_changes_synthesis_scope("gai/sampler.py")
+    assert edit_changes_synthesis_scope("models/train_settings.py")  # config.py imports it
     (package_copy / "synthesis" / "extra.py").write_text("from ragrasp.models import training\n")
-    assert "models" in code_units("synthesis", package=package_copy)
+    assert edit_changes_synthesis_scope("models/training.py")
 
 
 def test_unknown_unit_is_an_error():
