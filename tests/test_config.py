@@ -10,7 +10,7 @@ def test_builtin_profiles_validate():
         prof = load_profile(name)
         assert prof.name == name and prof.evaluation.protocol.timestep == 0.004
     demo = load_profile("demo")
-    assert demo.objects.n_objects * len(demo.objects.scales) >= 200  # the demo set has >= 200 scenes
+    assert demo.objects.n_objects * len(demo.objects.scales) >= 100  # the demo set has >= 100 scenes
 
 
 @pytest.mark.parametrize(

@@ -1,23 +1,44 @@
-# demo: the demo object set: 54 procedural objects x 4 scales = 216 object x scale scenes.
+# demo: the demo-scale run whose report is committed under docs/results/demo/ -- every stage (objects,
+# views, Stage 0, completion, Base and +Comp nflow, Stage I, Stage III + the four ablation rows, Fig. 5,
+# Stage II + Table 2 / Fig. 6) on 54 procedural objects x 2 scales = 108 scenes (about 14 held-out
+# objects), the six high-yield types of the gai profile. Sized for about 1.5 h on 2 cores from empty
+# storage: 4 scales (216 scenes) with 14 types and the demo preset's 2000-iteration schedule for three
+# generators is a 4-5 h run here. The diffusion baseline is trained by `full`, not here.
 name: demo
 objects:
   source: procedural
   n_objects: 54
   seed: 0
-  scales: [0.06, 0.08, 0.10, 0.12]
+  scales: [0.06, 0.10]
 perception:
   n_views: 4
   n_points: 4096
   backend: auto
 builtin_grasps:
-  per_scene: 8
+  per_scene: 1
   seed: 0
 evaluation:
   workers: 2
-  grasps_per_task: 32
+  grasps_per_task: 64
 synthesis:
+  types: [1, 6, 7, 8, 11, 26]
   n_inits: 8
   seed: 0
 learning:
   preset: demo
-  methods: [nflow, diffusion]
+  methods: [nflow]
+  train_overrides: {batch_size: 64, n_points: 512, max_iter: 1500, val_every: 250, val_batches: 2, ckpt_every: 250}
+  n_candidates: 100
+  keep: 10
+completion:
+  steps: 1200
+  batch_size: 16
+  n_partial: 512
+stage1:
+  n_pred: 16
+  candidates_factor: 10
+stage3:
+  n_retr: 100
+  bootstrap: 1000
+stage2:
+  selector: {max_iter: 1000, val_fraction: 0.0}
