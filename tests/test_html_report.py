@@ -3,6 +3,7 @@ no console error, nothing fetched from outside the report folder."""
 
 from __future__ import annotations
 
+import os
 import shutil
 
 import numpy as np
@@ -76,9 +77,12 @@ def test_small_run_report_loads_cleanly_in_chromium(small_run):
 
 @needs_chromium
 def test_real_tiny_run_report(tmp_path):
-    """The pipeline's own tiny run, when this checkout has one (python -m flows.full_pipeline --profile tiny)."""
+    """The pipeline's own tiny run (python -m flows.full_pipeline --profile tiny). `.ci/run` makes that run
+    first, so under CI a missing run is a failure; a developer checkout without one skips."""
     prof = load_profile("tiny")
     if not (prof.run_dir / "gai" / "table4.parquet").exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"no tiny run under {prof.run_dir} (.ci/run runs scripts/pipeline.sh tiny before the tests)")
         pytest.skip("no tiny run in storage/ (run the full pipeline first)")
     rep = write_html_report(prof.run_dir, tmp_path / "r", lookup=build_object_set(prof.objects).get)
     seen = check_in_browser(rep.page, screenshot=tmp_path / "shot.png", max_height=2000)
