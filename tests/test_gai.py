@@ -12,6 +12,7 @@ import torch
 from ragrasp.dataset.store import list_shards, read_shard
 from ragrasp.gai.conditioning import SceneClouds, scene_features
 from ragrasp.gai.retrieve import GraspBank, retrieve
+from ragrasp.gai.origin import origin_markdown, origin_table
 from ragrasp.gai.sampler import gai_candidates, gai_sample_to_store
 from ragrasp.models.completion import CompletionConfig, CompletionNet
 from ragrasp.models.grasp_model import GraspModelConfig, build_model
@@ -123,7 +124,33 @@ def test_gai_fills_the_budget_with_random_latents_and_records_it(world, tmp_path
     assert again.skipped == [test]
     # 20 retrieved > 15 available: all 15 come from retrieval, 5 random
     arrays, k = gai_candidates(model, clouds, test, retrieve(bank, feats[test], 1, 20), n=20, keep=20)
-    assert k == 15 and arrays["squeeze"].shape == (20, 29)
+    assert k == 15 and arrays["squeeze"].shape == (20, 29) and arrays["from_retrieval"].sum() == 15
+
+
+def test_kept_grasps_record_their_origin_and_the_origin_table_splits_verdicts(world, tmp_path):
+    """Every kept grasp says whether it was a retrieved or a random-fill latent; the report's origin
+    table joins that with verdicts (here: fake verdicts, success = retrieved, so the split is known)."""
+    root, scenes, model, clouds, index = world
+    bank = GraspBank(root / "ds", index)
+    test = scenes[3]
+    feats = dict(zip([test], scene_features(model, clouds, [test])))
+    rep = gai_sample_to_store(model, "m", clouds, bank, feats, (1, 2), tmp_path / "s", n=20, keep=10, n_retr=6)
+    shard = read_shard(tmp_path / "s", test)
+    origin = shard.attrs["origin"]
+    assert len(origin) == len(shard) == 20 and set(origin) <= {"retrieved", "random"}
+    per_type = shard.attrs["kept_from_retrieval"]
+    assert sum(per_type.values()) == origin.count("retrieved") == rep.n_kept_from_retrieval
+    assert all(0 <= per_type[t] <= shard.attrs["n_from_retrieval"][t] for t in per_type)
+    assert rep.kept_retrieved_fraction == pytest.approx(origin.count("retrieved") / 20)
+    results = pa.table({"record_id": [f"{test}#{r}" for r in shard.record_id],
+                        "success": [o == "retrieved" for o in origin], "type_id": shard.type_id.astype(np.int64)})
+    table = origin_table(tmp_path / "s", results, "GAI")
+    pooled = {r["origin"]: r for r in table.to_pylist() if r["type_id"] == -1}
+    n_ret = origin.count("retrieved")
+    assert pooled["retrieved"]["n_kept"] == n_ret and pooled["random"]["n_kept"] == 20 - n_ret
+    assert (pooled["retrieved"]["gsr"] == 100.0 or n_ret == 0) and (pooled["random"]["gsr"] == 0.0 or n_ret == 20)
+    assert pooled["all"]["gsr"] == pytest.approx(100.0 * n_ret / 20)
+    assert "GAI" in origin_markdown([table])
 
 
 # ------------------------------------------------------------------ intervals

@@ -70,9 +70,13 @@ def held_out_metrics(selector: TypeSelector, data: SyntheticTypeData, s_test: np
             "types_per_object": float(np.mean([len(v) for v in per_object.values()]))}  # fmt: skip
 
 
-def _calibration(net, data: SyntheticTypeData, s_test: np.ndarray) -> float:
+def _calibration(net, data: SyntheticTypeData, s_test: np.ndarray, relative: bool = False) -> float:
+    """Mean |sigmoid(head 1) - truth|; the truth is the true rate, or the rate over the scene's best for
+    relative targets."""
     multi, _ = net.logits(data.test_features, s_test)
     truth = np.stack([data.true_rates[s] for s in data.test_scene_ids])
+    if relative:
+        truth = truth / np.maximum(truth.max(axis=1, keepdims=True), 1e-12)
     return float(np.abs(1.0 / (1.0 + np.exp(-multi.astype(np.float64))) - truth).mean())
 
 
@@ -84,6 +88,7 @@ def compare_head1_targets(
     out_dir: str | Path | None = None,
     n_grasps: int = 10,
     data_kwargs: dict | None = None,
+    selectors: Sequence[str] = ("das_soft", "das_threshold0.5", "das_relative", "das_soft_k3", "single"),
 ) -> pa.Table:
     """One row per (seed, selector, τ-mode, τ): the metrics of `held_out_metrics` (+ head-1 calibration)."""
     base = base or SelectorConfig(hidden=128, head_hidden=64, max_iter=1500, val_fraction=0.0, ckpt_every=10_000)
@@ -94,7 +99,9 @@ def compare_head1_targets(
             data = synthetic_type_data(seed=int(seed), **(data_kwargs or {}))
             table = data.table
             variants = {"das_soft": {"head1_targets": "soft"}, "das_threshold0.5": {"head1_targets": "threshold"},
+                        "das_relative": {"head1_targets": "relative"},
                         "das_soft_k3": {"head1_targets": "soft", "k_retrieved": 3}, "single": {"kind": "single"}}  # fmt: skip
+            variants = {k: v for k, v in variants.items() if k in selectors}
             nets, s_test = {}, {}
             for name, over in variants.items():
                 cfg = base.model_copy(update={**over, "seed": int(seed)})
@@ -107,10 +114,11 @@ def compare_head1_targets(
                 rows.append({"seed": int(seed), "selector": name, "mode": mode, "tau": float(tau), "calibration_mae": calib,
                              **held_out_metrics(selector, data, s, n_grasps=n_grasps, seed=int(seed))})  # fmt: skip
 
-            add(SingleLabelSelector(nets["single"]), "single", "-", float("nan"))
+            if "single" in nets:
+                add(SingleLabelSelector(nets["single"]), "single", "-", float("nan"))
             add(RandomSelector(data.type_ids), "random", "-", float("nan"))
-            for name in ("das_soft", "das_threshold0.5", "das_soft_k3"):
-                calib = _calibration(nets[name], data, s_test[name])
+            for name in [n for n in nets if n.startswith("das_")]:
+                calib = _calibration(nets[name], data, s_test[name], relative=name == "das_relative")
                 for mode in ("exact", "float32") if name != "das_soft_k3" else ("exact",):
                     for tau in taus:
                         add(DasSelector(nets[name], tau, mode), name, mode, tau, calib)
@@ -141,10 +149,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--max-iter", type=int, default=1500)
+    ap.add_argument("--rate-scale", type=float, default=1.0,
+                    help="multiply every true success probability (0.35: the low-success regime of our Stage I)")
+    ap.add_argument("--selectors", nargs="+", default=None, help="subset of das_soft das_threshold0.5 das_relative "
+                    "das_soft_k3 single (default: all)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=None, help="write head1_targets.parquet / .md here")
     args = ap.parse_args(argv)
     base = SelectorConfig(hidden=128, head_hidden=64, max_iter=args.max_iter, val_fraction=0.0, ckpt_every=10_000)
-    table = compare_head1_targets(args.seeds, base=base)
+    extra = {"selectors": args.selectors} if args.selectors else {}
+    table = compare_head1_targets(args.seeds, base=base, data_kwargs={"rate_scale": args.rate_scale}, **extra)
     md = summary_markdown(table)
     print(md)
     if args.out is not None:

@@ -5,7 +5,8 @@ few family centres), each object has 2-3 scales; a type's true success probabili
 sigmoid(a_t . z + c_t log(scale) + b_t), which makes a few types feasible per object (rates 0.4-0.9)
 and most nearly infeasible, like Dexonomy; the "global feature" is a fixed random nonlinear map of
 (z, log scale) plus noise; the ledger holds Binomial(n_attempts, p) successes per scene x type with
-a small fraction of (scene, type) pairs never evaluated (NaN rates).
+a small fraction of (scene, type) pairs never evaluated (NaN rates). ``rate_scale`` multiplies every
+true probability: 0.35 gives the low-success regime of our own Stage I (best types 15-35 %).
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ def synthetic_type_data(
     latent_dim: int = 4,
     feature_noise: float = 0.05,
     missing_fraction: float = 0.05,
+    rate_scale: float = 1.0,
     seed: int = 0,
 ) -> SyntheticTypeData:
     """Training index + ledger and held-out test scenes with their true per-type probabilities."""
@@ -77,7 +79,7 @@ def synthetic_type_data(
                 oids.append(oid)
                 scs.append(float(s))
                 feats.append(f)
-                probs.append(1.0 / (1.0 + np.exp(-(a @ z + c * 3.0 * ls + b))))
+                probs.append(rate_scale / (1.0 + np.exp(-(a @ z + c * 3.0 * ls + b))))
         return sids, oids, scs, np.asarray(feats, np.float32), np.asarray(probs)
 
     def ledger(sids, oids, scs, probs) -> pa.Table:

@@ -8,7 +8,10 @@ candidate budget (``n_candidates``) and ranking as Base sampling.
 
 Fewer than ``n_candidates`` retrieved successes (a rare type, a small D^succ): the budget is filled
 with random latents (the Base draw), so every method ranks exactly ``n_candidates`` candidates; each
-shard records ``n_from_retrieval`` per type, the number of candidates that came from retrieval.
+shard records ``n_from_retrieval`` per type, the number of candidates that came from retrieval, and
+``kept_from_retrieval``, how many of the kept ones did: the likelihood ranking may prefer the random fill
+(latents near the Gaussian mode score high), and then GAI degenerates to Base sampling -- this is the
+number that shows it.
 """
 
 from __future__ import annotations
@@ -37,17 +40,26 @@ class GaiReport:
     skipped: list[str] = field(default_factory=list)
     n_candidates: int = 0
     n_from_retrieval: int = 0
+    n_kept: int = 0
+    n_kept_from_retrieval: int = 0
 
     @property
     def retrieved_fraction(self) -> float:
+        """Share of the ranked candidates that came from retrieval."""
         return self.n_from_retrieval / self.n_candidates if self.n_candidates else float("nan")
+
+    @property
+    def kept_retrieved_fraction(self) -> float:
+        """Share of the kept (top-``keep``) grasps that came from retrieval."""
+        return self.n_kept_from_retrieval / self.n_kept if self.n_kept else float("nan")
 
 
 @torch.no_grad()
 def gai_candidates(model, clouds: SceneClouds, test_scene: str, retrieved: Retrieved, n: int, keep: int,
                    seed: int = 0) -> tuple[dict[str, np.ndarray], int]:  # fmt: skip
     """Top-``keep`` of ``n`` candidates for (test scene, type): arrays pregrasp / grasp / squeeze (keep, 29),
-    log_prob (keep,), sorted by decreasing log_prob, and how many of the ``n`` came from retrieval."""
+    log_prob (keep,), from_retrieval (keep,) bool, sorted by decreasing log_prob, and how many of the ``n``
+    came from retrieval."""
     k = min(len(retrieved), n)
     tid = torch.tensor([retrieved.type_id])
     zr, zt = [], []
@@ -66,7 +78,7 @@ def gai_candidates(model, clouds: SceneClouds, test_scene: str, retrieved: Retri
     lp = torch.nan_to_num(out.log_prob[0], nan=-torch.inf)
     order = torch.argsort(lp, descending=True, stable=True)[:keep]
     arrays = {"pregrasp": out.pregrasp[0][order], "grasp": out.grasp[0][order], "squeeze": out.squeeze[0][order],
-              "log_prob": lp[order]}  # fmt: skip
+              "log_prob": lp[order], "from_retrieval": order < k}  # fmt: skip
     return {key: v.numpy() for key, v in arrays.items()}, k
 
 
@@ -90,18 +102,25 @@ def gai_sample_to_store(model, tag: str, clouds: SceneClouds, bank: GraspBank, t
             continue
         counts = plan[sid] if isinstance(plan, Mapping) else {int(t): keep for t in plan}
         oid, _ = parse_scene_id(sid)
-        groups, from_retrieval = [], {}
+        groups, from_retrieval, kept_from_retrieval, origin = [], {}, {}, []
         for t, k_t in sorted(counts.items()):
             n_t = int(k_t) * n // keep
             got = retrieve(bank, test_features[sid], int(t), min(n_retr, n_t), exclude_objects=(oid,))
             arrays, k = gai_candidates(model, clouds, sid, got, n_t, int(k_t), seed)
+            kept_mask = arrays.pop("from_retrieval")
+            kept_from_retrieval[str(t)] = int(kept_mask.sum())
+            origin += ["retrieved" if m else "random" for m in kept_mask]
             groups.append((int(t), arrays))
             from_retrieval[str(t)] = k
             report.n_candidates += n_t
             report.n_from_retrieval += k
+            report.n_kept += int(k_t)
+            report.n_kept_from_retrieval += kept_from_retrieval[str(t)]
         shard = samples_shard(sid, groups, tag, {"model_kind": "nflow", "mode": "gai", "retrieval": source_name,
                                                  "seed": int(seed), "n_candidates": int(n), "n_retr": int(n_retr),
-                                                 "n_from_retrieval": from_retrieval})  # fmt: skip
+                                                 "n_from_retrieval": from_retrieval,
+                                                 "kept_from_retrieval": kept_from_retrieval,
+                                                 "origin": origin})  # fmt: skip
         write_shard(out_root, shard, overwrite=True)
         report.scene_ids.append(sid)
     return report

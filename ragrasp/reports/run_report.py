@@ -13,10 +13,12 @@ import os
 import shutil
 from pathlib import Path
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ragrasp.atomic import atomic_path, write_text
+from ragrasp.atomic import atomic_path, write_parquet, write_text
 from ragrasp.dataset.schema import type_name
+from ragrasp.gai.origin import origin_markdown, origin_table
 from ragrasp.reports.timings import read_timings
 
 __all__ = ["write_run_report"]
@@ -40,6 +42,28 @@ def _stage1_section(ledger: Path) -> list[str]:
         lines.append(f"| {r['type_id']} {type_name(r['type_id'])} | {r['scene_id_count']} | {e} | {s} | {100 * s / max(e, 1):.1f} |")
     lines.append(f"| **all** | | {tot_e} | {tot_s} | {100 * tot_s / max(tot_e, 1):.1f} |")
     return lines + [""]
+
+
+#: retrieval rows of Table 4: (samples folder, per-grasp results file, method)
+_RETRIEVAL_ROWS = (("samples_gt_ret", "results_base_comp_ret.parquet", "Base+Comp+Ret"),
+                   ("samples_gai", "results_base_comp_data_ret.parquet", "Base+Comp+Data+Ret"))  # fmt: skip
+
+
+def _origin_section(gai: Path, out_dir: Path) -> list[str]:
+    """Kept grasps of the retrieval rows by origin (retrieved vs random fill), when the shards record it."""
+    tables = []
+    for samples, results, method in _RETRIEVAL_ROWS:
+        if (gai / samples).is_dir() and (gai / results).exists():
+            t = origin_table(gai / samples, pq.read_table(gai / results), method)
+            if t is not None:
+                tables.append(t)
+    if not tables:
+        return []
+    write_parquet(pa.concat_tables(tables), out_dir / "table4_origin.parquet")
+    return ["### Where the retrieval rows' kept grasps came from", "",
+            "Each (scene, type) ranks the same candidate budget; retrieval supplies what it can, random latents "
+            "fill the rest, and the likelihood ranking keeps the top ones. Per origin: kept grasps and their "
+            "success (data: `table4_origin.parquet`, per type).", "", origin_markdown(tables), ""]
 
 
 def _timing_section(run_dir: Path) -> list[str]:
@@ -68,6 +92,7 @@ def write_run_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike, tit
         for f in ("table4.parquet", "table4_paired.parquet"):
             if (gai / f).exists():
                 _copy(gai / f, out_dir)
+        lines += _origin_section(gai, out_dir)
     if (gai / "fig5" / "fig5.png").exists():
         lines += ["## Fig. 5: success over training iterations, with and without GAI", "",
                   f"![Fig. 5]({_copy(gai / 'fig5' / 'fig5.png', out_dir)})", "",
