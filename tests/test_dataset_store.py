@@ -13,7 +13,7 @@ import zarr
 
 from ragrasp.atomic import tmp_sibling
 from ragrasp.dataset import manifest as manifest_mod
-from ragrasp.dataset import store
+from ragrasp.dataset import store, zarr_io
 from ragrasp.dataset.schema import SCHEMA_VERSION, TYPE_NAMES, parse_type, type_folder, type_name
 from ragrasp.dataset.store import (
     ShardData,
@@ -131,7 +131,7 @@ def test_write_is_idempotent_unless_overwrite(tmp_path):
 
 def test_crash_mid_write_leaves_nothing_valid(tmp_path, monkeypatch):
     calls = {"n": 0}
-    real_put = store._put
+    real_put = zarr_io._put
 
     def crashing_put(*args, **kwargs):
         calls["n"] += 1
@@ -139,13 +139,13 @@ def test_crash_mid_write_leaves_nothing_valid(tmp_path, monkeypatch):
             raise RuntimeError("simulated crash")
         return real_put(*args, **kwargs)
 
-    monkeypatch.setattr(store, "_put", crashing_put)
+    monkeypatch.setattr(zarr_io, "_put", crashing_put)
     with pytest.raises(RuntimeError, match="simulated crash"):
         write_shard(tmp_path, shard())
     assert list_shards(tmp_path, include_incomplete=True) == [] and not is_complete(tmp_path, "box_000/scale080")
     with pytest.raises(StoreError, match=re.escape(str(shard_dir(tmp_path, "box_000/scale080")))):
         read_shard(tmp_path, "box_000/scale080")
-    monkeypatch.setattr(store, "_put", real_put)
+    monkeypatch.setattr(zarr_io, "_put", real_put)
     assert write_shard(tmp_path, shard()) and is_complete(tmp_path, "box_000/scale080")
 
 
@@ -153,7 +153,7 @@ def test_killed_writer_leftover_temp_dir_is_never_valid(tmp_path):
     final = shard_dir(tmp_path, "box_000/scale080")
     final.parent.mkdir(parents=True)
     tmp = tmp_sibling(final, "tmp")
-    store._write_group(tmp, shard())  # a fully written group that was never renamed (kill -9)
+    zarr_io.write_group(tmp, shard())  # a fully written group that was never renamed (kill -9)
     assert list_shards(tmp_path, include_incomplete=True) == []
     with pytest.raises(StoreError, match="no grasp shard"):
         read_shard(tmp_path, "box_000/scale080")

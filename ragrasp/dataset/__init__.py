@@ -1,5 +1,19 @@
 """The grasp dataset store (Zarr v3 shards + Parquet manifest), its torch Dataset, and
-importers / exporters for DexGraspBench, Dexonomy and BODex files. Layout: storage/README.md."""
+importers / exporters for DexGraspBench, Dexonomy and BODex files. Layout: storage/README.md.
+
+Modules, one job each:
+
+- `schema`: array names, dtypes, fill values, schema version and the grasp-type table.
+- `shard`: one shard in memory (`ShardData`, `Rejections`, `make_shard`, `with_evaluation`) and its checks.
+- `zarr_io`: one shard directory <-> Zarr v3 group (`open_shard`, `read_arrays`, `read_shard_dir`,
+  `write_group`; the ``complete`` marker goes last).
+- `store`: the dataset-root layout: scene id -> path, listing, completeness, atomic `write_shard`,
+  `GraspStore`; re-exports `shard` and `zarr_io` so ``ragrasp.dataset.store`` stays the import path.
+- `manifest`: the Parquet manifest over all shards (counts, success rates per type).
+- `fingerprint`: a content hash of the valid grasps (the training cache key's data part).
+- `torch_dataset`: `GraspDataset` (torch; imported lazily).
+- `importers` / `exporters` / `formats`: DexGraspBench, Dexonomy and BODex files in and out.
+"""
 
 from ragrasp.dataset.exporters import export_dgb, export_shard_dgb
 from ragrasp.dataset.importers import (
