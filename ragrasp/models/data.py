@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ragrasp.dataset.fingerprint import valid_grasps_fingerprint
 from ragrasp.dataset.store import list_shards, read_arrays, shard_dir
 from ragrasp.dataset.torch_dataset import GraspDataset
 from ragrasp.models.generators.base import GraspBatch
@@ -162,7 +163,9 @@ class GraspBatches:
 
 def training_cache_key(cfg: TrainConfig, dataset_root: str | os.PathLike, scene_ids: Iterable[str] | None = None) -> str:
     """A key for caching a training run on (config, dataset version): the config hash and a hash of
-    the valid grasps (poses, types, scene ids) of the store, without reading any point cloud."""
-    data = TrajectoryDataset(dataset_root, lambda sid: np.zeros((1, 1, 3), np.float32), types=cfg.types,
-                             scene_ids=scene_ids)  # fmt: skip
-    return f"{cfg.version_hash()}-{data.fingerprint()}"
+    the valid grasps (poses, types, scene ids) of the store, without reading any point cloud.
+
+    The data part is `ragrasp.dataset.fingerprint.valid_grasps_fingerprint` (one definition, also
+    used by the learning flow); it equals ``TrajectoryDataset(...).fingerprint()`` for the same
+    root, scenes and types, so keys made by either way match."""
+    return f"{cfg.version_hash()}-{valid_grasps_fingerprint(dataset_root, scene_ids, cfg.types)}"
