@@ -8,7 +8,7 @@
     ragrasp import dgb SRC --root R [--revalidate N] DexGraspBench / Dexonomy / BODex files -> store
     ragrasp export --root R -o OUT                  store -> DexGraspBench layout
     ragrasp grasp mesh.obj -o g.parquet             grasps for your own object (ragrasp.inference)
-    ragrasp pipeline --profile tiny                 python -m flows.full_pipeline
+    ragrasp pipeline --profile tiny [--runner dask --dask-address ADDR]   python -m flows.full_pipeline
     ragrasp bench evaluator                         python -m ragrasp.bench.evaluator
 """
 
@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from ragrasp.errors import RagraspError
@@ -77,15 +78,36 @@ def cmd_evaluate(args) -> int:
     from ragrasp.sim.metrics import aggregate, per_scene
     from ragrasp.sim.report import metrics_markdown
 
+    start = time.perf_counter()
     prof = _profile(args)
     out = _results_path(Path(args.grasps), Path(args.out) if args.out else None)
     grasps = load_grasp_set(args.grasps)
-    results = evaluate_grasp_set(grasps, build_object_set(prof.objects).get, prof.evaluation.protocol,
-                                 workers=args.workers or prof.evaluation.workers)  # fmt: skip
+    objects = build_object_set(prof.objects).get
+    with _progress_bar(len(grasps), "evaluate", quiet=args.quiet) as bar:
+        results = evaluate_grasp_set(grasps, objects, prof.evaluation.protocol,
+                                     workers=args.workers or prof.evaluation.workers,
+                                     progress=None if bar.disable else bar.update)  # fmt: skip
     write_parquet(results, out)
     print(metrics_markdown(f"evaluation of {args.grasps}", aggregate(results), per_scene(results)))
-    print(f"per-grasp results -> {out}")
+    print(evaluate_summary(results, time.perf_counter() - start, out))
     return 0
+
+
+def _progress_bar(total: int, desc: str, *, quiet: bool):
+    """A tqdm bar on stderr with counts and ETA; off with `quiet` or when stderr is not a terminal
+    (logs and pipes get the summary line only, not carriage-return noise)."""
+    from tqdm import tqdm
+
+    show = not quiet and sys.stderr.isatty()
+    return tqdm(total=total, desc=desc, unit="grasp", file=sys.stderr, disable=not show, dynamic_ncols=True)
+
+
+def evaluate_summary(results, wall_s: float, out: Path) -> str:
+    """The one line `ragrasp evaluate` ends with: grasps, GSR, wall time, where the rows went."""
+    n = results.num_rows
+    ok = sum(bool(v) for v in results.column("success").to_pylist())
+    gsr = f"GSR {ok / n:.1%} ({ok}/{n})" if n else "GSR n/a"
+    return f"evaluated {n} grasps: {gsr}, wall {wall_s:.1f} s; per-grasp results -> {out}"
 
 
 def _results_path(grasps: Path, out: Path | None) -> Path:
@@ -149,8 +171,19 @@ def cmd_export(args) -> int:
     return 0
 
 
+def pipeline_argv(args) -> list[str]:
+    """The `python -m flows.full_pipeline` command line; runner flags as `flows.runners.add_runner_args`
+    names them, passed only when given (the profile's ``execution`` section decides otherwise)."""
+    argv = [sys.executable, "-m", "flows.full_pipeline", "--profile", args.profile]
+    if args.runner:
+        argv += ["--runner", args.runner]
+    if args.dask_address:
+        argv += ["--dask-address", args.dask_address]
+    return argv
+
+
 def cmd_pipeline(args) -> int:
-    return subprocess.call([sys.executable, "-m", "flows.full_pipeline", "--profile", args.profile])
+    return subprocess.call(pipeline_argv(args))
 
 
 def cmd_bench(args) -> int:
@@ -179,6 +212,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("grasps")
     p.add_argument("--out", "-o")
     p.add_argument("--workers", type=int)
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar (it is also off when stderr is not a terminal)")
     p = add("render", cmd_render, "render a grasp to PNG")
     p.add_argument("grasps")
     p.add_argument("--index", type=int, default=0)
@@ -201,7 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
     from ragrasp.inference.cli import add_parser as add_grasp_parser
 
     add_grasp_parser(sub)
-    add("pipeline", cmd_pipeline, "run the Prefect full pipeline")
+    p = add("pipeline", cmd_pipeline, "run the Prefect full pipeline")
+    p.add_argument("--runner", choices=("process", "dask"), help="override the profile's execution.runner")
+    p.add_argument("--dask-address", metavar="ADDR", help="run the fan-outs on this Dask scheduler (tcp://host:8786)")
     p = add("bench", cmd_bench, "benchmarks")
     p.add_argument("which", choices=("evaluator",))
     p.add_argument("rest", nargs=argparse.REMAINDER)

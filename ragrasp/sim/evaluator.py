@@ -2,7 +2,8 @@
 
 Grasps are grouped by scene (object x scale) so each worker compiles a scene once per chunk;
 chunks are dealt round-robin by size. Results are one row per grasp, in input order, as a
-pyarrow Table (Parquet-ready, readable without ragrasp).
+pyarrow Table (Parquet-ready, readable without ragrasp). An optional `progress` callback hears how
+many grasps finished (per grasp in-process, per chunk from workers); it never changes the results.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import multiprocessing as mp
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterable
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import asdict
 
 import numpy as np
@@ -28,6 +29,8 @@ from ragrasp.sim.rollout import simulate_grasp
 from ragrasp.sim.scene import GraspScene
 
 ObjectLookup = Callable[[str, float], ObjectAsset]
+#: Called with the number of grasps that just finished (the counts sum to the set's size).
+Progress = Callable[[int], None]
 
 RESULT_COLUMNS = ("record_id", "object_id", "scale", "scene_id", "success", "fail_stage", "delta_pos",
                   "delta_angle", "max_delta_pos", "pd", "spd", "contact_num", "contact_dist", "cdc", "steps")  # fmt: skip
@@ -72,8 +75,9 @@ def _scene_for(asset: ObjectAsset, protocol: EvalProtocol) -> GraspScene:
     return scene
 
 
-def _evaluate_chunk(payload: tuple) -> list[dict]:
-    """Worker body: evaluate grasps of one or more scenes (runs in a child process)."""
+def _evaluate_chunk(payload: tuple, progress: Progress | None = None) -> list[dict]:
+    """Worker body: evaluate grasps of one or more scenes (runs in a child process; `progress`,
+    per grasp, only when run in the caller's process)."""
     assets, pre, grasp, squeeze, index, protocol, branching = payload
     rows: list[dict] = []
     for asset, p, g, s, i in zip(assets, pre, grasp, squeeze, index):
@@ -81,6 +85,19 @@ def _evaluate_chunk(payload: tuple) -> list[dict]:
         cm = contact_metrics(scene, g)
         out = simulate_grasp(scene, p, g, s, branching=branching)
         rows.append({"index": int(i), **asdict(cm), **asdict(out)})
+        if progress is not None:
+            progress(1)
+    return rows
+
+
+def _pool_rows(pool: Executor, payloads: list[tuple], progress: Progress | None) -> list[dict]:
+    """Every chunk's rows from `pool`, reporting each chunk as it finishes (rows are sorted later)."""
+    rows: list[dict] = []
+    for fut in as_completed([pool.submit(_evaluate_chunk, pl) for pl in payloads]):
+        chunk = fut.result()
+        rows.extend(chunk)
+        if progress is not None:
+            progress(len(chunk))
     return rows
 
 
@@ -100,11 +117,13 @@ def evaluate_grasp_set(
     branching: bool = True,
     chunks_per_worker: int = 4,
     executor: Executor | None = None,
+    progress: Progress | None = None,
 ) -> pa.Table:
     """Evaluate every grasp; unknown objects fail fast (before any simulation) naming the record.
 
     `executor` lets a caller keep one warm process pool across calls (benchmarks, long flows);
-    otherwise a spawn-context pool of `workers` processes lives for this call only.
+    otherwise a spawn-context pool of `workers` processes lives for this call only. `progress`
+    (e.g. a tqdm bar's ``update``) is called with counts of finished grasps, in the caller's process.
     """
     protocol = protocol or EvalProtocol()
     assets: list[ObjectAsset] = []
@@ -115,12 +134,12 @@ def evaluate_grasp_set(
             raise UnknownObjectError(f"grasp record {str(rid)!r}: {exc}") from None
     payloads = _chunks(grasps, assets, workers * chunks_per_worker if workers > 1 else 1, protocol, branching)
     if executor is not None:
-        rows = [r for chunk in executor.map(_evaluate_chunk, payloads) for r in chunk]
+        rows = _pool_rows(executor, payloads, progress)
     elif workers <= 1:
-        rows = [r for pl in payloads for r in _evaluate_chunk(pl)]
+        rows = [r for pl in payloads for r in _evaluate_chunk(pl, progress)]
     else:
         with worker_pool(workers) as pool:
-            rows = [r for chunk in pool.map(_evaluate_chunk, payloads) for r in chunk]
+            rows = _pool_rows(pool, payloads, progress)
     rows.sort(key=lambda r: r["index"])
     return _to_table(grasps, rows, protocol)
 
