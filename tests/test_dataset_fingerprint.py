@@ -4,6 +4,8 @@ would train on, on a real (synthetic-fixture) store with an evaluated shard hold
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pyarrow as pa
 import pytest
@@ -52,3 +54,29 @@ def test_training_cache_key_is_config_hash_plus_valid_grasps_fingerprint(tmp_pat
     write_shard(ds, _mixed_shard(grasp_shift=0.01), overwrite=True)  # a valid grasp moves: new training data
     assert training_cache_key(cfg, ds) != before
     assert training_cache_key(cfg, ds) == f"{cfg.version_hash()}-{TrajectoryDataset(ds, dummy).fingerprint()}"
+
+
+def test_trajectory_dataset_keeps_all_three_poses_of_the_valid_rows_in_one_pass(tmp_path):
+    from ragrasp.dataset.shard import training_rows, valid_mask
+    from ragrasp.dataset.store import read_shard
+
+    ds = tmp_path / "ds"
+    rng = np.random.default_rng(5)
+    shard = _mixed_shard()
+    pre, sq = shard.grasp.copy(), shard.grasp.copy()
+    pre[:, 7:] *= 0.5  # distinct poses per stage, so a mix-up of rows or arrays shows
+    sq[:, 7:] = np.clip(sq[:, 7:] + rng.uniform(0.01, 0.05, size=(4, 22)), 0.0, 0.35)
+    shard = dataclasses.replace(shard, pregrasp=pre, squeeze=sq)
+    write_shard(ds, shard)
+    back = read_shard(ds, "mixed/scale060")
+    assert valid_mask(back.evaluated, back.success, back.source_success).tolist() == [True, False, True, False]
+    arrays = {k: getattr(back, k) for k in ("type_id", "evaluated", "success", "source_success")}
+    assert training_rows(arrays, types=[2]).tolist() == [False, False, True, False]
+    assert training_rows(arrays, only_valid=False, types=[1]).tolist() == [True, True, False, False]
+    data = TrajectoryDataset(ds, lambda sid: np.zeros((1, 1, 3), np.float32))
+    rows = [0, 2]
+    for mine, stored in ((data.pregrasps, back.pregrasp), (data.grasps, back.grasp), (data.squeezes, back.squeeze)):
+        np.testing.assert_array_equal(mine, stored[rows].astype(np.float32))
+    assert data.type_ids.tolist() == [1, 2] and len(data) == 2
+    everything = TrajectoryDataset(ds, lambda sid: np.zeros((1, 1, 3), np.float32), only_valid=False, types=[2])
+    np.testing.assert_array_equal(everything.squeezes, back.squeeze[[2, 3]].astype(np.float32))

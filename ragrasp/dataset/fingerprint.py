@@ -17,11 +17,12 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from ragrasp.dataset.shard import VERDICT_ARRAYS, training_rows
 from ragrasp.dataset.store import list_shards, read_arrays, shard_dir
 
 __all__ = ["valid_grasps_fingerprint"]
 
-_ARRAYS = ("pregrasp", "grasp", "squeeze", "type_id", "evaluated", "success", "source_success")
+_ARRAYS = ("pregrasp", "grasp", "squeeze", "type_id", *VERDICT_ARRAYS)
 
 
 def valid_grasps_fingerprint(root: str | os.PathLike, scene_ids: Iterable[str] | None = None,
@@ -29,15 +30,12 @@ def valid_grasps_fingerprint(root: str | os.PathLike, scene_ids: Iterable[str] |
     """16 hex digits over (scene ids with valid grasps, their pre-grasp / grasp / squeeze poses as
     float32, their type ids as int64): valid = passed our evaluator, or the source's flag if not
     evaluated; `types` keeps only those grasp types; `scene_ids` defaults to every complete shard."""
-    wanted = None if types is None else sorted({int(t) for t in types})
     sids = list_shards(root) if scene_ids is None else list(scene_ids)
     kept_ids: list[str] = []
     parts: dict[str, list[np.ndarray]] = {"pregrasp": [], "grasp": [], "squeeze": [], "type_id": []}
     for sid in sids:
         a, _ = read_arrays(shard_dir(root, sid), _ARRAYS)
-        keep = np.where(a["evaluated"], a["success"], a["source_success"] == 1)
-        if wanted is not None:
-            keep &= np.isin(a["type_id"], wanted)
+        keep = training_rows(a, types=types)
         if not keep.any():
             continue
         kept_ids.append(sid)

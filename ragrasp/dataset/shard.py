@@ -24,10 +24,33 @@ from ragrasp.hand.constants import POSE_DIM
 from ragrasp.hand.pose import validate_poses
 from ragrasp.objects.asset import scene_id as make_scene_id
 
-__all__ = ["SAFE_NAME", "Rejections", "ShardData", "as_strings", "make_shard", "with_evaluation"]
+__all__ = ["SAFE_NAME", "VERDICT_ARRAYS", "Rejections", "ShardData", "as_strings", "make_shard", "training_rows",
+           "valid_mask", "with_evaluation"]  # fmt: skip
 
 #: An object id or scene-id part: no path separators, not hidden (no leading '.'), not empty.
 SAFE_NAME = re.compile(r"^[A-Za-z0-9_\-][A-Za-z0-9_.\-]*$")
+
+
+#: The per-grasp arrays that decide whether a stored grasp is training data (`valid_mask`).
+VERDICT_ARRAYS: tuple[str, ...] = ("evaluated", "success", "source_success")
+
+
+def valid_mask(evaluated: np.ndarray, success: np.ndarray, source_success: np.ndarray) -> np.ndarray:
+    """Grasps fit for training: our evaluator's verdict where evaluated, else the source's own
+    success flag (1). The one definition that datasets, fingerprints and cache keys share."""
+    return np.where(evaluated, success, np.asarray(source_success) == 1)
+
+
+def training_rows(arrays: dict[str, np.ndarray], *, only_valid: bool = True,
+                  types: Iterable[int] | None = None) -> np.ndarray:  # fmt: skip
+    """Boolean row mask over one shard's arrays (as `read_arrays` returns them: `VERDICT_ARRAYS`
+    when `only_valid`, ``type_id`` when `types`): valid grasps of the wanted types."""
+    keep = np.ones(len(arrays["type_id"]), bool)
+    if only_valid:
+        keep &= valid_mask(*(arrays[k] for k in VERDICT_ARRAYS))
+    if types is not None:
+        keep &= np.isin(arrays["type_id"], sorted({int(t) for t in types}))
+    return keep
 
 
 def as_strings(values, n: int | None = None) -> np.ndarray:
@@ -151,7 +174,7 @@ class ShardData:
 
     def valid_mask(self) -> np.ndarray:
         """Grasps fit for training: our verdict where evaluated, else the source's own success flag."""
-        return np.where(self.evaluated, self.success, self.source_success == 1)
+        return valid_mask(self.evaluated, self.success, self.source_success)
 
     def to_grasp_set(self, index: np.ndarray | None = None):
         """The evaluator's input batch (ragrasp.sim.grasp_set.GraspSet) for these grasps."""

@@ -23,6 +23,7 @@ import torch
 from torch.utils.data import Dataset
 
 from ragrasp.errors import StoreError
+from ragrasp.dataset.shard import VERDICT_ARRAYS, training_rows
 from ragrasp.dataset.store import list_shards, read_arrays, shard_dir
 
 N_POINTS = 1024
@@ -37,6 +38,9 @@ class GraspDataset(Dataset):
     types: keep only these type ids; scene_ids: restrict to these scenes (default: all complete);
     cache_scenes: how many scenes' views to keep in memory (per worker process).
     """
+
+    #: further pose arrays to keep per grasp (a subclass's; read in the same pass over the shards)
+    _extra_poses: tuple[str, ...] = ()
 
     def __init__(
         self,
@@ -53,24 +57,24 @@ class GraspDataset(Dataset):
         self.root, self.views_for, self.n_points, self.seed = Path(root), views_for, int(n_points), int(seed)
         self.epoch, self._cache_size = 0, int(cache_scenes)
         self._cache: OrderedDict[str, np.ndarray] = OrderedDict()
-        wanted = set(types) if types is not None else None
         sids = list_shards(self.root) if scene_ids is None else list(scene_ids)
-        grasps, type_ids, scene_index = [], [], []
+        poses = ("grasp", *self._extra_poses)
+        kept: dict[str, list[np.ndarray]] = {k: [] for k in (*poses, "type_id")}
+        scene_index: list[np.ndarray] = []
         self.scene_ids: list[str] = []
         for sid in sids:
-            a, _ = read_arrays(shard_dir(self.root, sid), ("grasp", "type_id", "evaluated", "success", "source_success"))
-            keep = np.ones(len(a["grasp"]), bool)
-            if only_valid:
-                keep &= np.where(a["evaluated"], a["success"], a["source_success"] == 1)
-            if wanted is not None:
-                keep &= np.isin(a["type_id"], list(wanted))
+            a, _ = read_arrays(shard_dir(self.root, sid), (*poses, "type_id", *VERDICT_ARRAYS))
+            keep = training_rows(a, only_valid=only_valid, types=types)
             if keep.any():
                 scene_index.append(np.full(int(keep.sum()), len(self.scene_ids)))
                 self.scene_ids.append(sid)
-                grasps.append(a["grasp"][keep])
-                type_ids.append(a["type_id"][keep])
-        self.grasps = np.concatenate(grasps).astype(np.float32) if grasps else np.zeros((0, 29), np.float32)
-        self.type_ids = np.concatenate(type_ids).astype(np.int64) if type_ids else np.zeros(0, np.int64)
+                for k, parts in kept.items():
+                    parts.append(a[k][keep])
+        pose = lambda k: np.concatenate(kept[k]).astype(np.float32) if kept[k] else np.zeros((0, 29), np.float32)  # noqa: E731
+        self.grasps = pose("grasp")
+        #: the other poses of the same grasps (`_extra_poses`), row-aligned with `grasps`
+        self.extra_poses: dict[str, np.ndarray] = {k: pose(k) for k in self._extra_poses}
+        self.type_ids = np.concatenate(kept["type_id"]).astype(np.int64) if kept["type_id"] else np.zeros(0, np.int64)
         self.scene_of = np.concatenate(scene_index) if scene_index else np.zeros(0, np.int64)
 
     def __len__(self) -> int:

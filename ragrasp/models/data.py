@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from ragrasp.dataset.fingerprint import valid_grasps_fingerprint
-from ragrasp.dataset.store import list_shards, read_arrays, shard_dir
+from ragrasp.dataset.store import list_shards
 from ragrasp.dataset.torch_dataset import GraspDataset
 from ragrasp.models.generators.base import GraspBatch
 from ragrasp.models.train_config import TrainConfig
@@ -71,7 +71,10 @@ class TrajectoryDataset(GraspDataset):
     pregrasp / grasp / squeeze (29,) float32 and type_id (int64); `batch` assembles a GraspBatch.
 
     The same filtering as GraspDataset (valid grasps, ``types``, ``scene_ids``); all scenes' views
-    are cached by default (``cache_scenes``)."""
+    are cached by default (``cache_scenes``). The pre-grasp and squeeze poses are read in the same
+    pass over the shards as the grasps (`GraspDataset._extra_poses`)."""
+
+    _extra_poses = ("pregrasp", "squeeze")
 
     def __init__(
         self,
@@ -88,22 +91,7 @@ class TrajectoryDataset(GraspDataset):
         types = None if types is None else sorted({int(t) for t in types})
         super().__init__(root, views_for, n_points=n_points, seed=seed, only_valid=only_valid, types=types,
                          scene_ids=scene_ids, cache_scenes=cache_scenes)  # fmt: skip
-        pre, sq = [], []
-        for k, sid in enumerate(self.scene_ids):
-            a, _ = read_arrays(shard_dir(self.root, sid),
-                               ("pregrasp", "grasp", "squeeze", "type_id", "evaluated", "success", "source_success"))  # fmt: skip
-            keep = np.ones(len(a["grasp"]), bool)
-            if only_valid:
-                keep &= np.where(a["evaluated"], a["success"], a["source_success"] == 1)
-            if types is not None:
-                keep &= np.isin(a["type_id"], types)
-            rows = np.flatnonzero(self.scene_of == k)
-            if int(keep.sum()) != len(rows) or not np.array_equal(a["grasp"][keep].astype(np.float32), self.grasps[rows]):
-                raise RuntimeError(f"TrajectoryDataset: grasp filter of scene {sid} disagrees with GraspDataset's")
-            pre.append(a["pregrasp"][keep])
-            sq.append(a["squeeze"][keep])
-        self.pregrasps = np.concatenate(pre).astype(np.float32) if pre else np.zeros((0, 29), np.float32)
-        self.squeezes = np.concatenate(sq).astype(np.float32) if sq else np.zeros((0, 29), np.float32)
+        self.pregrasps, self.squeezes = self.extra_poses["pregrasp"], self.extra_poses["squeeze"]
         # (type, scene) -> item indices, for type/object-balanced batches
         self.groups: dict[int, dict[int, np.ndarray]] = {}
         for t in np.unique(self.type_ids):
