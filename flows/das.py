@@ -25,9 +25,8 @@ from ragrasp.das import SelectorConfig
 from ragrasp.models.sampling import parse_scene_id
 from ragrasp.stage2.plans import plan_hash
 from ragrasp.validation import validate_config
-from tasks.common import with_storage
-from tasks.das import table2_task, train_selector_task, type_plans_task
-from tasks.gai import evaluate_samples_task, gai_sample_task
+from tasks.bound import stage_tasks
+from tasks.das import table2_task
 
 
 def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_results: Path) -> dict | None:
@@ -37,22 +36,21 @@ def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_resu
     if len({parse_scene_id(s)[0] for s in run.train_scenes}) < 2:
         print("stage 2: skipped (leave-self-out training needs >= 2 training objects)")
         return None
-    train = with_storage(train_selector_task, prof.root)
+    t = stage_tasks(prof.root)
     sel = {kind: validate_config(SelectorConfig, {**cfg.selector, "kind": kind, "seed": cfg.seed}, "stage2.selector")
            for kind in ("das", "single")}  # fmt: skip
-    ckpts = {k: train.submit(c, s1.index, s1.ledger, out / k) for k, c in sel.items()}
+    ckpts = {k: t.train_selector.submit(c, s1.index, s1.ledger, out / k) for k, c in sel.items()}
     ckpt = run.checkpoints[COMP_METHOD]
-    plans = with_storage(type_plans_task, prof.root)(ckpts["das"], ckpts["single"], ckpt, s1.index, s1.ledger,
+    plans = t.type_plans(ckpts["das"], ckpts["single"], ckpt, s1.index, s1.ledger,
                                                      oracle_results, run.held_out, prof.pointcloud_root, cfg.taus,
                                                      cfg.float32_tau_one, prof.learning.keep, cfg.seed)  # fmt: skip
-    gai_sample, evaluate = with_storage(gai_sample_task, prof.root), with_storage(evaluate_samples_task, prof.root)
     by_hash, results = {}, {}
     for name, plan in plans.items():
         key = plan_hash(plan)
         if key not in by_hash:
-            samples = gai_sample.submit(ckpt, s1.index, s1.succ_root, run.held_out, plan, prof.pointcloud_root,
+            samples = t.gai_sample.submit(ckpt, s1.index, s1.succ_root, run.held_out, plan, prof.pointcloud_root,
                                         out / "samples" / key, budget(prof), prof.stage3, "dsucc")  # fmt: skip
-            by_hash[key] = evaluate.submit(samples, run.held_out, prof.objects, prof.evaluation.protocol,
+            by_hash[key] = t.evaluate_samples.submit(samples, run.held_out, prof.objects, prof.evaluation.protocol,
                                            out / "results" / f"{key}.parquet")  # fmt: skip
         results[name] = by_hash[key]
     done = dict(zip(by_hash, gather(list(by_hash.values()), f"{prof.name} stage II evaluation", unit="plans")))

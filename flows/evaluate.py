@@ -15,22 +15,22 @@ from prefect.task_runners import ProcessPoolTaskRunner
 from flows.progress import gather
 from flows.runners import add_runner_args, execution_from_args, with_runner
 from ragrasp.config import Profile, load_profile
-from tasks.common import with_storage
-from tasks.evaluation import count_grasps, evaluate_chunk, merge_results, report_metrics
+from tasks.bound import stage_tasks
+from tasks.evaluation import count_grasps, report_metrics
 
 
 def evaluate_stage(profile: Profile, grasp_path: Path, out_dir: Path, title: str) -> tuple[Path, dict]:
     """Fan out evaluate-chunk over the flow's task runner, merge, and report (shared by flows)."""
     n = count_grasps(grasp_path)
     step = profile.evaluation.grasps_per_task
-    evaluate = with_storage(evaluate_chunk, profile.root)
+    t = stage_tasks(profile.root)
     futures = [
-        evaluate.submit(grasp_path, start, min(n, start + step), profile.objects, profile.evaluation.protocol,
+        t.evaluate_chunk.submit(grasp_path, start, min(n, start + step), profile.objects, profile.evaluation.protocol,
                         out_dir / "chunks" / f"results_{start:07d}.parquet")  # fmt: skip
         for start in range(0, n, step)
     ]
     chunks = gather(futures, f"{title}: evaluation", unit="chunks")
-    merged = with_storage(merge_results, profile.root)(chunks, out_dir / "results.parquet")
+    merged = t.merge_results(chunks, out_dir / "results.parquet")
     return merged, report_metrics(merged, title)
 
 

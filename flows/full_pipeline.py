@@ -29,11 +29,9 @@ from flows.progress import gather
 from flows.runners import add_runner_args, execution_from_args, with_runner
 from flows.stage0 import synthesis_stage
 from ragrasp.config import load_profile
-from tasks.common import with_storage
+from tasks.bound import stage_tasks
 from ragrasp.reports.timings import StageClock
-from tasks.grasps import builtin_grasps
 from tasks.reports import report_run
-from tasks.objects import build_objects
 
 
 def _digest(*configs) -> str:
@@ -45,14 +43,15 @@ def full_pipeline(profile: str = "tiny") -> dict:
     prof = load_profile(profile)
     root, run_dir = prof.root, prof.run_dir
     clock = StageClock(run_dir, prof.name)
+    t = stage_tasks(root)
     with clock.stage("objects + views"):
-        manifest, scene_ids = with_storage(build_objects, root)(prof.objects, run_dir / "objects_manifest.parquet")
+        manifest, scene_ids = t.build_objects(prof.objects, run_dir / "objects_manifest.parquet")
         print(f"objects: {len(scene_ids)} scenes, manifest {manifest}")
         views = submit_views(prof, scene_ids)
         # one folder per (object set, built-in grasp settings): a changed profile never evaluates stale parts
         builtin_dir = run_dir / "builtin_grasps" / _digest(prof.objects, prof.builtin_grasps)
         grasp_files = [
-            with_storage(builtin_grasps, root).submit(prof.objects, chunk, prof.builtin_grasps,
+            t.builtin_grasps.submit(prof.objects, chunk, prof.builtin_grasps,
                                                       builtin_dir / f"part_{k:04d}.parquet")  # fmt: skip
             for k, chunk in enumerate(chunks(scene_ids, 4))
         ]

@@ -26,10 +26,8 @@ from flows.runners import add_runner_args, execution_from_args, with_runner
 from ragrasp.config import Profile, load_profile
 from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
 from ragrasp.models.training import list_snapshots
-from tasks.common import with_storage
-from tasks.objects import build_objects
-from tasks.gai import (collect_scene_task, evaluate_samples_task, fig5_task, gai_sample_task, index_task, ledger_task,
-                       per_type_task, random_sample_task, table4_task)  # fmt: skip
+from tasks.bound import stage_tasks
+from tasks.gai import fig5_task, ledger_task, per_type_task, table4_task
 from tasks.learning import report_table3
 
 
@@ -55,10 +53,10 @@ def stage1_stage(prof: Profile, run: LearningRun) -> Stage1Outputs:
     out = gai_dir(prof)
     ckpt = run.checkpoints[COMP_METHOD]
     succ_root = out / "dsucc"
-    collect = with_storage(collect_scene_task, prof.root)
-    futures = [collect.submit(ckpt, prof.objects, sid, run.types, prof.stage1, prof.pointcloud_root, succ_root,
+    t = stage_tasks(prof.root)
+    futures = [t.collect_scene.submit(ckpt, prof.objects, sid, run.types, prof.stage1, prof.pointcloud_root, succ_root,
                               prof.evaluation.protocol) for sid in run.train_scenes]  # fmt: skip
-    index = with_storage(index_task, prof.root).submit(ckpt, run.train_scenes, prof.pointcloud_root, out / "index")
+    index = t.build_index.submit(ckpt, run.train_scenes, prof.pointcloud_root, out / "index")
     ledger = ledger_task(gather(futures, f"{prof.name} stage I collection", unit="scenes"), out / "stage1_ledger.parquet",
                          prof.name)  # fmt: skip
     return Stage1Outputs(succ_root, ledger, index.result())
@@ -69,14 +67,14 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     out = gai_dir(prof)
     cfg = prof.stage3
     ckpt = run.checkpoints[COMP_METHOD]
-    gai_sample, evaluate = with_storage(gai_sample_task, prof.root), with_storage(evaluate_samples_task, prof.root)
+    t = stage_tasks(prof.root)
     samples = {
-        GT_RET: gai_sample.submit(ckpt, s1.index, prof.dataset_root, run.held_out, run.types, prof.pointcloud_root,
+        GT_RET: t.gai_sample.submit(ckpt, s1.index, prof.dataset_root, run.held_out, run.types, prof.pointcloud_root,
                                   out / "samples_gt_ret", budget(prof), cfg, "stage0"),
-        GAI: gai_sample.submit(ckpt, s1.index, s1.succ_root, run.held_out, run.types, prof.pointcloud_root,
+        GAI: t.gai_sample.submit(ckpt, s1.index, s1.succ_root, run.held_out, run.types, prof.pointcloud_root,
                                out / "samples_gai", budget(prof), cfg, "dsucc"),
     }  # fmt: skip
-    evals = {m: evaluate.submit(f, run.held_out, prof.objects, prof.evaluation.protocol,
+    evals = {m: t.evaluate_samples.submit(f, run.held_out, prof.objects, prof.evaluation.protocol,
                                 out / f"results_{m.replace('+', '_').lower()}.parquet") for m, f in samples.items()}  # fmt: skip
     results = {BASE: run.results["nflow"], BASE_COMP: run.results[COMP_METHOD]}
     results.update(zip(evals, gather(list(evals.values()), f"{prof.name} stage III evaluation", unit="methods")))
@@ -102,19 +100,18 @@ def fig5_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> str | None
         return None
     out, cfg = gai_dir(prof) / "fig5", prof.stage3
     types = list(cfg.fig5_types) or run.types[:2]
-    gai_sample, random_sample = with_storage(gai_sample_task, prof.root), with_storage(random_sample_task, prof.root)
-    evaluate = with_storage(evaluate_samples_task, prof.root)
+    t = stage_tasks(prof.root)
     points = []
     for step, path in snaps:
-        index = with_storage(index_task, prof.root).submit(path, run.train_scenes, prof.pointcloud_root,
+        index = t.build_index.submit(path, run.train_scenes, prof.pointcloud_root,
                                                            out / f"index_{step:06d}")  # fmt: skip
-        s_gai = gai_sample.submit(path, index, s1.succ_root, run.held_out, types, prof.pointcloud_root,
+        s_gai = t.gai_sample.submit(path, index, s1.succ_root, run.held_out, types, prof.pointcloud_root,
                                   out / f"gai_{step:06d}", budget(prof), cfg, "dsucc")  # fmt: skip
-        s_rand = random_sample.submit(path, run.held_out, types, prof.pointcloud_root, out / f"comp_{step:06d}",
+        s_rand = t.random_sample.submit(path, run.held_out, types, prof.pointcloud_root, out / f"comp_{step:06d}",
                                       budget(prof), cfg, "completion")  # fmt: skip
         for method, fut in ((GAI, s_gai), (BASE_COMP, s_rand)):
             tag = method.replace("+", "_").lower()
-            points.append((step, method, evaluate.submit(fut, run.held_out, prof.objects, prof.evaluation.protocol,
+            points.append((step, method, t.evaluate_samples.submit(fut, run.held_out, prof.objects, prof.evaluation.protocol,
                                                          out / f"results_{tag}_{step:06d}.parquet")))  # fmt: skip
     return str(fig5_task([(s, m, f.result()) for s, m, f in points], out, cfg))
 
@@ -139,15 +136,16 @@ def stage1_collect(profile: str = "tiny") -> dict:
 def sample_object_set(prof: Profile, run: LearningRun, s1: Stage1Outputs, target: Profile, evaluate: bool) -> dict:
     """GAI samples (and, with ``evaluate``, verdicts) for every scene of another profile's object set,
     e.g. a folder of the user's meshes, with this run's +Comp model, index and D^succ."""
-    _, scenes = with_storage(build_objects, target.root)(target.objects, target.run_dir / "objects_manifest.parquet")
+    _, scenes = stage_tasks(target.root).build_objects(target.objects, target.run_dir / "objects_manifest.parquet")
     [f.result() for f in submit_views(target, scenes)]
     out = gai_dir(prof) / "stage3" / target.name
-    samples = with_storage(gai_sample_task, prof.root)(run.checkpoints[COMP_METHOD], s1.index, s1.succ_root, scenes,
+    t = stage_tasks(prof.root)
+    samples = t.gai_sample(run.checkpoints[COMP_METHOD], s1.index, s1.succ_root, scenes,
                                                        run.types, target.pointcloud_root, out / "samples", budget(prof),
                                                        prof.stage3, "dsucc")  # fmt: skip
     summary = {"samples": str(samples[0]), "scenes": len(scenes), "retrieved_fraction": samples[1]}
     if evaluate:
-        results = with_storage(evaluate_samples_task, prof.root)(samples, scenes, target.objects,
+        results = t.evaluate_samples(samples, scenes, target.objects,
                                                                  prof.evaluation.protocol, out / "results.parquet")  # fmt: skip
         summary["results"] = str(results)
     return summary

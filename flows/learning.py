@@ -16,9 +16,8 @@ from flows.perception import submit_views
 from ragrasp.config import Profile, load_profile
 from ragrasp.dataset.store import list_shards
 from ragrasp.models.training import TrainConfig
-from tasks.common import with_storage
-from tasks.gai import train_completion_task
-from tasks.learning import evaluate, report_table3, split, train
+from tasks.bound import stage_tasks
+from tasks.learning import report_table3, split
 
 #: The +Comp model: the nflow trained and sampled on completed clouds (the paper's "Base+Comp").
 COMP_METHOD = "nflow+comp"
@@ -57,10 +56,11 @@ def learning_stage(prof: Profile) -> LearningRun | None:
         return None
     run = LearningRun(train_scenes, held_out, types, data_key)
     out = prof.run_dir / "models"
-    train_task, eval_task = with_storage(train, prof.root), with_storage(evaluate, prof.root)
+    t = stage_tasks(prof.root)
+    train_task, eval_task = t.train, t.evaluate_model
     completion = None
     if prof.completion.enabled and "nflow" in configs:
-        completion = with_storage(train_completion_task, prof.root).submit(
+        completion = t.train_completion.submit(
             prof.objects, train_scenes, prof.pointcloud_root, prof.completion, out / "completion")  # fmt: skip
     ckpts = {m: train_task.submit(c, data_key, prof.dataset_root, prof.pointcloud_root, out / m, train_scenes, held_out)
              for m, c in configs.items()}  # fmt: skip

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 from ragrasp.config import Profile
-from tasks.common import with_storage
-from tasks.perception import render_views
+from tasks.bound import stage_tasks
 
 
 def chunks(items: list[str], size: int) -> list[list[str]]:
@@ -13,5 +12,5 @@ def chunks(items: list[str], size: int) -> list[list[str]]:
 
 def submit_views(prof: Profile, scene_ids: list[str], chunk: int = 4) -> list:
     """Futures of render-views tasks over chunks of scenes (resolve with `.result()`)."""
-    task = with_storage(render_views, prof.root)
+    task = stage_tasks(prof.root).render_views
     return [task.submit(prof.objects, c, prof.perception, prof.pointcloud_root) for c in chunks(scene_ids, chunk)]

@@ -14,14 +14,13 @@ from prefect.task_runners import ProcessPoolTaskRunner
 from flows.progress import gather
 from flows.runners import add_runner_args, execution_from_args, with_runner
 from ragrasp.config import Profile, load_profile
-from tasks.common import with_storage
-from tasks.objects import build_objects
-from tasks.synthesis import manifest, report_yield, synthesize
+from tasks.bound import stage_tasks
+from tasks.synthesis import manifest, report_yield
 
 
 def synthesis_stage(prof: Profile, scene_ids: list[str]) -> dict:
     """One synthesize-scene task per object x scale over the task runner, then manifest + yield report."""
-    task = with_storage(synthesize, prof.root)
+    task = stage_tasks(prof.root).synthesize
     futures = [task.submit(prof.objects, sid, prof.synthesis, prof.evaluation.protocol, prof.dataset_root)
                for sid in scene_ids]  # fmt: skip
     yields = gather(futures, f"{prof.name} stage0 synthesis", unit="scenes")
@@ -37,7 +36,7 @@ def profile_runner(prof: Profile) -> ProcessPoolTaskRunner:
 @flow(name="stage0-run", log_prints=True)
 def _stage0_run(profile: str) -> dict:
     prof = load_profile(profile)
-    _, scene_ids = with_storage(build_objects, prof.root)(prof.objects, prof.run_dir / "objects_manifest.parquet")
+    _, scene_ids = stage_tasks(prof.root).build_objects(prof.objects, prof.run_dir / "objects_manifest.parquet")
     summary = synthesis_stage(prof, scene_ids)
     print(f"stage 0: {summary} -> {prof.dataset_root}")
     return summary
