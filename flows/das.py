@@ -16,7 +16,7 @@ from pathlib import Path
 from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
 
-from flows.gai import Stage1Outputs, budget, gai_dir, stage1_stage, stage3_stage, trained_run
+from flows.gai import Stage1Outputs, gai_dir, sample_spec, stage1_stage, stage3_stage, trained_run
 from flows.learning import COMP_METHOD, LearningRun
 from flows.progress import gather
 from flows.runners import add_runner_args, execution_from_args, with_runner
@@ -41,15 +41,15 @@ def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_resu
            for kind in ("das", "single")}  # fmt: skip
     ckpts = {k: t.train_selector.submit(c, s1.index, s1.ledger, out / k) for k, c in sel.items()}
     ckpt = run.checkpoints[COMP_METHOD]
-    plans = t.type_plans(ckpts["das"], ckpts["single"], ckpt, s1.index, s1.ledger,
-                                                     oracle_results, run.held_out, prof.pointcloud_root, cfg.taus,
-                                                     cfg.float32_tau_one, prof.learning.keep, cfg.seed)  # fmt: skip
+    plans = t.type_plans(ckpts["das"], ckpts["single"], comp_ckpt=ckpt, index_dir=s1.index, ledger_path=s1.ledger,
+                         oracle_results=oracle_results, test_scenes=run.held_out, pointcloud_root=prof.pointcloud_root,
+                         cfg=cfg, keep=prof.learning.keep)  # fmt: skip
     by_hash, results = {}, {}
     for name, plan in plans.items():
         key = plan_hash(plan)
         if key not in by_hash:
-            samples = t.gai_sample.submit(ckpt, s1.index, s1.succ_root, run.held_out, plan, prof.pointcloud_root,
-                                        out / "samples" / key, budget(prof), prof.stage3, "dsucc")  # fmt: skip
+            samples = t.gai_sample.submit(ckpt, s1.index, bank_root=s1.succ_root, spec=sample_spec(prof, run.held_out, plan),
+                                          cfg=prof.stage3, source_name="dsucc", out_root=out / "samples" / key)  # fmt: skip
             by_hash[key] = t.evaluate_samples.submit(samples, run.held_out, prof.objects, prof.evaluation.protocol,
                                            out / "results" / f"{key}.parquet")  # fmt: skip
         results[name] = by_hash[key]

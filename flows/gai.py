@@ -28,6 +28,7 @@ from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
 from ragrasp.models.training import list_snapshots
 from tasks.bound import stage_tasks
 from tasks.gai import fig5_task, ledger_task, per_type_task, table4_task
+from tasks.inputs import SampleSpec
 from tasks.learning import report_table3
 
 
@@ -42,9 +43,11 @@ def gai_dir(prof: Profile) -> Path:
     return prof.run_dir / "gai"
 
 
-def budget(prof: Profile) -> tuple[int, int]:
-    """(candidates, kept) per (scene, type): the learning stage's, shared by every ablation row."""
-    return prof.learning.n_candidates, prof.learning.keep
+def sample_spec(prof: Profile, scenes: list[str], types, pointcloud_root: Path | None = None) -> SampleSpec:
+    """``scenes`` x ``types`` (or a type plan) with the learning stage's budget (candidates, kept per
+    (scene, type)), shared by every ablation row and selector."""
+    return SampleSpec(scene_ids=tuple(scenes), types=types, pointcloud_root=pointcloud_root or prof.pointcloud_root,
+                      n=prof.learning.n_candidates, keep=prof.learning.keep)  # fmt: skip
 
 
 def stage1_stage(prof: Profile, run: LearningRun) -> Stage1Outputs:
@@ -54,8 +57,10 @@ def stage1_stage(prof: Profile, run: LearningRun) -> Stage1Outputs:
     ckpt = run.checkpoints[COMP_METHOD]
     succ_root = out / "dsucc"
     t = stage_tasks(prof.root)
-    futures = [t.collect_scene.submit(ckpt, prof.objects, sid, run.types, prof.stage1, prof.pointcloud_root, succ_root,
-                              prof.evaluation.protocol) for sid in run.train_scenes]  # fmt: skip
+    futures = [t.collect_scene.submit(ckpt, objects_cfg=prof.objects, scene_id=sid, types=run.types, cfg=prof.stage1,
+                                      pointcloud_root=prof.pointcloud_root, succ_root=succ_root,
+                                      protocol=prof.evaluation.protocol)
+               for sid in run.train_scenes]  # fmt: skip
     index = t.build_index.submit(ckpt, run.train_scenes, prof.pointcloud_root, out / "index")
     ledger = ledger_task(gather(futures, f"{prof.name} stage I collection", unit="scenes"), out / "stage1_ledger.parquet",
                          prof.name)  # fmt: skip
@@ -68,14 +73,16 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     cfg = prof.stage3
     ckpt = run.checkpoints[COMP_METHOD]
     t = stage_tasks(prof.root)
+    spec = sample_spec(prof, run.held_out, run.types)
     samples = {
-        GT_RET: t.gai_sample.submit(ckpt, s1.index, prof.dataset_root, run.held_out, run.types, prof.pointcloud_root,
-                                  out / "samples_gt_ret", budget(prof), cfg, "stage0"),
-        GAI: t.gai_sample.submit(ckpt, s1.index, s1.succ_root, run.held_out, run.types, prof.pointcloud_root,
-                               out / "samples_gai", budget(prof), cfg, "dsucc"),
+        GT_RET: t.gai_sample.submit(ckpt, s1.index, bank_root=prof.dataset_root, spec=spec, cfg=cfg, source_name="stage0",
+                                    out_root=out / "samples_gt_ret"),
+        GAI: t.gai_sample.submit(ckpt, s1.index, bank_root=s1.succ_root, spec=spec, cfg=cfg, source_name="dsucc",
+                                 out_root=out / "samples_gai"),
     }  # fmt: skip
     evals = {m: t.evaluate_samples.submit(f, run.held_out, prof.objects, prof.evaluation.protocol,
-                                out / f"results_{m.replace('+', '_').lower()}.parquet") for m, f in samples.items()}  # fmt: skip
+                                          out / f"results_{m.replace('+', '_').lower()}.parquet")
+             for m, f in samples.items()}  # fmt: skip
     results = {BASE: run.results["nflow"], BASE_COMP: run.results[COMP_METHOD]}
     results.update(zip(evals, gather(list(evals.values()), f"{prof.name} stage III evaluation", unit="methods")))
     fractions = {m: f.result()[1] for m, f in samples.items()}
@@ -102,13 +109,13 @@ def fig5_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> str | None
     types = list(cfg.fig5_types) or run.types[:2]
     t = stage_tasks(prof.root)
     points = []
+    spec = sample_spec(prof, run.held_out, types)
     for step, path in snaps:
         index = t.build_index.submit(path, run.train_scenes, prof.pointcloud_root,
                                                            out / f"index_{step:06d}")  # fmt: skip
-        s_gai = t.gai_sample.submit(path, index, s1.succ_root, run.held_out, types, prof.pointcloud_root,
-                                  out / f"gai_{step:06d}", budget(prof), cfg, "dsucc")  # fmt: skip
-        s_rand = t.random_sample.submit(path, run.held_out, types, prof.pointcloud_root, out / f"comp_{step:06d}",
-                                      budget(prof), cfg, "completion")  # fmt: skip
+        s_gai = t.gai_sample.submit(path, index, bank_root=s1.succ_root, spec=spec, cfg=cfg, source_name="dsucc",
+                                    out_root=out / f"gai_{step:06d}")  # fmt: skip
+        s_rand = t.random_sample.submit(path, spec=spec, cfg=cfg, mode="completion", out_root=out / f"comp_{step:06d}")
         for method, fut in ((GAI, s_gai), (BASE_COMP, s_rand)):
             tag = method.replace("+", "_").lower()
             points.append((step, method, t.evaluate_samples.submit(fut, run.held_out, prof.objects, prof.evaluation.protocol,
@@ -140,9 +147,9 @@ def sample_object_set(prof: Profile, run: LearningRun, s1: Stage1Outputs, target
     [f.result() for f in submit_views(target, scenes)]
     out = gai_dir(prof) / "stage3" / target.name
     t = stage_tasks(prof.root)
-    samples = t.gai_sample(run.checkpoints[COMP_METHOD], s1.index, s1.succ_root, scenes,
-                                                       run.types, target.pointcloud_root, out / "samples", budget(prof),
-                                                       prof.stage3, "dsucc")  # fmt: skip
+    samples = t.gai_sample(run.checkpoints[COMP_METHOD], s1.index, bank_root=s1.succ_root,
+                           spec=sample_spec(prof, scenes, run.types, target.pointcloud_root), cfg=prof.stage3,
+                           source_name="dsucc", out_root=out / "samples")  # fmt: skip
     summary = {"samples": str(samples[0]), "scenes": len(scenes), "retrieved_fraction": samples[1]}
     if evaluate:
         results = t.evaluate_samples(samples, scenes, target.objects,

@@ -17,6 +17,7 @@ from ragrasp.config import Profile, load_profile
 from ragrasp.dataset.store import list_shards
 from ragrasp.models.training import TrainConfig
 from tasks.bound import stage_tasks
+from tasks.inputs import SampleSpec, TrainData
 from tasks.learning import report_table3, split
 
 #: The +Comp model: the nflow trained and sampled on completed clouds (the paper's "Base+Comp").
@@ -57,21 +58,22 @@ def learning_stage(prof: Profile) -> LearningRun | None:
     run = LearningRun(train_scenes, held_out, types, data_key)
     out = prof.run_dir / "models"
     t = stage_tasks(prof.root)
-    train_task, eval_task = t.train, t.evaluate_model
+    data = TrainData(data_key=data_key, dataset_root=prof.dataset_root, pointcloud_root=prof.pointcloud_root,
+                     train_scenes=tuple(train_scenes), val_scenes=tuple(held_out))  # fmt: skip
     completion = None
     if prof.completion.enabled and "nflow" in configs:
-        completion = t.train_completion.submit(
-            prof.objects, train_scenes, prof.pointcloud_root, prof.completion, out / "completion")  # fmt: skip
-    ckpts = {m: train_task.submit(c, data_key, prof.dataset_root, prof.pointcloud_root, out / m, train_scenes, held_out)
-             for m, c in configs.items()}  # fmt: skip
+        completion = t.train_completion.submit(prof.objects, train_scenes, prof.pointcloud_root, prof.completion,
+                                               out / "completion")  # fmt: skip
+    ckpts = {m: t.train.submit(c, data, out / m) for m, c in configs.items()}
     modes = {m: cfg.mode for m in configs}
     if completion is not None:
-        ckpts[COMP_METHOD] = train_task.submit(configs["nflow"], data_key, prof.dataset_root, prof.pointcloud_root,
-                                               out / "nflow_comp", train_scenes, held_out, completion=completion)  # fmt: skip
+        ckpts[COMP_METHOD] = t.train.submit(configs["nflow"], data, out / "nflow_comp", completion=completion)
         modes[COMP_METHOD] = "completion"
-    evals = {m: eval_task.submit(f, data_key, held_out, types, prof.objects, prof.pointcloud_root,
-                                 out / m.replace("+", "_") / "eval", cfg.n_candidates, cfg.keep, modes[m],
-                                 prof.evaluation.protocol)  # fmt: skip
+    spec = SampleSpec(scene_ids=tuple(held_out), types=tuple(types), pointcloud_root=prof.pointcloud_root,
+                      n=cfg.n_candidates, keep=cfg.keep)  # fmt: skip
+    evals = {m: t.evaluate_model.submit(f, spec=spec, mode=modes[m], objects_cfg=prof.objects,
+                                        protocol=prof.evaluation.protocol, out_dir=out / m.replace("+", "_") / "eval",
+                                        data_key=data_key)  # fmt: skip
              for m, f in ckpts.items()}
     done = {m: f.result() for m, f in evals.items()}
     run.checkpoints = {m: f.result() for m, f in ckpts.items()}

@@ -12,6 +12,7 @@ from prefect.artifacts import create_markdown_artifact
 
 from ragrasp.das import DasSelector, SelectorConfig, SuccessTable, load_selector, retrieved_inputs, standard_selectors
 from ragrasp.das import train_selector, write_fig6, write_table2
+from ragrasp.gai.config import Stage2Config
 from ragrasp.gai.conditioning import model_and_clouds, scene_features
 from ragrasp.models.sampling import parse_scene_id
 from ragrasp.retrieval.index import RetrievalIndex
@@ -31,21 +32,24 @@ def train_selector_task(cfg: SelectorConfig, index_dir: Path, ledger_path: Path,
 
 
 @task(name="type-plans", **cached_options(code=DAS_CODE))
-def type_plans_task(das_ckpt: Path, single_ckpt: Path, comp_ckpt: Path, index_dir: Path, ledger_path: Path,
-                    oracle_results: Path, test_scenes: list[str], pointcloud_root: Path, taus: tuple[float, ...],
-                    float32_tau_one: bool, keep: int, seed: int) -> dict[str, Plan]:  # fmt: skip
-    """{selector name: {test scene: {type: kept grasps}}} for single-label, random, oracle and DAS at every tau."""
+def type_plans_task(das_ckpt: Path, single_ckpt: Path, *, comp_ckpt: Path, index_dir: Path, ledger_path: Path,
+                    oracle_results: Path, test_scenes: list[str], pointcloud_root: Path, cfg: Stage2Config,
+                    keep: int) -> dict[str, Plan]:  # fmt: skip
+    """{selector name: {test scene: {type: kept grasps}}} for single-label, random, oracle and DAS at
+    every tau of ``cfg`` (the whole Stage II section is keyed: a changed selector setting retrains into
+    the same checkpoint path, so the path alone would serve stale plans)."""
     torch.set_num_threads(1)
     das, single = load_selector(das_ckpt), load_selector(single_ckpt)
     net, _, clouds = model_and_clouds(comp_ckpt, pointcloud_root)
     feats = scene_features(net, clouds, test_scenes)
     s_retr = retrieved_inputs(das, RetrievalIndex.load(index_dir), SuccessTable.from_ledger(ledger_path, das.type_ids),
                               feats, exclude_objects=[(parse_scene_id(s)[0],) for s in test_scenes])  # fmt: skip
-    selectors = standard_selectors(das, single, oracle_table(pq.read_table(oracle_results), das.type_ids), taus=taus)
-    if float32_tau_one:
+    selectors = standard_selectors(das, single, oracle_table(pq.read_table(oracle_results), das.type_ids),
+                                   taus=cfg.taus)  # fmt: skip
+    if cfg.float32_tau_one:
         sel = DasSelector(das, 1.0, "float32", name="das_tau1_float32")
         selectors[sel.name] = sel
-    return {name: plans_from_selections(sel.select(feats, s_retr, keep, seed, scene_ids=test_scenes), test_scenes)
+    return {name: plans_from_selections(sel.select(feats, s_retr, keep, cfg.seed, scene_ids=test_scenes), test_scenes)
             for name, sel in selectors.items()}  # fmt: skip
 
 

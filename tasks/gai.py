@@ -25,6 +25,7 @@ from ragrasp.retrieval.index import RetrievalIndex
 from ragrasp.sim.intervals import METRICS, metric_intervals
 from ragrasp.sim.protocol import EvalProtocol
 from tasks.common import LEARNING, cached_options
+from tasks.inputs import SampleSpec
 from tasks.objects import object_set
 
 #: GAI tasks depend on the learning stack plus the GAI and retrieval packages.
@@ -39,7 +40,7 @@ def train_completion_task(objects_cfg: ObjectSetConfig, train_scenes: list[str],
 
 
 @task(name="stage1-collect-scene", retries=1, **cached_options(code=GAI_CODE))
-def collect_scene_task(checkpoint: Path, objects_cfg: ObjectSetConfig, scene_id: str, types: list[int],
+def collect_scene_task(checkpoint: Path, *, objects_cfg: ObjectSetConfig, scene_id: str, types: list[int],
                        cfg: Stage1Config, pointcloud_root: Path, succ_root: Path, protocol: EvalProtocol) -> list[dict]:  # fmt: skip
     """Generate -> evaluate -> keep successes for one training scene; its ledger rows."""
     torch.set_num_threads(1)
@@ -69,27 +70,27 @@ def index_task(checkpoint: Path, train_scenes: list[str], pointcloud_root: Path,
 
 
 @task(name="stage3-gai-sample", **cached_options(code=GAI_CODE))
-def gai_sample_task(checkpoint: Path, index_dir: Path, bank_root: Path, test_scenes: list[str], types: list[int],
-                    pointcloud_root: Path, out_root: Path, budget: tuple[int, int], cfg: Stage3Config,
-                    source_name: str) -> tuple[Path, float]:  # fmt: skip
-    """GAI samples of every test scene x type into ``out_root``; (out_root, retrieved fraction)."""
+def gai_sample_task(checkpoint: Path, index_dir: Path, *, bank_root: Path, spec: SampleSpec, cfg: Stage3Config,
+                    source_name: str, out_root: Path) -> tuple[Path, float]:  # fmt: skip
+    """GAI samples of every scene x type of ``spec`` into ``out_root``, retrieving from the grasp bank
+    at ``bank_root`` (D^succ or Stage 0); (out_root, retrieved fraction)."""
     torch.set_num_threads(1)
-    net, tag, clouds = model_and_clouds(checkpoint, pointcloud_root)
+    net, tag, clouds = model_and_clouds(checkpoint, spec.pointcloud_root)
     bank = GraspBank(bank_root, RetrievalIndex.load(index_dir))
-    feats = scene_features(net, clouds, test_scenes)
-    report = gai_sample_to_store(net, tag, clouds, bank, dict(zip(test_scenes, feats)), types, out_root,
-                                 n=budget[0], keep=budget[1], n_retr=cfg.n_retr, seed=cfg.seed,
+    scenes = list(spec.scene_ids)
+    feats = scene_features(net, clouds, scenes)
+    report = gai_sample_to_store(net, tag, clouds, bank, dict(zip(scenes, feats)), spec.type_ids(), out_root,
+                                 n=spec.n, keep=spec.keep, n_retr=cfg.n_retr, seed=cfg.seed,
                                  source_name=source_name, overwrite=True)  # fmt: skip
     return out_root, report.retrieved_fraction
 
 
 @task(name="stage3-random-sample", **cached_options(code=GAI_CODE))
-def random_sample_task(checkpoint: Path, test_scenes: list[str], types: list[int], pointcloud_root: Path,
-                       out_root: Path, budget: tuple[int, int], cfg: Stage3Config, mode: str) -> Path:  # fmt: skip
-    """Base / +Comp samples (random latents) with the same budget (n candidates, keep) as GAI."""
+def random_sample_task(checkpoint: Path, *, spec: SampleSpec, cfg: Stage3Config, mode: str, out_root: Path) -> Path:
+    """Base / +Comp samples (random latents) with the same spec (scenes, types, budget) as GAI."""
     torch.set_num_threads(1)
-    sample_to_store(checkpoint, test_scenes, out_root, pointcloud_root, type_ids=types, n=budget[0], keep=budget[1],
-                    mode=mode, seed=cfg.seed, overwrite=True)  # fmt: skip
+    sample_to_store(checkpoint, list(spec.scene_ids), out_root, spec.pointcloud_root, type_ids=spec.type_ids(),
+                    n=spec.n, keep=spec.keep, mode=mode, seed=cfg.seed, overwrite=True)  # fmt: skip
     return out_root
 
 

@@ -17,6 +17,7 @@ from ragrasp.models.training import TrainConfig, split_scenes, train_model
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
 from tasks.common import LEARNING, cached_options
+from tasks.inputs import SampleSpec, TrainData
 from tasks.objects import object_set
 
 
@@ -35,9 +36,8 @@ def split(dataset_root: Path, held_out_fraction: float, seed: int) -> tuple[list
 
 
 @task(name="train-model", **cached_options(code=LEARNING))
-def train(cfg: TrainConfig, data_key: str, dataset_root: Path, pointcloud_root: Path, out_dir: Path,
-          train_scenes: list[str], val_scenes: list[str], completion: Path | None = None) -> Path:  # fmt: skip
-    """Train (or resume) one model in `out_dir/data-<fingerprint>`; `data_key` is part of the cache key.
+def train(cfg: TrainConfig, data: TrainData, out_dir: Path, completion: Path | None = None) -> Path:
+    """Train (or resume) one model in `out_dir/data-<fingerprint>`; `data.data_key` is part of the cache key.
 
     The run folder is keyed on the data fingerprint because train_model (rightly) refuses to resume a
     checkpoint trained on other data: a changed dataset gets a fresh folder instead of blocking forever.
@@ -46,18 +46,21 @@ def train(cfg: TrainConfig, data_key: str, dataset_root: Path, pointcloud_root: 
     torch.set_num_threads(1)  # two pool slots share two cores
     if completion is not None:
         cfg = cfg.model_copy(update={"completion_checkpoint": str(completion)})
-    out_dir = Path(out_dir) / f"data-{data_key.rsplit('-', 1)[-1][:16]}"
-    return train_model(cfg, dataset_root, pointcloud_root, out_dir, train_scenes=train_scenes,
-                       val_scenes=val_scenes, progress=False)  # fmt: skip
+    out_dir = Path(out_dir) / f"data-{data.data_key.rsplit('-', 1)[-1][:16]}"
+    return train_model(cfg, data.dataset_root, data.pointcloud_root, out_dir, train_scenes=list(data.train_scenes),
+                       val_scenes=list(data.val_scenes), progress=False)  # fmt: skip
 
 
 @task(name="evaluate-model", **cached_options(code=LEARNING, reads=("checkpoint",)))
-def evaluate(checkpoint: Path, data_key: str, held_out: list[str], types: list[int], objects_cfg: ObjectSetConfig,
-             pointcloud_root: Path, out_dir: Path, n: int, keep: int, mode: str, protocol: EvalProtocol) -> tuple[Path, Path]:  # fmt: skip
-    """Sample top-`keep` of `n` per (held-out scene, type) and judge them; (per-type table, per-grasp results)."""
+def evaluate(checkpoint: Path, *, spec: SampleSpec, mode: str, objects_cfg: ObjectSetConfig, protocol: EvalProtocol,
+             out_dir: Path, data_key: str) -> tuple[Path, Path]:  # fmt: skip
+    """Sample top-`keep` of `n` per (held-out scene, type) of ``spec`` and judge them; (per-type table,
+    per-grasp results). ``data_key`` ties the result to the training data (the checkpoint's content
+    is keyed too)."""
     torch.set_num_threads(1)
-    ev = evaluate_model(checkpoint, held_out, object_set(objects_cfg), pointcloud_root, out_dir, type_ids=types,
-                        n=n, keep=keep, mode=mode, protocol=protocol, workers=1, overwrite=True)  # fmt: skip
+    ev = evaluate_model(checkpoint, list(spec.scene_ids), object_set(objects_cfg), spec.pointcloud_root, out_dir,
+                        type_ids=spec.type_ids(), n=spec.n, keep=spec.keep, mode=mode, protocol=protocol, workers=1,
+                        overwrite=True)  # fmt: skip
     return ev.per_type_path, ev.results_path
 
 

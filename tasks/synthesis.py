@@ -25,7 +25,7 @@ def _shard_written(p: dict) -> list[Path]:
 
 
 @task(name="synthesize-scene", retries=1, **cached_options(code=SYNTHESIS, outputs=_shard_written))
-def synthesize(objects_cfg: ObjectSetConfig, scene_id: str, cfg: SynthesisStageConfig, protocol: EvalProtocol,
+def synthesize(*, objects_cfg: ObjectSetConfig, scene_id: str, cfg: SynthesisStageConfig, protocol: EvalProtocol,
                dataset_root: Path) -> SceneYield:  # fmt: skip
     """Synthesize + validate typed grasps for one scene and store them as its 'synth' shard."""
     asset = object_set(objects_cfg).by_scene_id(scene_id)

@@ -170,6 +170,7 @@ def test_file_inputs_are_keyed_on_content_not_path(prefect_harness, tmp_path):
 @pytest.mark.slow
 def test_changed_dataset_does_not_block_training(tmp_path, torch_one_thread):
     from ragrasp.models.training import TrainConfig, load_checkpoint, synthetic_fixture, training_cache_key
+    from tasks.inputs import TrainData
     from tasks.learning import train
 
     tiny = dict(batch_size=8, n_points=64, val_every=2, val_batches=1, ckpt_every=2, max_iter=2,
@@ -182,7 +183,8 @@ def test_changed_dataset_does_not_block_training(tmp_path, torch_one_thread):
         ds, pc = tmp_path / f"ds{n_grasps}", tmp_path / f"pc{n_grasps}"
         scenes = synthetic_fixture(ds, pc, n_objects=3, grasps_per_type=n_grasps, n_views=2, n_points_view=128)
         key = training_cache_key(cfg, ds, scenes)
-        ckpts.append(train.fn(cfg, key, ds, pc, tmp_path / "models" / "nflow", scenes, scenes[:1]))
+        data = TrainData(data_key=key, dataset_root=ds, pointcloud_root=pc, train_scenes=scenes, val_scenes=scenes[:1])
+        ckpts.append(train.fn(cfg, data, tmp_path / "models" / "nflow"))
     assert ckpts[0].parent != ckpts[1].parent and ckpts[0].parent.parent == ckpts[1].parent.parent
     assert all(load_checkpoint(c)["step"] == 2 for c in ckpts)
 

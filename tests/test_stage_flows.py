@@ -36,7 +36,8 @@ def stage_profile(tiny_profile_yaml):
 def test_synthesize_task_writes_a_synth_shard_and_yield(stage_profile):
     prof = stage_profile
     _, scenes = build_objects.fn(prof.objects, prof.run_dir / "m.parquet")
-    y = synthesize.fn(prof.objects, scenes[0], prof.synthesis, prof.evaluation.protocol, prof.dataset_root)
+    y = synthesize.fn(objects_cfg=prof.objects, scene_id=scenes[0], cfg=prof.synthesis, protocol=prof.evaluation.protocol,
+                      dataset_root=prof.dataset_root)  # fmt: skip
     assert y.scene_id == scenes[0] and set(y.attempts) == {6, 9, 11}
     shard = read_shard(prof.dataset_root, scenes[0])
     assert len(shard) == y.validated_total and (shard.source == "synth").all()
