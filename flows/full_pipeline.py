@@ -69,7 +69,7 @@ def full_pipeline(profile: str = "tiny") -> dict:
         print(f"stage 0: {summary['stage0']} -> {prof.dataset_root}")
     if prof.synthesis.enabled and prof.learning.enabled:
         with clock.stage("training + table 3"):
-            trained = learning_stage(prof)
+            trained = learning_stage(prof, views)
         summary["table3"] = str(trained.table3) if trained else None
         if trained:
             print(trained.table3.read_text())

@@ -19,7 +19,7 @@ from pathlib import Path
 from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
 
-from flows.learning import COMP_METHOD, LearningRun, learning_stage
+from flows.learning import COMP_METHOD, LearningRun, learning_stage, training_views
 from flows.perception import submit_views
 from flows.progress import gather
 from flows.runners import add_runner_args, execution_from_args, with_runner
@@ -124,7 +124,10 @@ def fig5_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> str | None
 
 
 def trained_run(prof: Profile) -> LearningRun:
-    run = learning_stage(prof)
+    """The training stage's outputs (from the cache after a pipeline run), its views rendered first."""
+    views = training_views(prof)
+    gather(views, f"{prof.name} partial views", unit="chunks")
+    run = learning_stage(prof, views)
     if run is None or COMP_METHOD not in run.checkpoints:
         raise RuntimeError(f"profile {prof.name!r}: no +Comp model (needs Stage 0 data, learning.methods with nflow "
                            "and completion.enabled)")  # fmt: skip

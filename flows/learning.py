@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.perception import submit_views
+from flows.progress import gather
 from ragrasp.config import Profile, load_profile
 from ragrasp.dataset.store import list_shards
 from ragrasp.models.training import TrainConfig
@@ -45,9 +47,19 @@ def train_configs(prof: Profile) -> dict[str, TrainConfig]:
     return {m: TrainConfig.from_overrides(cfg.preset, cfg.train_overrides, m) for m in cfg.methods}
 
 
-def learning_stage(prof: Profile) -> LearningRun | None:
+def training_views(prof: Profile) -> list:
+    """The render-views futures of every Stage 0 scene: training's upstream when it runs on its own
+    (cached, so nothing is rendered twice; the full pipeline passes the views it already rendered)."""
+    return submit_views(prof, list_shards(prof.dataset_root))
+
+
+def learning_stage(prof: Profile, views: Sequence) -> LearningRun | None:
     """Split by object; train the completion net on the training split, every method (raw views) and,
-    with completion, the +Comp nflow; evaluate each on the held-out objects; write Table 3."""
+    with completion, the +Comp nflow; evaluate each on the held-out objects; write Table 3.
+
+    ``views``: the render-views futures (or states) the training reads its clouds from. They are an
+    explicit upstream (``wait_for``) of every training task, so the dependency shows in the flow and
+    training never renders views itself."""
     cfg = prof.learning
     configs = train_configs(prof)
     base = next(iter(configs.values()))
@@ -58,16 +70,18 @@ def learning_stage(prof: Profile) -> LearningRun | None:
     run = LearningRun(train_scenes, held_out, types, data_key)
     out = prof.run_dir / "models"
     t = stage_tasks(prof.root)
+    upstream = list(views)
     data = TrainData(data_key=data_key, dataset_root=prof.dataset_root, pointcloud_root=prof.pointcloud_root,
                      train_scenes=tuple(train_scenes), val_scenes=tuple(held_out))  # fmt: skip
     completion = None
     if prof.completion.enabled and "nflow" in configs:
         completion = t.train_completion.submit(prof.objects, train_scenes, prof.pointcloud_root, prof.completion,
-                                               out / "completion")  # fmt: skip
-    ckpts = {m: t.train.submit(c, data, out / m) for m, c in configs.items()}
+                                               out / "completion", wait_for=upstream)  # fmt: skip
+    ckpts = {m: t.train.submit(c, data, out / m, wait_for=upstream) for m, c in configs.items()}
     modes = {m: cfg.mode for m in configs}
     if completion is not None:
-        ckpts[COMP_METHOD] = t.train.submit(configs["nflow"], data, out / "nflow_comp", completion=completion)
+        ckpts[COMP_METHOD] = t.train.submit(configs["nflow"], data, out / "nflow_comp", completion=completion,
+                                            wait_for=upstream)  # fmt: skip
         modes[COMP_METHOD] = "completion"
     spec = SampleSpec(scene_ids=tuple(held_out), types=tuple(types), pointcloud_root=prof.pointcloud_root,
                       n=cfg.n_candidates, keep=cfg.keep)  # fmt: skip
@@ -87,8 +101,9 @@ def learning_stage(prof: Profile) -> LearningRun | None:
 @flow(name="train-models", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
 def train_models(profile: str = "tiny") -> str | None:
     prof = load_profile(profile)
-    [f.result() for f in submit_views(prof, list_shards(prof.dataset_root))]
-    run = learning_stage(prof)
+    views = training_views(prof)
+    gather(views, f"{prof.name} partial views", unit="chunks")
+    run = learning_stage(prof, views)
     if run and run.table3:
         print(run.table3.read_text())
     return str(run.table3) if run and run.table3 else None

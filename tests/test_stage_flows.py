@@ -83,9 +83,10 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     @flow(task_runner=ThreadPoolTaskRunner(max_workers=2))
     def stages():
         _, scenes = build_objects(prof.objects, prof.run_dir / "m.parquet")
-        [f.result() for f in submit_views(prof, scenes)]
+        views = submit_views(prof, scenes)
+        [f.result() for f in views]
         summary = synthesis_stage(prof, scenes)
-        run = learning_stage(prof)
+        run = learning_stage(prof, views)
         s1 = stage1_stage(prof, run)
         s3 = stage3_stage(prof, run, s1)
         return summary, run, s1, s3, stage2_stage(prof, run, s1, Path(s3["results"]["Base+Comp+Data+Ret"]))
