@@ -1,5 +1,7 @@
-# Deployments of ragrasp's flows on the local process pool 'local-2' (scripts/prefect_local.sh).
+# Deployments of ragrasp's flows, picked up by workers of the local process pool 'local-2' (scripts/prefect_local.sh).
 # Each flow is named like its deployment, so runs are `prefect deployment run <name>/<name>`.
+# Each entry flow loads its profile and runs its stage as the sub-flow `<name>-run` on the task runner of the
+# profile's `execution` section (flows/runners.py); `-p runner=dask` / `-p dask_address=tcp://host:8786` override it.
 name: ragrasp
 prefect-version: 3.9.4
 build: null

@@ -14,12 +14,11 @@ import argparse
 from pathlib import Path
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.gai import Stage1Outputs, gai_dir, sample_spec, stage1_stage, stage3_stage, trained_run
 from flows.learning import COMP_METHOD, LearningRun
 from flows.progress import gather
-from flows.runners import add_runner_args, execution_from_args, with_runner
+from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.das import SelectorConfig
 from ragrasp.models.sampling import parse_scene_id
@@ -62,8 +61,8 @@ def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_resu
             "selectors": sorted(plans)}  # fmt: skip
 
 
-@flow(name="stage2-das", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def stage2_das(profile: str = "tiny") -> dict:
+@flow(name="stage2-das-run", log_prints=True)
+def stage2_das_run(profile: str = "tiny") -> dict:
     prof = load_profile(profile)
     run = trained_run(prof)
     s1 = stage1_stage(prof, run)
@@ -74,9 +73,15 @@ def stage2_das(profile: str = "tiny") -> dict:
     return summary or {}
 
 
+@flow(name="stage2-das", log_prints=True)
+def stage2_das(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
+    """Deployment entry: `stage2_das_run` on the profile's execution runner."""
+    return run_stage(stage2_das_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="RAGrasp Stage II: DAS and the type-conditioned evaluation")
     ap.add_argument("--profile", default="tiny")
     add_runner_args(ap)
     a = ap.parse_args()
-    with_runner(stage2_das, execution_from_args(load_profile(a.profile), a))(a.profile)
+    stage2_das(a.profile, a.runner, a.dask_address)

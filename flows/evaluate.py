@@ -10,10 +10,9 @@ import argparse
 from pathlib import Path
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.progress import gather
-from flows.runners import add_runner_args, execution_from_args, with_runner
+from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from tasks.bound import stage_tasks
 from tasks.evaluation import count_grasps, report_metrics
@@ -34,8 +33,8 @@ def evaluate_stage(profile: Profile, grasp_path: Path, out_dir: Path, title: str
     return merged, report_metrics(merged, title)
 
 
-@flow(name="evaluate", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def evaluate(grasps: str, profile: str = "tiny", out_dir: str | None = None) -> dict:
+@flow(name="evaluate-run", log_prints=True)
+def evaluate_run(grasps: str, profile: str = "tiny", out_dir: str | None = None) -> dict:
     """Evaluate `grasps` (a .parquet/.npz file or a folder of them); returns the aggregate metrics."""
     prof = load_profile(profile)
     grasp_path = Path(grasps).resolve()
@@ -45,6 +44,15 @@ def evaluate(grasps: str, profile: str = "tiny", out_dir: str | None = None) -> 
     return agg
 
 
+@flow(name="evaluate", log_prints=True)
+def evaluate(grasps: str, profile: str = "tiny", out_dir: str | None = None, runner: str | None = None,
+             dask_address: str | None = None) -> dict:  # fmt: skip
+    """Deployment entry: `evaluate_run` on the profile's execution runner (``runner`` /
+    ``dask_address`` override it)."""
+    return run_stage(evaluate_run, load_profile(profile), grasps, profile, out_dir, runner=runner,
+                     dask_address=dask_address)  # fmt: skip
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="Evaluate a grasp file against a profile's object set")
     ap.add_argument("--grasps", required=True)
@@ -52,4 +60,4 @@ if __name__ == "__main__":
     ap.add_argument("--out-dir", default=None)
     add_runner_args(ap)
     a = ap.parse_args()
-    with_runner(evaluate, execution_from_args(load_profile(a.profile), a))(a.grasps, a.profile, a.out_dir)
+    evaluate(a.grasps, a.profile, a.out_dir, a.runner, a.dask_address)

@@ -17,7 +17,6 @@ import hashlib
 from pathlib import Path
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.evaluate import evaluate_stage
 from flows.das import stage2_stage
@@ -26,7 +25,7 @@ from ragrasp.gai.ablation import GAI
 from flows.learning import COMP_METHOD, learning_stage
 from flows.perception import chunks, submit_views
 from flows.progress import gather
-from flows.runners import add_runner_args, execution_from_args, with_runner
+from flows.runners import add_runner_args, run_stage
 from flows.stage0 import synthesis_stage
 from ragrasp.config import load_profile
 from tasks.bound import stage_tasks
@@ -38,8 +37,8 @@ def _digest(*configs) -> str:
     return hashlib.sha256("|".join(c.model_dump_json() for c in configs).encode()).hexdigest()[:12]
 
 
-@flow(name="full-pipeline", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def full_pipeline(profile: str = "tiny") -> dict:
+@flow(name="full-pipeline-run", log_prints=True)
+def full_pipeline_run(profile: str = "tiny") -> dict:
     prof = load_profile(profile)
     root, run_dir = prof.root, prof.run_dir
     clock = StageClock(run_dir, prof.name)
@@ -92,9 +91,16 @@ def full_pipeline(profile: str = "tiny") -> dict:
     return summary
 
 
+@flow(name="full-pipeline", log_prints=True)
+def full_pipeline(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
+    """Deployment entry: `full_pipeline_run` on the profile's execution runner (``runner`` /
+    ``dask_address`` override it, as ``--runner`` / ``--dask-address`` do on the command line)."""
+    return run_stage(full_pipeline_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="Run every ragrasp stage for one profile")
     ap.add_argument("--profile", default="tiny", help="built-in profile name (tiny, demo, full) or a YAML path")
     add_runner_args(ap)
     a = ap.parse_args()
-    with_runner(full_pipeline, execution_from_args(load_profile(a.profile), a))(a.profile)
+    full_pipeline(a.profile, a.runner, a.dask_address)

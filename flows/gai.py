@@ -17,12 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.learning import COMP_METHOD, LearningRun, learning_stage, training_views
 from flows.perception import submit_views
 from flows.progress import gather
-from flows.runners import add_runner_args, execution_from_args, with_runner
+from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
 from ragrasp.models.training import list_snapshots
@@ -134,8 +133,8 @@ def trained_run(prof: Profile) -> LearningRun:
     return run
 
 
-@flow(name="stage1-collect", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def stage1_collect(profile: str = "tiny") -> dict:
+@flow(name="stage1-collect-run", log_prints=True)
+def stage1_collect_run(profile: str = "tiny") -> dict:
     """Stage I: D^succ, its ledger and the retrieval index (training reused from the cache)."""
     prof = load_profile(profile)
     s1 = stage1_stage(prof, trained_run(prof))
@@ -161,8 +160,8 @@ def sample_object_set(prof: Profile, run: LearningRun, s1: Stage1Outputs, target
     return summary
 
 
-@flow(name="stage3-sample", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def stage3_sample(profile: str = "tiny", objects: str | None = None, evaluate: bool = True) -> dict:
+@flow(name="stage3-sample-run", log_prints=True)
+def stage3_sample_run(profile: str = "tiny", objects: str | None = None, evaluate: bool = True) -> dict:
     """Stage III with the profile's trained run. Without ``objects``: GAI sampling of the held-out
     scenes, their evaluation, Table 4 and Fig. 5. With ``objects`` (a profile name or YAML path, e.g.
     a mesh-folder object set): GAI samples for every scene of that object set."""
@@ -178,6 +177,20 @@ def stage3_sample(profile: str = "tiny", objects: str | None = None, evaluate: b
     return summary
 
 
+@flow(name="stage1-collect", log_prints=True)
+def stage1_collect(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
+    """Deployment entry: `stage1_collect_run` on the profile's execution runner."""
+    return run_stage(stage1_collect_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+
+
+@flow(name="stage3-sample", log_prints=True)
+def stage3_sample(profile: str = "tiny", objects: str | None = None, evaluate: bool = True, runner: str | None = None,
+                  dask_address: str | None = None) -> dict:  # fmt: skip
+    """Deployment entry: `stage3_sample_run` on the profile's execution runner."""
+    return run_stage(stage3_sample_run, load_profile(profile), profile, objects, evaluate, runner=runner,
+                     dask_address=dask_address)  # fmt: skip
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="RAGrasp Stage I (collect) or Stage III (GAI sampling + ablation)")
     ap.add_argument("stage", choices=("stage1", "stage3"))
@@ -186,8 +199,7 @@ if __name__ == "__main__":
     ap.add_argument("--no-evaluate", action="store_true", help="stage3 --objects: sample only")
     add_runner_args(ap)
     a = ap.parse_args()
-    ex = execution_from_args(load_profile(a.profile), a)
     if a.stage == "stage1":
-        with_runner(stage1_collect, ex)(a.profile)
+        stage1_collect(a.profile, a.runner, a.dask_address)
     else:
-        with_runner(stage3_sample, ex)(a.profile, a.objects, not a.no_evaluate)
+        stage3_sample(a.profile, a.objects, not a.no_evaluate, a.runner, a.dask_address)

@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.perception import submit_views
 from flows.progress import gather
+from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.dataset.store import list_shards
 from ragrasp.models.training import TrainConfig
@@ -98,8 +98,8 @@ def learning_stage(prof: Profile, views: Sequence) -> LearningRun | None:
     return run
 
 
-@flow(name="train-models", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def train_models(profile: str = "tiny") -> str | None:
+@flow(name="train-models-run", log_prints=True)
+def train_models_run(profile: str = "tiny") -> str | None:
     prof = load_profile(profile)
     views = training_views(prof)
     gather(views, f"{prof.name} partial views", unit="chunks")
@@ -109,7 +109,15 @@ def train_models(profile: str = "tiny") -> str | None:
     return str(run.table3) if run and run.table3 else None
 
 
+@flow(name="train-models", log_prints=True)
+def train_models(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> str | None:
+    """Deployment entry: `train_models_run` (views, then training) on the profile's execution runner."""
+    return run_stage(train_models_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="Train and evaluate the profile's grasp models")
     ap.add_argument("--profile", default="tiny")
-    train_models(ap.parse_args().profile)
+    add_runner_args(ap)
+    a = ap.parse_args()
+    train_models(a.profile, a.runner, a.dask_address)

@@ -9,10 +9,9 @@ from __future__ import annotations
 import argparse
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.progress import gather
-from flows.runners import add_runner_args, execution_from_args, with_runner
+from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from tasks.bound import stage_tasks
 from tasks.synthesis import manifest, report_yield
@@ -28,13 +27,8 @@ def synthesis_stage(prof: Profile, scene_ids: list[str]) -> dict:
     return report_yield(yields, f"{prof.name} stage0")
 
 
-def profile_runner(prof: Profile) -> ProcessPoolTaskRunner:
-    """The process pool a profile asks for (`evaluation.workers`: its worker-process count)."""
-    return ProcessPoolTaskRunner(max_workers=prof.evaluation.workers)
-
-
-@flow(name="stage0-run", log_prints=True)
-def _stage0_run(profile: str) -> dict:
+@flow(name="stage0-synthesize-run", log_prints=True)
+def stage0_run(profile: str) -> dict:
     prof = load_profile(profile)
     _, scene_ids = stage_tasks(prof.root).build_objects(prof.objects, prof.run_dir / "objects_manifest.parquet")
     summary = synthesis_stage(prof, scene_ids)
@@ -43,9 +37,9 @@ def _stage0_run(profile: str) -> dict:
 
 
 @flow(name="stage0-synthesize", log_prints=True)
-def stage0_synthesize(profile: str = "tiny") -> dict:
-    """Runs the stage as a sub-flow on the profile's process pool (a decorator cannot read the profile)."""
-    return _stage0_run.with_options(task_runner=profile_runner(load_profile(profile)))(profile)
+def stage0_synthesize(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
+    """Deployment entry: `stage0_run` as a sub-flow on the profile's execution runner."""
+    return run_stage(stage0_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
 
 
 if __name__ == "__main__":
@@ -53,4 +47,4 @@ if __name__ == "__main__":
     ap.add_argument("--profile", default="tiny")
     add_runner_args(ap)
     a = ap.parse_args()
-    with_runner(stage0_synthesize, execution_from_args(load_profile(a.profile), a))(a.profile)
+    stage0_synthesize(a.profile, a.runner, a.dask_address)

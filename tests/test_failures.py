@@ -340,7 +340,8 @@ def test_decomposition_cache_lives_under_the_profiles_storage_root(tmp_path):
 
 @pytest.mark.slow
 def test_stage0_flow_uses_the_profiles_worker_count(prefect_harness, tmp_path):
-    from flows.stage0 import profile_runner, stage0_synthesize
+    from flows.runners import task_runner
+    from flows.stage0 import stage0_synthesize
     from ragrasp.config import load_profile
 
     profile = tmp_path / "p.yaml"
@@ -350,8 +351,8 @@ objects: {{source: procedural, n_objects: 1, seed: 0, kinds: [box], scales: [0.0
 evaluation: {{workers: 1}}
 synthesis: {{types: [6], n_inits: 1}}
 """)
-    assert profile_runner(load_profile(profile))._max_workers == 1
-    assert profile_runner(load_profile("tiny"))._max_workers == load_profile("tiny").evaluation.workers == 2
+    assert task_runner(load_profile(profile))._max_workers == 1
+    assert task_runner(load_profile("tiny"))._max_workers == load_profile("tiny").evaluation.workers == 2
     summary = stage0_synthesize(str(profile))
     assert summary["scenes"] == 1
     assert (tmp_path / "storage" / "runs" / "w1" / "dataset" / "manifest.parquet").exists()
