@@ -18,6 +18,7 @@ from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
 from tasks.common import LEARNING, cached_options
 from tasks.inputs import SampleSpec, TrainData
+from tasks.progress import TrainingProgress
 from tasks.objects import object_set
 
 
@@ -47,8 +48,12 @@ def train(cfg: TrainConfig, data: TrainData, out_dir: Path, completion: Path | N
     if completion is not None:
         cfg = cfg.model_copy(update={"completion_checkpoint": str(completion)})
     out_dir = Path(out_dir) / f"data-{data.data_key.rsplit('-', 1)[-1][:16]}"
-    return train_model(cfg, data.dataset_root, data.pointcloud_root, out_dir, train_scenes=list(data.train_scenes),
-                       val_scenes=list(data.val_scenes), progress=False)  # fmt: skip
+    # no tqdm bar in a pool worker: log lines every ~10 %, a progress artifact, then one summary line
+    progress = TrainingProgress(f"train {out_dir.parent.name} {cfg.model.kind}/{cfg.preset} {cfg.version_hash()[:8]}")
+    ckpt = train_model(cfg, data.dataset_root, data.pointcloud_root, out_dir, train_scenes=list(data.train_scenes),
+                       val_scenes=list(data.val_scenes), progress=False, on_step=progress)  # fmt: skip
+    progress.summary(f", checkpoint {ckpt}")
+    return ckpt
 
 
 @task(name="evaluate-model", **cached_options(code=LEARNING, reads=("checkpoint",)))

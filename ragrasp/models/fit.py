@@ -189,13 +189,16 @@ def fit(
     progress: bool = False,
     desc: str = "train",
     log_every: int = 0,
+    on_step: Callable[[dict, int], None] | None = None,
 ) -> TrainResult:
     """Train (or resume) ``trainable`` on ``data``; see the module docstring.
 
     header(): the model-describing part of every checkpoint; accept(state): raise if a found
     checkpoint belongs to another run; load(path): read a checkpoint (default ``torch.load`` with
     ``weights_only``); on_save(history): after every checkpoint (e.g. loss curves); stop_after:
-    stop once this many iterations are done in total (a later call continues).
+    stop once this many iterations are done in total (a later call continues); on_step(row,
+    max_iter): after every training iteration with its history row (``row["step"] + 1`` steps done),
+    so a caller can show progress (the loop itself knows nothing of loggers or UIs).
     """
     t_wall = time.perf_counter()
     ckpt = Path(checkpoint_path) if checkpoint_path is not None else None
@@ -288,6 +291,8 @@ def fit(
             result.step = step + 1
             bar.update(1)
             bar.set_postfix(loss=f"{row['loss']:.4f}")
+            if on_step is not None:
+                on_step(row, cfg.max_iter)
             if log_every and result.step % log_every == 0:
                 extra = " ".join(f"{k} {v:.4g}" for k, v in _floats(parts).items())
                 print(f"[{desc}] step {result.step}/{cfg.max_iter} loss {row['loss']:.4f} {extra}", flush=True)

@@ -108,6 +108,7 @@ def train_model(
     views_for: Callable[[str], Any] | None = None,
     stop_after: int | None = None,
     progress: bool = True,
+    on_step: Callable[[dict, int], None] | None = None,
 ) -> Path:
     """Train (or resume) one model; returns the checkpoint path ``<out_dir>/checkpoint.pt``.
 
@@ -116,7 +117,8 @@ def train_model(
     By default the scenes are split by object with `split_scenes` (``cfg.held_out_fraction``): the
     held-out objects give the validation loss and are recorded in the checkpoint for evaluation.
     ``stop_after``: stop (with a checkpoint) once this many iterations are done in total, e.g. to
-    test resuming; a later call continues.
+    test resuming; a later call continues. ``on_step(row, max_iter)``: after every iteration
+    (`ragrasp.models.fit.fit`), e.g. progress lines where no terminal shows the tqdm bar.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -163,7 +165,7 @@ def train_model(
         checkpoint_path=ckpt_path, header=lambda: grasp_checkpoint_header(cfg, model, data_meta), accept=accept,
         load=load_checkpoint, on_save=lambda history: write_curves(history, out_dir, title),
         snapshot_dir=out_dir / SNAPSHOT_DIR, stop_after=stop_after, progress=progress,
-        desc=f"train {cfg.model.kind}/{cfg.preset}",
+        desc=f"train {cfg.model.kind}/{cfg.preset}", on_step=on_step,
     )  # fmt: skip
     if not (out_dir / LOSSES_NAME).exists():  # a finished run found without its curves
         write_curves(load_checkpoint(ckpt_path)["history"], out_dir)
