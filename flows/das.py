@@ -47,8 +47,9 @@ def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_resu
     for name, plan in plans.items():
         key = plan_hash(plan)
         if key not in by_hash:
-            samples = t.gai_sample.submit(ckpt, s1.index, bank_root=s1.succ_root, spec=sample_spec(prof, run.held_out, plan),
-                                          cfg=prof.stage3, source_name="dsucc", out_root=out / "samples" / key)  # fmt: skip
+            spec = sample_spec(prof, run.held_out, plan)
+            samples = t.gai_sample.submit(ckpt, s1.index, bank_root=s1.succ_root, spec=spec, cfg=prof.stage3,
+                                          source_name="dsucc", out_root=out / "samples" / key)  # fmt: skip
             by_hash[key] = t.evaluate_samples.submit(samples, run.held_out, prof.objects, prof.evaluation.protocol,
                                            out / "results" / f"{key}.parquet")  # fmt: skip
         results[name] = by_hash[key]

@@ -56,8 +56,8 @@ def stage1_stage(prof: Profile, run: LearningRun) -> Stage1Outputs:
     ckpt = run.checkpoints[COMP_METHOD]
     succ_root = out / "dsucc"
     t = stage_tasks(prof.root)
-    futures = [t.collect_scene.submit(ckpt, objects_cfg=prof.objects, scene_id=sid, types=run.types, cfg=prof.stage1,
-                                      pointcloud_root=prof.pointcloud_root, succ_root=succ_root,
+    futures = [t.collect_scene.submit(ckpt, objects_cfg=prof.objects, scene_id=sid, types=run.types,
+                                      cfg=prof.stage1, pointcloud_root=prof.pointcloud_root, succ_root=succ_root,
                                       protocol=prof.evaluation.protocol)
                for sid in run.train_scenes]  # fmt: skip
     index = t.build_index.submit(ckpt, run.train_scenes, prof.pointcloud_root, out / "index")
@@ -74,8 +74,8 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     t = stage_tasks(prof.root)
     spec = sample_spec(prof, run.held_out, run.types)
     samples = {
-        GT_RET: t.gai_sample.submit(ckpt, s1.index, bank_root=prof.dataset_root, spec=spec, cfg=cfg, source_name="stage0",
-                                    out_root=out / "samples_gt_ret"),
+        GT_RET: t.gai_sample.submit(ckpt, s1.index, bank_root=prof.dataset_root, spec=spec, cfg=cfg,
+                                    source_name="stage0", out_root=out / "samples_gt_ret"),
         GAI: t.gai_sample.submit(ckpt, s1.index, bank_root=s1.succ_root, spec=spec, cfg=cfg, source_name="dsucc",
                                  out_root=out / "samples_gai"),
     }  # fmt: skip
@@ -110,15 +110,15 @@ def fig5_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> str | None
     points = []
     spec = sample_spec(prof, run.held_out, types)
     for step, path in snaps:
-        index = t.build_index.submit(path, run.train_scenes, prof.pointcloud_root,
-                                                           out / f"index_{step:06d}")  # fmt: skip
+        index = t.build_index.submit(path, run.train_scenes, prof.pointcloud_root, out / f"index_{step:06d}")
         s_gai = t.gai_sample.submit(path, index, bank_root=s1.succ_root, spec=spec, cfg=cfg, source_name="dsucc",
                                     out_root=out / f"gai_{step:06d}")  # fmt: skip
         s_rand = t.random_sample.submit(path, spec=spec, cfg=cfg, mode="completion", out_root=out / f"comp_{step:06d}")
         for method, fut in ((GAI, s_gai), (BASE_COMP, s_rand)):
             tag = method.replace("+", "_").lower()
-            points.append((step, method, t.evaluate_samples.submit(fut, run.held_out, prof.objects, prof.evaluation.protocol,
-                                                         out / f"results_{tag}_{step:06d}.parquet")))  # fmt: skip
+            verdicts = t.evaluate_samples.submit(fut, run.held_out, prof.objects, prof.evaluation.protocol,
+                                                 out / f"results_{tag}_{step:06d}.parquet")  # fmt: skip
+            points.append((step, method, verdicts))
     return str(fig5_task([(s, m, f.result()) for s, m, f in points], out, cfg))
 
 
@@ -154,8 +154,7 @@ def sample_object_set(prof: Profile, run: LearningRun, s1: Stage1Outputs, target
                            source_name="dsucc", out_root=out / "samples")  # fmt: skip
     summary = {"samples": str(samples[0]), "scenes": len(scenes), "retrieved_fraction": samples[1]}
     if evaluate:
-        results = t.evaluate_samples(samples, scenes, target.objects,
-                                                                 prof.evaluation.protocol, out / "results.parquet")  # fmt: skip
+        results = t.evaluate_samples(samples, scenes, target.objects, prof.evaluation.protocol, out / "results.parquet")
         summary["results"] = str(results)
     return summary
 

@@ -20,8 +20,9 @@ from tasks.synthesis import manifest, report_yield
 def synthesis_stage(prof: Profile, scene_ids: list[str]) -> dict:
     """One synthesize-scene task per object x scale over the task runner, then manifest + yield report."""
     task = stage_tasks(prof.root).synthesize
-    futures = [task.submit(objects_cfg=prof.objects, scene_id=sid, cfg=prof.synthesis, protocol=prof.evaluation.protocol,
-                           dataset_root=prof.dataset_root) for sid in scene_ids]  # fmt: skip
+    futures = [task.submit(objects_cfg=prof.objects, scene_id=sid, cfg=prof.synthesis,
+                           protocol=prof.evaluation.protocol, dataset_root=prof.dataset_root)
+               for sid in scene_ids]  # fmt: skip
     yields = gather(futures, f"{prof.name} stage0 synthesis", unit="scenes")
     manifest(prof.dataset_root)
     return report_yield(yields, f"{prof.name} stage0")
