@@ -69,6 +69,10 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     reads), and held-out verdicts written back by evaluation never land in a store retrieval reads."""
     import json
 
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import TaskRunFilter, TaskRunFilterName
+    from prefect.context import get_run_context
+
     from flows.das import stage2_stage
     from flows.gai import stage1_stage, stage3_stage
     from flows.learning import COMP_METHOD, learning_stage
@@ -89,9 +93,20 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
         run = learning_stage(prof, views)
         s1 = stage1_stage(prof, run)
         s3 = stage3_stage(prof, run, s1)
-        return summary, run, s1, s3, stage2_stage(prof, run, s1, Path(s3["results"]["Base+Comp+Data+Ret"]))
+        s2 = stage2_stage(prof, run, s1, Path(s3["results"]["Base+Comp+Data+Ret"]))
+        return summary, run, s1, s3, s2, get_run_context().flow_run.id
 
-    summary, run, s1, s3, s2 = stages()
+    summary, run, s1, s3, s2, flow_run_id = stages()
+    # training's clouds are a visible upstream: every train task waited on the render-views runs
+    with get_client(sync_client=True) as client:
+        trains = client.read_task_runs(task_run_filter=TaskRunFilter(name=TaskRunFilterName(like_="train-model")))
+        renders = client.read_task_runs(task_run_filter=TaskRunFilter(name=TaskRunFilterName(like_="render-views")))
+    render_ids = {r.id for r in renders if r.flow_run_id == flow_run_id}
+    mine = [t for t in trains if t.flow_run_id == flow_run_id]
+    assert len(mine) == 2  # nflow and the +Comp nflow
+    for t in mine:
+        waited = {i.id for i in t.task_inputs.get("wait_for", [])}
+        assert waited and waited <= render_ids, (t.name, t.task_inputs)
     assert summary["scenes"] == 3 and len(list_shards(prof.dataset_root)) == 3
     assert summary["validated"] > 0, "stage 0 validated no grasp on 3 simple objects"
     assert run is not None, "the object split left no typed training grasps (seeded: should not happen)"
