@@ -14,20 +14,18 @@ import argparse
 from pathlib import Path
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 
-from flows.gai import Stage1Outputs, budget, gai_dir, stage1_stage, stage3_stage, trained_run
+from flows.gai import Stage1Outputs, sample_spec, stage1_stage, stage3_stage, trained_run
 from flows.learning import COMP_METHOD, LearningRun
 from flows.progress import gather
-from flows.runners import add_runner_args, execution_from_args, with_runner
+from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.das import SelectorConfig
 from ragrasp.models.sampling import parse_scene_id
 from ragrasp.stage2.plans import plan_hash
 from ragrasp.validation import validate_config
-from tasks.common import with_storage
-from tasks.das import table2_task, train_selector_task, type_plans_task
-from tasks.gai import evaluate_samples_task, gai_sample_task
+from tasks.bound import stage_tasks
+from tasks.das import table2_task
 
 
 def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_results: Path) -> dict | None:
@@ -37,22 +35,22 @@ def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_resu
     if len({parse_scene_id(s)[0] for s in run.train_scenes}) < 2:
         print("stage 2: skipped (leave-self-out training needs >= 2 training objects)")
         return None
-    train = with_storage(train_selector_task, prof.root)
+    t = stage_tasks(prof.root)
     sel = {kind: validate_config(SelectorConfig, {**cfg.selector, "kind": kind, "seed": cfg.seed}, "stage2.selector")
            for kind in ("das", "single")}  # fmt: skip
-    ckpts = {k: train.submit(c, s1.index, s1.ledger, out / k) for k, c in sel.items()}
+    ckpts = {k: t.train_selector.submit(c, s1.index, s1.ledger, out / k) for k, c in sel.items()}
     ckpt = run.checkpoints[COMP_METHOD]
-    plans = with_storage(type_plans_task, prof.root)(ckpts["das"], ckpts["single"], ckpt, s1.index, s1.ledger,
-                                                     oracle_results, run.held_out, prof.pointcloud_root, cfg.taus,
-                                                     cfg.float32_tau_one, prof.learning.keep, cfg.seed)  # fmt: skip
-    gai_sample, evaluate = with_storage(gai_sample_task, prof.root), with_storage(evaluate_samples_task, prof.root)
+    plans = t.type_plans(ckpts["das"], ckpts["single"], comp_ckpt=ckpt, index_dir=s1.index, ledger_path=s1.ledger,
+                         oracle_results=oracle_results, test_scenes=run.held_out, pointcloud_root=prof.pointcloud_root,
+                         cfg=cfg, keep=prof.learning.keep)  # fmt: skip
     by_hash, results = {}, {}
     for name, plan in plans.items():
         key = plan_hash(plan)
         if key not in by_hash:
-            samples = gai_sample.submit(ckpt, s1.index, s1.succ_root, run.held_out, plan, prof.pointcloud_root,
-                                        out / "samples" / key, budget(prof), prof.stage3, "dsucc")  # fmt: skip
-            by_hash[key] = evaluate.submit(samples, run.held_out, prof.objects, prof.evaluation.protocol,
+            spec = sample_spec(prof, run.held_out, plan)
+            samples = t.gai_sample.submit(ckpt, s1.index, bank_root=s1.succ_root, spec=spec, cfg=prof.stage3,
+                                          source_name="dsucc", out_root=out / "samples" / key)  # fmt: skip
+            by_hash[key] = t.evaluate_samples.submit(samples, run.held_out, prof.objects, prof.evaluation.protocol,
                                            out / "results" / f"{key}.parquet")  # fmt: skip
         results[name] = by_hash[key]
     done = dict(zip(by_hash, gather(list(by_hash.values()), f"{prof.name} stage II evaluation", unit="plans")))
@@ -64,8 +62,8 @@ def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_resu
             "selectors": sorted(plans)}  # fmt: skip
 
 
-@flow(name="stage2-das", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def stage2_das(profile: str = "tiny") -> dict:
+@flow(name="stage2-das-run", log_prints=True)
+def stage2_das_run(profile: str = "tiny") -> dict:
     prof = load_profile(profile)
     run = trained_run(prof)
     s1 = stage1_stage(prof, run)
@@ -76,9 +74,15 @@ def stage2_das(profile: str = "tiny") -> dict:
     return summary or {}
 
 
+@flow(name="stage2-das", log_prints=True)
+def stage2_das(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
+    """Deployment entry: `stage2_das_run` on the profile's execution runner."""
+    return run_stage(stage2_das_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="RAGrasp Stage II: DAS and the type-conditioned evaluation")
     ap.add_argument("--profile", default="tiny")
     add_runner_args(ap)
     a = ap.parse_args()
-    with_runner(stage2_das, execution_from_args(load_profile(a.profile), a))(a.profile)
+    stage2_das(a.profile, a.runner, a.dask_address)

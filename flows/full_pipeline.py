@@ -17,7 +17,6 @@ import hashlib
 from pathlib import Path
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.evaluate import evaluate_stage
 from flows.das import stage2_stage
@@ -26,33 +25,32 @@ from ragrasp.gai.ablation import GAI
 from flows.learning import COMP_METHOD, learning_stage
 from flows.perception import chunks, submit_views
 from flows.progress import gather
-from flows.runners import add_runner_args, execution_from_args, with_runner
+from flows.runners import add_runner_args, run_stage
 from flows.stage0 import synthesis_stage
 from ragrasp.config import load_profile
-from tasks.common import with_storage
+from tasks.bound import stage_tasks
 from ragrasp.reports.timings import StageClock
-from tasks.grasps import builtin_grasps
 from tasks.reports import report_run
-from tasks.objects import build_objects
 
 
 def _digest(*configs) -> str:
     return hashlib.sha256("|".join(c.model_dump_json() for c in configs).encode()).hexdigest()[:12]
 
 
-@flow(name="full-pipeline", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def full_pipeline(profile: str = "tiny") -> dict:
+@flow(name="full-pipeline-run", log_prints=True)
+def full_pipeline_run(profile: str = "tiny") -> dict:
     prof = load_profile(profile)
     root, run_dir = prof.root, prof.run_dir
     clock = StageClock(run_dir, prof.name)
+    t = stage_tasks(root)
     with clock.stage("objects + views"):
-        manifest, scene_ids = with_storage(build_objects, root)(prof.objects, run_dir / "objects_manifest.parquet")
+        manifest, scene_ids = t.build_objects(prof.objects, run_dir / "objects_manifest.parquet")
         print(f"objects: {len(scene_ids)} scenes, manifest {manifest}")
         views = submit_views(prof, scene_ids)
         # one folder per (object set, built-in grasp settings): a changed profile never evaluates stale parts
         builtin_dir = run_dir / "builtin_grasps" / _digest(prof.objects, prof.builtin_grasps)
         grasp_files = [
-            with_storage(builtin_grasps, root).submit(prof.objects, chunk, prof.builtin_grasps,
+            t.builtin_grasps.submit(prof.objects, chunk, prof.builtin_grasps,
                                                       builtin_dir / f"part_{k:04d}.parquet")  # fmt: skip
             for k, chunk in enumerate(chunks(scene_ids, 4))
         ]
@@ -70,7 +68,7 @@ def full_pipeline(profile: str = "tiny") -> dict:
         print(f"stage 0: {summary['stage0']} -> {prof.dataset_root}")
     if prof.synthesis.enabled and prof.learning.enabled:
         with clock.stage("training + table 3"):
-            trained = learning_stage(prof)
+            trained = learning_stage(prof, views)
         summary["table3"] = str(trained.table3) if trained else None
         if trained:
             print(trained.table3.read_text())
@@ -93,9 +91,16 @@ def full_pipeline(profile: str = "tiny") -> dict:
     return summary
 
 
+@flow(name="full-pipeline", log_prints=True)
+def full_pipeline(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
+    """Deployment entry: `full_pipeline_run` on the profile's execution runner (``runner`` /
+    ``dask_address`` override it, as ``--runner`` / ``--dask-address`` do on the command line)."""
+    return run_stage(full_pipeline_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="Run every ragrasp stage for one profile")
     ap.add_argument("--profile", default="tiny", help="built-in profile name (tiny, demo, full) or a YAML path")
     add_runner_args(ap)
     a = ap.parse_args()
-    with_runner(full_pipeline, execution_from_args(load_profile(a.profile), a))(a.profile)
+    full_pipeline(a.profile, a.runner, a.dask_address)

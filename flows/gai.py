@@ -17,19 +17,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 
-from flows.learning import COMP_METHOD, LearningRun, learning_stage
+from flows.learning import COMP_METHOD, LearningRun, learning_stage, training_views
 from flows.perception import submit_views
 from flows.progress import gather
-from flows.runners import add_runner_args, execution_from_args, with_runner
+from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
 from ragrasp.models.training import list_snapshots
-from tasks.common import with_storage
-from tasks.objects import build_objects
-from tasks.gai import (collect_scene_task, evaluate_samples_task, fig5_task, gai_sample_task, index_task, ledger_task,
-                       per_type_task, random_sample_task, table4_task)  # fmt: skip
+from tasks.bound import stage_tasks
+from tasks.gai import fig5_task, ledger_task, per_type_task, table4_task
+from tasks.inputs import SampleSpec
 from tasks.learning import report_table3
 
 
@@ -44,9 +42,11 @@ def gai_dir(prof: Profile) -> Path:
     return prof.run_dir / "gai"
 
 
-def budget(prof: Profile) -> tuple[int, int]:
-    """(candidates, kept) per (scene, type): the learning stage's, shared by every ablation row."""
-    return prof.learning.n_candidates, prof.learning.keep
+def sample_spec(prof: Profile, scenes: list[str], types, pointcloud_root: Path | None = None) -> SampleSpec:
+    """``scenes`` x ``types`` (or a type plan) with the learning stage's budget (candidates, kept per
+    (scene, type)), shared by every ablation row and selector."""
+    return SampleSpec(scene_ids=tuple(scenes), types=types, pointcloud_root=pointcloud_root or prof.pointcloud_root,
+                      n=prof.learning.n_candidates, keep=prof.learning.keep)  # fmt: skip
 
 
 def stage1_stage(prof: Profile, run: LearningRun) -> Stage1Outputs:
@@ -55,10 +55,12 @@ def stage1_stage(prof: Profile, run: LearningRun) -> Stage1Outputs:
     out = gai_dir(prof)
     ckpt = run.checkpoints[COMP_METHOD]
     succ_root = out / "dsucc"
-    collect = with_storage(collect_scene_task, prof.root)
-    futures = [collect.submit(ckpt, prof.objects, sid, run.types, prof.stage1, prof.pointcloud_root, succ_root,
-                              prof.evaluation.protocol) for sid in run.train_scenes]  # fmt: skip
-    index = with_storage(index_task, prof.root).submit(ckpt, run.train_scenes, prof.pointcloud_root, out / "index")
+    t = stage_tasks(prof.root)
+    futures = [t.collect_scene.submit(ckpt, objects_cfg=prof.objects, scene_id=sid, types=run.types,
+                                      cfg=prof.stage1, pointcloud_root=prof.pointcloud_root, succ_root=succ_root,
+                                      protocol=prof.evaluation.protocol)
+               for sid in run.train_scenes]  # fmt: skip
+    index = t.build_index.submit(ckpt, run.train_scenes, prof.pointcloud_root, out / "index")
     ledger = ledger_task(gather(futures, f"{prof.name} stage I collection", unit="scenes"), out / "stage1_ledger.parquet",
                          prof.name)  # fmt: skip
     return Stage1Outputs(succ_root, ledger, index.result())
@@ -69,15 +71,17 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     out = gai_dir(prof)
     cfg = prof.stage3
     ckpt = run.checkpoints[COMP_METHOD]
-    gai_sample, evaluate = with_storage(gai_sample_task, prof.root), with_storage(evaluate_samples_task, prof.root)
+    t = stage_tasks(prof.root)
+    spec = sample_spec(prof, run.held_out, run.types)
     samples = {
-        GT_RET: gai_sample.submit(ckpt, s1.index, prof.dataset_root, run.held_out, run.types, prof.pointcloud_root,
-                                  out / "samples_gt_ret", budget(prof), cfg, "stage0"),
-        GAI: gai_sample.submit(ckpt, s1.index, s1.succ_root, run.held_out, run.types, prof.pointcloud_root,
-                               out / "samples_gai", budget(prof), cfg, "dsucc"),
+        GT_RET: t.gai_sample.submit(ckpt, s1.index, bank_root=prof.dataset_root, spec=spec, cfg=cfg,
+                                    source_name="stage0", out_root=out / "samples_gt_ret"),
+        GAI: t.gai_sample.submit(ckpt, s1.index, bank_root=s1.succ_root, spec=spec, cfg=cfg, source_name="dsucc",
+                                 out_root=out / "samples_gai"),
     }  # fmt: skip
-    evals = {m: evaluate.submit(f, run.held_out, prof.objects, prof.evaluation.protocol,
-                                out / f"results_{m.replace('+', '_').lower()}.parquet") for m, f in samples.items()}  # fmt: skip
+    evals = {m: t.evaluate_samples.submit(f, run.held_out, prof.objects, prof.evaluation.protocol,
+                                          out / f"results_{m.replace('+', '_').lower()}.parquet")
+             for m, f in samples.items()}  # fmt: skip
     results = {BASE: run.results["nflow"], BASE_COMP: run.results[COMP_METHOD]}
     results.update(zip(evals, gather(list(evals.values()), f"{prof.name} stage III evaluation", unit="methods")))
     fractions = {m: f.result()[1] for m, f in samples.items()}
@@ -102,33 +106,35 @@ def fig5_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> str | None
         return None
     out, cfg = gai_dir(prof) / "fig5", prof.stage3
     types = list(cfg.fig5_types) or run.types[:2]
-    gai_sample, random_sample = with_storage(gai_sample_task, prof.root), with_storage(random_sample_task, prof.root)
-    evaluate = with_storage(evaluate_samples_task, prof.root)
+    t = stage_tasks(prof.root)
     points = []
+    spec = sample_spec(prof, run.held_out, types)
     for step, path in snaps:
-        index = with_storage(index_task, prof.root).submit(path, run.train_scenes, prof.pointcloud_root,
-                                                           out / f"index_{step:06d}")  # fmt: skip
-        s_gai = gai_sample.submit(path, index, s1.succ_root, run.held_out, types, prof.pointcloud_root,
-                                  out / f"gai_{step:06d}", budget(prof), cfg, "dsucc")  # fmt: skip
-        s_rand = random_sample.submit(path, run.held_out, types, prof.pointcloud_root, out / f"comp_{step:06d}",
-                                      budget(prof), cfg, "completion")  # fmt: skip
+        index = t.build_index.submit(path, run.train_scenes, prof.pointcloud_root, out / f"index_{step:06d}")
+        s_gai = t.gai_sample.submit(path, index, bank_root=s1.succ_root, spec=spec, cfg=cfg, source_name="dsucc",
+                                    out_root=out / f"gai_{step:06d}")  # fmt: skip
+        s_rand = t.random_sample.submit(path, spec=spec, cfg=cfg, mode="completion", out_root=out / f"comp_{step:06d}")
         for method, fut in ((GAI, s_gai), (BASE_COMP, s_rand)):
             tag = method.replace("+", "_").lower()
-            points.append((step, method, evaluate.submit(fut, run.held_out, prof.objects, prof.evaluation.protocol,
-                                                         out / f"results_{tag}_{step:06d}.parquet")))  # fmt: skip
+            verdicts = t.evaluate_samples.submit(fut, run.held_out, prof.objects, prof.evaluation.protocol,
+                                                 out / f"results_{tag}_{step:06d}.parquet")  # fmt: skip
+            points.append((step, method, verdicts))
     return str(fig5_task([(s, m, f.result()) for s, m, f in points], out, cfg))
 
 
 def trained_run(prof: Profile) -> LearningRun:
-    run = learning_stage(prof)
+    """The training stage's outputs (from the cache after a pipeline run), its views rendered first."""
+    views = training_views(prof)
+    gather(views, f"{prof.name} partial views", unit="chunks")
+    run = learning_stage(prof, views)
     if run is None or COMP_METHOD not in run.checkpoints:
         raise RuntimeError(f"profile {prof.name!r}: no +Comp model (needs Stage 0 data, learning.methods with nflow "
                            "and completion.enabled)")  # fmt: skip
     return run
 
 
-@flow(name="stage1-collect", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def stage1_collect(profile: str = "tiny") -> dict:
+@flow(name="stage1-collect-run", log_prints=True)
+def stage1_collect_run(profile: str = "tiny") -> dict:
     """Stage I: D^succ, its ledger and the retrieval index (training reused from the cache)."""
     prof = load_profile(profile)
     s1 = stage1_stage(prof, trained_run(prof))
@@ -139,22 +145,22 @@ def stage1_collect(profile: str = "tiny") -> dict:
 def sample_object_set(prof: Profile, run: LearningRun, s1: Stage1Outputs, target: Profile, evaluate: bool) -> dict:
     """GAI samples (and, with ``evaluate``, verdicts) for every scene of another profile's object set,
     e.g. a folder of the user's meshes, with this run's +Comp model, index and D^succ."""
-    _, scenes = with_storage(build_objects, target.root)(target.objects, target.run_dir / "objects_manifest.parquet")
+    _, scenes = stage_tasks(target.root).build_objects(target.objects, target.run_dir / "objects_manifest.parquet")
     [f.result() for f in submit_views(target, scenes)]
     out = gai_dir(prof) / "stage3" / target.name
-    samples = with_storage(gai_sample_task, prof.root)(run.checkpoints[COMP_METHOD], s1.index, s1.succ_root, scenes,
-                                                       run.types, target.pointcloud_root, out / "samples", budget(prof),
-                                                       prof.stage3, "dsucc")  # fmt: skip
+    t = stage_tasks(prof.root)
+    samples = t.gai_sample(run.checkpoints[COMP_METHOD], s1.index, bank_root=s1.succ_root,
+                           spec=sample_spec(prof, scenes, run.types, target.pointcloud_root), cfg=prof.stage3,
+                           source_name="dsucc", out_root=out / "samples")  # fmt: skip
     summary = {"samples": str(samples[0]), "scenes": len(scenes), "retrieved_fraction": samples[1]}
     if evaluate:
-        results = with_storage(evaluate_samples_task, prof.root)(samples, scenes, target.objects,
-                                                                 prof.evaluation.protocol, out / "results.parquet")  # fmt: skip
+        results = t.evaluate_samples(samples, scenes, target.objects, prof.evaluation.protocol, out / "results.parquet")
         summary["results"] = str(results)
     return summary
 
 
-@flow(name="stage3-sample", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def stage3_sample(profile: str = "tiny", objects: str | None = None, evaluate: bool = True) -> dict:
+@flow(name="stage3-sample-run", log_prints=True)
+def stage3_sample_run(profile: str = "tiny", objects: str | None = None, evaluate: bool = True) -> dict:
     """Stage III with the profile's trained run. Without ``objects``: GAI sampling of the held-out
     scenes, their evaluation, Table 4 and Fig. 5. With ``objects`` (a profile name or YAML path, e.g.
     a mesh-folder object set): GAI samples for every scene of that object set."""
@@ -170,6 +176,20 @@ def stage3_sample(profile: str = "tiny", objects: str | None = None, evaluate: b
     return summary
 
 
+@flow(name="stage1-collect", log_prints=True)
+def stage1_collect(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
+    """Deployment entry: `stage1_collect_run` on the profile's execution runner."""
+    return run_stage(stage1_collect_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+
+
+@flow(name="stage3-sample", log_prints=True)
+def stage3_sample(profile: str = "tiny", objects: str | None = None, evaluate: bool = True, runner: str | None = None,
+                  dask_address: str | None = None) -> dict:  # fmt: skip
+    """Deployment entry: `stage3_sample_run` on the profile's execution runner."""
+    return run_stage(stage3_sample_run, load_profile(profile), profile, objects, evaluate, runner=runner,
+                     dask_address=dask_address)  # fmt: skip
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="RAGrasp Stage I (collect) or Stage III (GAI sampling + ablation)")
     ap.add_argument("stage", choices=("stage1", "stage3"))
@@ -178,8 +198,7 @@ if __name__ == "__main__":
     ap.add_argument("--no-evaluate", action="store_true", help="stage3 --objects: sample only")
     add_runner_args(ap)
     a = ap.parse_args()
-    ex = execution_from_args(load_profile(a.profile), a)
     if a.stage == "stage1":
-        with_runner(stage1_collect, ex)(a.profile)
+        stage1_collect(a.profile, a.runner, a.dask_address)
     else:
-        with_runner(stage3_sample, ex)(a.profile, a.objects, not a.no_evaluate)
+        stage3_sample(a.profile, a.objects, not a.no_evaluate, a.runner, a.dask_address)

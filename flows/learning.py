@@ -6,19 +6,21 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 
 from flows.perception import submit_views
+from flows.progress import gather
+from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.dataset.store import list_shards
 from ragrasp.models.training import TrainConfig
-from tasks.common import with_storage
-from tasks.gai import train_completion_task
-from tasks.learning import evaluate, report_table3, split, train
+from tasks.bound import stage_tasks
+from tasks.inputs import SampleSpec, TrainData
+from tasks.learning import report_table3, split
 
 #: The +Comp model: the nflow trained and sampled on completed clouds (the paper's "Base+Comp").
 COMP_METHOD = "nflow+comp"
@@ -45,9 +47,19 @@ def train_configs(prof: Profile) -> dict[str, TrainConfig]:
     return {m: TrainConfig.from_overrides(cfg.preset, cfg.train_overrides, m) for m in cfg.methods}
 
 
-def learning_stage(prof: Profile) -> LearningRun | None:
+def training_views(prof: Profile) -> list:
+    """The render-views futures of every Stage 0 scene: training's upstream when it runs on its own
+    (cached, so nothing is rendered twice; the full pipeline passes the views it already rendered)."""
+    return submit_views(prof, list_shards(prof.dataset_root))
+
+
+def learning_stage(prof: Profile, views: Sequence) -> LearningRun | None:
     """Split by object; train the completion net on the training split, every method (raw views) and,
-    with completion, the +Comp nflow; evaluate each on the held-out objects; write Table 3."""
+    with completion, the +Comp nflow; evaluate each on the held-out objects; write Table 3.
+
+    ``views``: the render-views futures (or states) the training reads its clouds from. They are an
+    explicit upstream (``wait_for``) of every training task, so the dependency shows in the flow and
+    training never renders views itself."""
     cfg = prof.learning
     configs = train_configs(prof)
     base = next(iter(configs.values()))
@@ -57,21 +69,25 @@ def learning_stage(prof: Profile) -> LearningRun | None:
         return None
     run = LearningRun(train_scenes, held_out, types, data_key)
     out = prof.run_dir / "models"
-    train_task, eval_task = with_storage(train, prof.root), with_storage(evaluate, prof.root)
+    t = stage_tasks(prof.root)
+    upstream = list(views)
+    data = TrainData(data_key=data_key, dataset_root=prof.dataset_root, pointcloud_root=prof.pointcloud_root,
+                     train_scenes=tuple(train_scenes), val_scenes=tuple(held_out))  # fmt: skip
     completion = None
     if prof.completion.enabled and "nflow" in configs:
-        completion = with_storage(train_completion_task, prof.root).submit(
-            prof.objects, train_scenes, prof.pointcloud_root, prof.completion, out / "completion")  # fmt: skip
-    ckpts = {m: train_task.submit(c, data_key, prof.dataset_root, prof.pointcloud_root, out / m, train_scenes, held_out)
-             for m, c in configs.items()}  # fmt: skip
+        completion = t.train_completion.submit(prof.objects, train_scenes, prof.pointcloud_root, prof.completion,
+                                               out / "completion", wait_for=upstream)  # fmt: skip
+    ckpts = {m: t.train.submit(c, data, out / m, wait_for=upstream) for m, c in configs.items()}
     modes = {m: cfg.mode for m in configs}
     if completion is not None:
-        ckpts[COMP_METHOD] = train_task.submit(configs["nflow"], data_key, prof.dataset_root, prof.pointcloud_root,
-                                               out / "nflow_comp", train_scenes, held_out, completion=completion)  # fmt: skip
+        ckpts[COMP_METHOD] = t.train.submit(configs["nflow"], data, out / "nflow_comp", completion=completion,
+                                            wait_for=upstream)  # fmt: skip
         modes[COMP_METHOD] = "completion"
-    evals = {m: eval_task.submit(f, data_key, held_out, types, prof.objects, prof.pointcloud_root,
-                                 out / m.replace("+", "_") / "eval", cfg.n_candidates, cfg.keep, modes[m],
-                                 prof.evaluation.protocol)  # fmt: skip
+    spec = SampleSpec(scene_ids=tuple(held_out), types=tuple(types), pointcloud_root=prof.pointcloud_root,
+                      n=cfg.n_candidates, keep=cfg.keep)  # fmt: skip
+    evals = {m: t.evaluate_model.submit(f, spec=spec, mode=modes[m], objects_cfg=prof.objects,
+                                        protocol=prof.evaluation.protocol, out_dir=out / m.replace("+", "_") / "eval",
+                                        data_key=data_key)  # fmt: skip
              for m, f in ckpts.items()}
     done = {m: f.result() for m, f in evals.items()}
     run.checkpoints = {m: f.result() for m, f in ckpts.items()}
@@ -82,17 +98,26 @@ def learning_stage(prof: Profile) -> LearningRun | None:
     return run
 
 
-@flow(name="train-models", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def train_models(profile: str = "tiny") -> str | None:
+@flow(name="train-models-run", log_prints=True)
+def train_models_run(profile: str = "tiny") -> str | None:
     prof = load_profile(profile)
-    [f.result() for f in submit_views(prof, list_shards(prof.dataset_root))]
-    run = learning_stage(prof)
+    views = training_views(prof)
+    gather(views, f"{prof.name} partial views", unit="chunks")
+    run = learning_stage(prof, views)
     if run and run.table3:
         print(run.table3.read_text())
     return str(run.table3) if run and run.table3 else None
 
 
+@flow(name="train-models", log_prints=True)
+def train_models(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> str | None:
+    """Deployment entry: `train_models_run` (views, then training) on the profile's execution runner."""
+    return run_stage(train_models_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="Train and evaluate the profile's grasp models")
     ap.add_argument("--profile", default="tiny")
-    train_models(ap.parse_args().profile)
+    add_runner_args(ap)
+    a = ap.parse_args()
+    train_models(a.profile, a.runner, a.dask_address)

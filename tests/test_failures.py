@@ -170,6 +170,7 @@ def test_file_inputs_are_keyed_on_content_not_path(prefect_harness, tmp_path):
 @pytest.mark.slow
 def test_changed_dataset_does_not_block_training(tmp_path, torch_one_thread):
     from ragrasp.models.training import TrainConfig, load_checkpoint, synthetic_fixture, training_cache_key
+    from tasks.inputs import TrainData
     from tasks.learning import train
 
     tiny = dict(batch_size=8, n_points=64, val_every=2, val_batches=1, ckpt_every=2, max_iter=2,
@@ -182,7 +183,8 @@ def test_changed_dataset_does_not_block_training(tmp_path, torch_one_thread):
         ds, pc = tmp_path / f"ds{n_grasps}", tmp_path / f"pc{n_grasps}"
         scenes = synthetic_fixture(ds, pc, n_objects=3, grasps_per_type=n_grasps, n_views=2, n_points_view=128)
         key = training_cache_key(cfg, ds, scenes)
-        ckpts.append(train.fn(cfg, key, ds, pc, tmp_path / "models" / "nflow", scenes, scenes[:1]))
+        data = TrainData(data_key=key, dataset_root=ds, pointcloud_root=pc, train_scenes=scenes, val_scenes=scenes[:1])
+        ckpts.append(train.fn(cfg, data, tmp_path / "models" / "nflow"))
     assert ckpts[0].parent != ckpts[1].parent and ckpts[0].parent.parent == ckpts[1].parent.parent
     assert all(load_checkpoint(c)["step"] == 2 for c in ckpts)
 
@@ -338,7 +340,8 @@ def test_decomposition_cache_lives_under_the_profiles_storage_root(tmp_path):
 
 @pytest.mark.slow
 def test_stage0_flow_uses_the_profiles_worker_count(prefect_harness, tmp_path):
-    from flows.stage0 import profile_runner, stage0_synthesize
+    from flows.runners import task_runner
+    from flows.stage0 import stage0_synthesize
     from ragrasp.config import load_profile
 
     profile = tmp_path / "p.yaml"
@@ -348,8 +351,8 @@ objects: {{source: procedural, n_objects: 1, seed: 0, kinds: [box], scales: [0.0
 evaluation: {{workers: 1}}
 synthesis: {{types: [6], n_inits: 1}}
 """)
-    assert profile_runner(load_profile(profile))._max_workers == 1
-    assert profile_runner(load_profile("tiny"))._max_workers == load_profile("tiny").evaluation.workers == 2
+    assert task_runner(load_profile(profile))._max_workers == 1
+    assert task_runner(load_profile("tiny"))._max_workers == load_profile("tiny").evaluation.workers == 2
     summary = stage0_synthesize(str(profile))
     assert summary["scenes"] == 1
     assert (tmp_path / "storage" / "runs" / "w1" / "dataset" / "manifest.parquet").exists()
