@@ -164,13 +164,17 @@ def test_k_neighbours_weighted_mean_skips_nan():
 
 def test_targets_soft_threshold_and_ties():
     r = np.array([[0.8, 0.8, 0.1, np.nan], [0.0, 0.0, np.nan, 0.0]])
-    soft = selector_targets(r, SelectorConfig())
+    soft = selector_targets(r, SelectorConfig(head1_targets="soft"))
     np.testing.assert_allclose(soft["y1"], [[0.8, 0.8, 0.1, 0.0], [0, 0, 0, 0]])
     np.testing.assert_array_equal(soft["m1"], [[1, 1, 1, 0], [1, 1, 0, 1]])
     np.testing.assert_allclose(soft["y2"][0], [0.5, 0.5, 0, 0])  # tie -> uniform over the tied best
     assert soft["w2"].tolist() == [1.0, 0.0]  # nothing succeeded -> no most-probable type
     thr = selector_targets(r, SelectorConfig(head1_targets="threshold", head1_bar=0.5))
     np.testing.assert_array_equal(thr["y1"][0], [1, 1, 0, 0])
+    rel = selector_targets(np.array([[0.2, 0.1, 0.05, np.nan], [0.0, 0.0, np.nan, 0.0]]), SelectorConfig())
+    assert SelectorConfig().head1_targets == "relative"  # the default: rates over the object's best
+    np.testing.assert_allclose(rel["y1"], [[1.0, 0.5, 0.25, 0.0], [0, 0, 0, 0]])  # nothing succeeded -> all 0
+    np.testing.assert_allclose(rel["y2"], [[1, 0, 0, 0], [1 / 3, 1 / 3, 0, 1 / 3]])
 
 
 # ------------------------------------------------------------------------------------------------ τ semantics
@@ -202,20 +206,23 @@ def test_tau_above_one_is_exactly_single_label(data, trained):
 def test_select_draws_only_candidates_and_is_seeded(data, trained):
     net, s = trained["das"], trained["s_test"]
     multi, single = net.logits(data.test_features, s)
-    cand = candidate_mask(multi, 0.5)
-    assert cand.any(1).sum() >= 3 and (~cand.any(1)).sum() >= 1  # both branches exercised
-    a = select_types(net, data.test_features, s, 50, 0.5, seed=4, scene_ids=list(data.test_scene_ids))
+    # a τ below some scenes' best head-1 probability and above others' (relative targets put every
+    # scene's best type near 1), so both branches are exercised
+    tau = float(np.quantile(1.0 / (1.0 + np.exp(-multi.astype(np.float64).max(1))), 0.3))
+    cand = candidate_mask(multi, tau)
+    assert cand.any(1).sum() >= 3 and (~cand.any(1)).sum() >= 1 and (cand.sum(1) >= 2).any()
+    a = select_types(net, data.test_features, s, 50, tau, seed=4, scene_ids=list(data.test_scene_ids))
     ids = np.asarray(net.type_ids)
     for i in range(len(a)):
         allowed = set(ids[cand[i]]) if cand[i].any() else {ids[single[i].argmax()]}
         assert set(a[i].tolist()) <= allowed
         if cand[i].sum() >= 2:
             assert len(set(a[i].tolist())) >= 2  # drawn per grasp, not per scene
-    np.testing.assert_array_equal(a, select_types(net, data.test_features, s, 50, 0.5, seed=4,
+    np.testing.assert_array_equal(a, select_types(net, data.test_features, s, 50, tau, seed=4,
                                                   scene_ids=list(data.test_scene_ids)))  # fmt: skip
-    assert not np.array_equal(a, select_types(net, data.test_features, s, 50, 0.5, seed=5,
+    assert not np.array_equal(a, select_types(net, data.test_features, s, 50, tau, seed=5,
                                               scene_ids=list(data.test_scene_ids)))  # fmt: skip
-    rev = select_types(net, data.test_features[::-1], s[::-1], 50, 0.5, seed=4, scene_ids=list(data.test_scene_ids)[::-1])
+    rev = select_types(net, data.test_features[::-1], s[::-1], 50, tau, seed=4, scene_ids=list(data.test_scene_ids)[::-1])
     np.testing.assert_array_equal(rev[::-1], a)  # keyed by scene id: batch order does not matter
     with pytest.raises(ValueError, match="s_retrieved must be"):
         select_types(net, data.test_features, s[:, :2], 5, 0.5, 0)

@@ -1,4 +1,4 @@
-"""Head-1 targets, soft rates vs thresholded rates, measured on synthetic ledgers with known truth.
+"""Head-1 targets (relative, soft or thresholded rates), measured on synthetic ledgers with known truth.
 
 ``python -m ragrasp.das.experiment [--seeds 0 1 2] [--out DIR]`` trains, per seed, a DAS selector
 with soft head-1 targets, one with targets 1[rate >= 0.5], a soft one retrieving k = 3 objects,
@@ -28,8 +28,28 @@ anything (3.16 -> 3.01 types) and the only lever left is float32 saturation: wit
 ``mode="float32"`` τ = 1.0 gives 81.3 / 2.07 (vs 81.9 / 1.42 exact), i.e. the paper's "τ = 1.0
 keeps success and adds diversity" appears only as a rounding artefact that depends on training
 length. Soft targets give a smooth monotone trade-off (head-1 mean |p - true rate| 0.056 vs 0.113)
-and τ = 0.9 matches the single-label success with 2.0 instead of 1.4 types per object. Hence
-soft targets (the default); k = 3 neighbours is within noise of k = 1, so k = 1 (the paper) stays.
+and τ = 0.9 matches the single-label success with 2.0 instead of 1.4 types per object, so soft
+beat thresholded targets; k = 3 neighbours is within noise of k = 1, so k = 1 (the paper) stays.
+
+Low success rates (our real Stage I: 7-33 % per type) break soft targets: head 1 then estimates rates
+below 0.5 everywhere, no τ in the paper's sweep admits a type and DAS is its head 2. ``relative``
+targets (each rate over the object's best, `ragrasp.das.train`) keep the sweep working. Measured
+(``python -m ragrasp.das.experiment --seeds 0 --max-iter 800 --rate-scale R --selectors das_soft
+das_relative single``; success % / types per object, exact τ):
+
+| τ | R = 0.35: soft | R = 0.35: relative | R = 1.0: soft | R = 1.0: relative |
+|---|---|---|---|---|
+| 0.3 | 29.4 / 2.30 | 24.7 / 4.27 | 72.1 / 4.30 | 69.7 / 4.53 |
+| 0.5 | 29.2 / 1.87 | 26.0 / 3.80 | 78.3 / 3.80 | 76.3 / 4.03 |
+| 0.7 | 29.2 / 1.87 | 28.1 / 3.03 | 82.9 / 3.17 | 81.7 / 3.43 |
+| 0.8 | 29.2 / 1.87 | 29.5 / 2.63 | 84.7 / 2.83 | 84.2 / 3.03 |
+| 0.9 | 29.2 / 1.87 | 29.4 / 2.00 | 87.0 / 2.27 | 86.5 / 2.47 |
+| 1.0, 1.1 | 29.2 / 1.87 | 29.3 / 1.73 | 86.4 / 1.60 | 86.6 / 1.57 |
+
+Single-label: 29.8 / 1.73 (R = 0.35), 85.4 / 1.57 (R = 1.0). With soft targets at R = 0.35 every τ
+from 0.5 to 1.1 gives the same plan (the symptom of our real runs); relative targets trade success
+for diversity monotonically in both regimes and match soft targets at R = 1.0. Hence relative targets
+are the default.
 """
 
 from __future__ import annotations
