@@ -17,8 +17,13 @@ import numpy as np
 import pyarrow as pa
 
 from ragrasp.dataset.store import is_complete, list_shards, read_shard
+from ragrasp.gai.ablation import GAI, GT_RET
 
-__all__ = ["origin_markdown", "origin_table"]
+__all__ = ["RETRIEVAL_ROWS", "origin_markdown", "origin_table"]
+
+#: the retrieval rows of Table 4 in a run's ``gai`` folder: (samples folder, per-grasp results file, method)
+RETRIEVAL_ROWS = (("samples_gt_ret", "results_base_comp_ret.parquet", GT_RET),
+                  ("samples_gai", "results_base_comp_data_ret.parquet", GAI))  # fmt: skip
 
 
 def _origins(samples_root: Path) -> dict[str, str]:
@@ -118,11 +123,11 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     prof = load_profile(a.profile, {"storage_root": a.storage_root} if a.storage_root else None)
     gai = prof.run_dir / "gai"
-    rows = (("samples_gt_ret", "results_base_comp_ret.parquet", "Base+Comp+Ret", prof.dataset_root),
-            ("samples_gai", "results_base_comp_data_ret.parquet", "Base+Comp+Data+Ret", gai / "dsucc"))  # fmt: skip
+    banks = {"samples_gt_ret": prof.dataset_root, "samples_gai": gai / "dsucc"}  # where each row retrieved from
     tables = []
     with tempfile.TemporaryDirectory() as tmp:
-        for samples, results, method, bank_root in rows:
+        for samples, results, method in RETRIEVAL_ROWS:
+            bank_root = banks[samples]
             root = gai / samples
             if not _origins(root):
                 root = _resampled_origins(prof, root, bank_root, Path(tmp) / samples)

@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 
 from ragrasp.atomic import atomic_path, write_parquet, write_text
 from ragrasp.dataset.schema import type_name
-from ragrasp.gai.origin import origin_markdown, origin_table
+from ragrasp.gai.origin import RETRIEVAL_ROWS, origin_markdown, origin_table
 from ragrasp.reports.timings import read_timings
 
 __all__ = ["write_run_report"]
@@ -44,15 +44,10 @@ def _stage1_section(ledger: Path) -> list[str]:
     return lines + [""]
 
 
-#: retrieval rows of Table 4: (samples folder, per-grasp results file, method)
-_RETRIEVAL_ROWS = (("samples_gt_ret", "results_base_comp_ret.parquet", "Base+Comp+Ret"),
-                   ("samples_gai", "results_base_comp_data_ret.parquet", "Base+Comp+Data+Ret"))  # fmt: skip
-
-
 def _origin_section(gai: Path, out_dir: Path) -> list[str]:
     """Kept grasps of the retrieval rows by origin (retrieved vs random fill), when the shards record it."""
     tables = []
-    for samples, results, method in _RETRIEVAL_ROWS:
+    for samples, results, method in RETRIEVAL_ROWS:
         if (gai / samples).is_dir() and (gai / results).exists():
             t = origin_table(gai / samples, pq.read_table(gai / results), method)
             if t is not None:
