@@ -80,8 +80,8 @@ def gai_sample_task(checkpoint: Path, index_dir: Path, *, bank_root: Path, spec:
     scenes = list(spec.scene_ids)
     feats = scene_features(net, clouds, scenes)
     report = gai_sample_to_store(net, tag, clouds, bank, dict(zip(scenes, feats)), spec.type_ids(), out_root,
-                                 n=spec.n, keep=spec.keep, n_retr=cfg.n_retr, seed=cfg.seed,
-                                 source_name=source_name, overwrite=True)  # fmt: skip
+                                 n=spec.n, keep=spec.keep, n_retr=cfg.n_retr, seed=cfg.seed, fill=cfg.fill,
+                                 jitter=cfg.jitter, source_name=source_name, overwrite=True)  # fmt: skip
     return out_root, report.retrieved_fraction
 
 

@@ -180,3 +180,67 @@ def test_paired_difference_uses_shared_objects_only():
     assert d["n_objects"] == 2 and d["mean"] == pytest.approx(75.0) and d["lo"] <= 75.0 <= d["hi"]
     with pytest.raises(ValueError, match="share no object"):
         paired_difference(a, _results({"zz": [True]}))
+
+
+def test_jitter_fill_perturbs_retrieved_latents_and_zero_jitter_repeats_them(world):
+    """fill='jitter' fills the budget from the retrieved latents: reproducible from the seed, every
+    filled candidate labelled 'jittered', and with jitter 0 each filled grasp is an exact copy of a
+    retrieved one (so the perturbation is the only difference to the retrieved grasps)."""
+    root, scenes, model, clouds, index = world
+    bank = GraspBank(root / "ds", index)
+    test = scenes[3]
+    feat = scene_features(model, clouds, [test])[0]
+    got = retrieve(bank, feat, 1, 4)
+    assert len(got) == 4
+    a, k = gai_candidates(model, clouds, test, got, n=12, keep=12, fill="jitter", jitter=0.3)
+    b, _ = gai_candidates(model, clouds, test, got, n=12, keep=12, fill="jitter", jitter=0.3)
+    assert k == 4 and np.array_equal(a["squeeze"], b["squeeze"])
+    assert sorted(a["origin"].tolist()) == ["jittered"] * 8 + ["retrieved"] * 4
+    assert np.isfinite(a["log_prob"]).all()
+    exact = a["squeeze"][a["origin"] == "retrieved"]
+    for pose in a["squeeze"][a["origin"] == "jittered"]:
+        assert np.min(np.abs(exact - pose).max(axis=1)) > 1e-6  # perturbed: no copy of a retrieved grasp
+    z, _ = gai_candidates(model, clouds, test, got, n=12, keep=12, fill="jitter", jitter=0.0)
+    exact0 = z["squeeze"][z["origin"] == "retrieved"]
+    for pose in z["squeeze"][z["origin"] == "jittered"]:
+        assert np.min(np.abs(exact0 - pose).max(axis=1)) < 1e-9
+    r, _ = gai_candidates(model, clouds, test, got, n=12, keep=12)  # the default: random fill, as before
+    assert set(r["origin"].tolist()) == {"retrieved", "random"}
+    with pytest.raises(ValueError, match="fill"):
+        gai_candidates(model, clouds, test, got, n=12, keep=12, fill="noise")
+    # nothing retrieved: jitter has nothing to perturb and falls back to random latents
+    empty = type(got)(1, got.squeeze[:0], got.scene_ids[:0], got.distances[:0])
+    e, k0 = gai_candidates(model, clouds, test, empty, n=6, keep=6, fill="jitter")
+    assert k0 == 0 and set(e["origin"].tolist()) == {"random"}
+
+
+def test_sampling_excludes_validation_objects_from_retrieval(world, tmp_path):
+    root, scenes, model, clouds, index = world
+    bank = GraspBank(root / "ds", index)
+    test = scenes[3]
+    feats = dict(zip([test], scene_features(model, clouds, [test])))
+    others = sorted(set(index.object_ids))
+    rep = gai_sample_to_store(model, "m", clouds, bank, feats, (1,), tmp_path / "all", n=20, keep=4, n_retr=20)
+    none = gai_sample_to_store(model, "m", clouds, bank, feats, (1,), tmp_path / "none", n=20, keep=4, n_retr=20,
+                               exclude_objects=others)  # fmt: skip
+    assert rep.n_from_retrieval > 0 and none.n_from_retrieval == 0
+    assert read_shard(tmp_path / "none", test).attrs["fill"] == "random"
+
+
+def test_validation_split_and_setting_parser():
+    from ragrasp.gai.tune import parse_setting, validation_split
+
+    objs = [f"o{i}" for i in range(12)] * 2  # two scales per object
+    v = validation_split(objs, 0.25, seed=0)
+    assert len(v) == 3 and v == validation_split(objs, 0.25, seed=0) and set(v) < set(objs)
+    assert v != validation_split(objs, 0.25, seed=1)
+    assert len(validation_split(["a", "b"], 0.9)) == 1  # never all of them
+    with pytest.raises(ValueError, match="at least 2"):
+        validation_split(["a"], 0.5)
+    s = parse_setting("30:jitter:0.5")
+    assert (s.n_retr, s.fill, s.jitter, s.name) == (30, "jitter", 0.5, "retr30_jitter0.5")
+    assert parse_setting(s.spec) == s
+    assert parse_setting("100").name == "retr100" and parse_setting("100").fill == "random"
+    for bad in ("x", "10:noise", "-1", "10:jitter:-1", "1:jitter:1:2"):
+        with pytest.raises(ValueError, match="setting"):
+            parse_setting(bad)

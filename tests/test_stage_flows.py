@@ -169,3 +169,25 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert t2["das_tau1.1"]["gsr"] == t2["single"]["gsr"] and t2["das_tau1.1"]["d"] == t2["single"]["d"]
     assert s2["distinct_plans"] < len(t2)  # identical plans were sampled once
     assert (prof.run_dir / "das" / "fig6.png").stat().st_size > 1000
+
+    # Stage I's parallel benchmark re-collects the run's own Stage I: same ledger and grasps on 1 and 2 workers
+    from ragrasp.bench.stage1 import measure
+
+    bench = measure(prof, 2)
+    assert bench["scenes"] == 2 and bench["grasps"] == 2 * prof.stage1.n_pred * len(run.types)
+    assert bench["identical"] and bench["matches_run"], bench
+    assert bench["seconds_1"] > 0 and bench["seconds_2"] > 0
+
+    # Stage III settings are chosen on a validation split of training objects, never on held-out ones
+    from ragrasp.gai.tune import RetrievalSetting, TunedRun, run_held_out, run_validation
+
+    tuned = TunedRun(prof, workers=1)
+    setting = RetrievalSetting(1, "jitter", 0.2)
+    val = {r["method"]: r for r in run_validation(tuned, [setting], 0.5, 0, prof.run_dir / "gai" / "tune").to_pylist()}
+    assert set(val) == {"comp_random", setting.name}
+    assert val["comp_random"]["n_grasps"] == val[setting.name]["n_grasps"] > 0
+    val_samples = prof.run_dir / "gai" / "tune" / setting.name / "samples"
+    assert {parse_scene_id(s)[0] for s in list_shards(val_samples)} <= train  # validation scenes are training scenes
+    held_rows = {r["method"]: r for r in run_held_out(tuned, setting, prof.run_dir / "gai" / "tune").to_pylist()}
+    assert list(held_rows) == ["Base", "Base+Comp", "GAI (run)", f"GAI {setting.name}"]
+    assert len({r["n_grasps"] for r in held_rows.values()}) == 1 and held_rows["Base"]["diff_vs_Base"] == 0.0

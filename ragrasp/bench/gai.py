@@ -6,7 +6,8 @@ Stage I, Stage III and the four Table-4 rows -- as `python -m flows.full_pipelin
 and prints, as the last line, one JSON object: base_gsr, base_comp_gsr, gt_ret_gsr, gai_gsr (GSR %
 on held-out objects), gain_rel (= gai / base), paired_ci_low / paired_ci_high (95 % interval of the
 per-object GSR difference GAI - Base, points), n_heldout_scenes, retrieved_fraction (share of GAI
-candidates that came from retrieval), minutes (this call's wall time; a cached rerun is fast) and
+candidates that are retrieved latents), retrieval_derived_fraction (retrieved or jittered copies of
+them, `stage3.fill: jitter`), minutes (this call's wall time; a cached rerun is fast) and
 first_run_minutes (the pipeline's wall time in its first, from-empty run, `timings.json`).
 """
 
@@ -28,14 +29,16 @@ from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
 from ragrasp.reports.timings import read_timings
 
 
-def _retrieved_fraction(samples_root: Path) -> float:
-    got = total = 0
+def _retrieved_fractions(samples_root: Path) -> tuple[float, float]:
+    """(share of GAI candidates that are retrieved latents, share that are retrieved or jittered copies)."""
+    got = jit = total = 0
     for sid in list_shards(samples_root):
         attrs = read_shard(samples_root, sid).attrs
         counts = attrs.get("n_from_retrieval", {})
         got += sum(counts.values())
+        jit += sum(attrs.get("n_jittered", {}).values())
         total += attrs["n_candidates"] * len(counts)
-    return got / total if total else float("nan")
+    return (got / total, (got + jit) / total) if total else (float("nan"), float("nan"))
 
 
 def run_pipeline(profile: str) -> int:
@@ -60,7 +63,7 @@ def summarize(run_dir: Path) -> dict:
             "paired_diff": paired["mean"], "paired_ci_low": paired["lo"], "paired_ci_high": paired["hi"],
             "n_heldout_objects": int(paired["n_objects"]),
             "n_heldout_scenes": len(set(res.column("scene_id").to_pylist())),
-            "retrieved_fraction": _retrieved_fraction(gai / "samples_gai")}  # fmt: skip
+            **dict(zip(("retrieved_fraction", "retrieval_derived_fraction"), _retrieved_fractions(gai / "samples_gai")))}  # fmt: skip
 
 
 def pipeline_bench(doc: str, summarize_run, argv: list[str] | None = None) -> int:

@@ -22,7 +22,7 @@ import torch
 
 from ragrasp.models.sampling import load_scene_points
 
-__all__ = ["SceneClouds", "model_and_clouds", "scene_features"]
+__all__ = ["SceneClouds", "comp_model_with_tag", "model_and_clouds", "scene_features"]
 
 
 class SceneClouds:
@@ -72,3 +72,16 @@ def model_and_clouds(checkpoint, pointcloud_root, seed: int = 0):
 
     net, n_points, tag = resolve_model(checkpoint)
     return net, tag, SceneClouds(net, partial(read_views, Path(pointcloud_root)), n_points, seed)
+
+
+def comp_model_with_tag(models_dir, want_tag: str, pointcloud_root):
+    """(checkpoint, model, tag, clouds) of the run's +Comp nflow checkpoint whose model tag is ``want_tag``
+    (the tag a D^succ or GAI shard records): the commands that redo part of a finished run
+    (`ragrasp.gai.origin`, `ragrasp.bench.stage1`) must load exactly the model that wrote it."""
+    from pathlib import Path
+
+    for ckpt in sorted(Path(models_dir).glob("nflow*comp*/**/checkpoint.pt")):
+        net, tag, clouds = model_and_clouds(ckpt, pointcloud_root)
+        if tag == want_tag:
+            return ckpt, net, tag, clouds
+    raise FileNotFoundError(f"{models_dir}: no +Comp checkpoint with model tag {want_tag}")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -44,13 +44,19 @@ class Stage3Config(BaseModel):
     """Stage III (GAI sampling) and the ablation. The candidate budget is the learning section's
     (``n_candidates``, ``keep``), so every ablation row ranks the same number of candidates;
     ``n_retr``: retrieved successes per (test scene, type), capped at the budget (the rest are random
-    latents); ``fig5_types``: types evaluated at every training snapshot for Fig. 5 (empty: the first
-    two training types)."""
+    latents); ``fill`` / ``jitter``: how the rest of the budget is filled (random latents, or perturbed
+    retrieved latents: `ragrasp.gai.sampler`). The defaults (10 retrieved, jitter fill, σ = 0.25) were
+    chosen on a validation split of the demo run's *training* objects among {100, 30} x random fill and
+    {30, 10} x jitter (`python -m ragrasp.gai.tune`, docs/results/demo/tune/); the paper's reading, all
+    100 candidates retrieved, is ``n_retr: 100, fill: random``. ``fig5_types``: types evaluated at every
+    training snapshot for Fig. 5 (empty: the first two training types)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     enabled: bool = True
-    n_retr: int = Field(100, ge=0)
+    n_retr: int = Field(10, ge=0)
+    fill: Literal["random", "jitter"] = "jitter"
+    jitter: float = Field(0.25, ge=0)
     seed: int = 0
     fig5: bool = True
     fig5_types: tuple[int, ...] = ()

@@ -53,7 +53,7 @@ def origin_table(samples_root: str | os.PathLike, results: pa.Table, method: str
     rows = []
     for tid in [*sorted(set(tids.tolist())), -1]:
         in_type = np.ones(len(tids), bool) if tid == -1 else tids == tid
-        for name in ("retrieved", "random", "all"):
+        for name in ("retrieved", *(("jittered",) if (origin == "jittered").any() else ()), "random", "all"):
             m = in_type & ((origin == name) if name != "all" else True)
             n = int(m.sum())
             rows.append({"method": method, "origin": name, "type_id": int(tid), "n_kept": n,
@@ -64,13 +64,18 @@ def origin_table(samples_root: str | os.PathLike, results: pa.Table, method: str
 
 def origin_markdown(tables: list[pa.Table]) -> str:
     """The pooled rows of each method: kept share and GSR of retrieved vs random-fill grasps."""
-    lines = ["| method | kept from retrieval | GSR retrieved % | GSR random fill % | GSR all % |", "|---|---|---|---|---|"]
+    jit = any("jittered" in t.column("origin").to_pylist() for t in tables)
+    head = ["method", "kept from retrieval", "GSR retrieved %", *(["GSR jittered %"] if jit else []),
+            "GSR random fill %", "GSR all %"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    fmt = lambda r: f"{r['gsr']:.1f} ({r['n_success']}/{r['n_kept']})" if r and r["n_kept"] else "–"  # noqa: E731
     for t in tables:
         pooled = {r["origin"]: r for r in t.to_pylist() if r["type_id"] == -1}
-        ret, rnd, all_ = pooled["retrieved"], pooled["random"], pooled["all"]
-        fmt = lambda r: f"{r['gsr']:.1f} ({r['n_success']}/{r['n_kept']})" if r["n_kept"] else "–"  # noqa: E731
+        ret, all_ = pooled["retrieved"], pooled["all"]
         share = f"{ret['n_kept']}/{all_['n_kept']} ({100 * ret['n_kept'] / max(all_['n_kept'], 1):.0f} %)"
-        lines.append(f"| {ret['method']} | {share} | {fmt(ret)} | {fmt(rnd)} | {fmt(all_)} |")
+        cells = [ret["method"], share, fmt(ret), *([fmt(pooled.get("jittered"))] if jit else []),
+                 fmt(pooled["random"]), fmt(all_)]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -78,7 +83,7 @@ def _resampled_origins(prof, samples_root: Path, bank_root: Path, out_root: Path
     """Re-run GAI sampling (no simulation) for a run whose shards predate origin records, into
     ``out_root``; refuses unless every re-sampled squeeze pose equals the stored one bit for bit (then the
     origins belong to exactly the grasps the run evaluated)."""
-    from ragrasp.gai.conditioning import model_and_clouds, scene_features
+    from ragrasp.gai.conditioning import comp_model_with_tag, scene_features
     from ragrasp.gai.retrieve import GraspBank
     from ragrasp.gai.sampler import gai_sample_to_store
     from ragrasp.retrieval.index import RetrievalIndex
@@ -86,12 +91,7 @@ def _resampled_origins(prof, samples_root: Path, bank_root: Path, out_root: Path
     scenes = [s for s in list_shards(samples_root) if is_complete(samples_root, s)]
     first = read_shard(samples_root, scenes[0])
     want_tag = first.attrs["model"]
-    for ckpt in sorted((prof.run_dir / "models").glob("nflow*comp*/**/checkpoint.pt")):
-        net, tag, clouds = model_and_clouds(ckpt, prof.pointcloud_root)
-        if tag == want_tag:
-            break
-    else:
-        raise FileNotFoundError(f"{prof.run_dir / 'models'}: no +Comp checkpoint with tag {want_tag}")
+    _, net, tag, clouds = comp_model_with_tag(prof.run_dir / "models", want_tag, prof.pointcloud_root)
     bank = GraspBank(bank_root, RetrievalIndex.load(prof.run_dir / "gai" / "index"))
     feats = dict(zip(scenes, scene_features(net, clouds, scenes)))
     types = sorted({int(t) for t in first.type_id})

@@ -83,7 +83,9 @@ class GraspRequest:
     type_id: int | None = None
     types: str | Sequence[int] | None = None
     candidates_per_grasp: int = 10  # Base's budget: 100 candidates for 10 kept
-    n_retr: int = 100
+    n_retr: int = 10  # Stage III's defaults (`ragrasp.gai.config.Stage3Config`, chosen on a validation split)
+    fill: str = "jitter"  # budget beyond the retrieved latents: jittered retrieved latents or random ones
+    jitter: float = 0.25
     tau: float = 0.5
     seed: int = 0
     table_z: float | str | None = None  # tabletop height in the input frame [m] ("bottom": object's lowest point)
@@ -281,7 +283,7 @@ def grasp_object(loaded: LoadedRun, obj: UserObject, req: GraspRequest, storage_
     for t, k_t in sorted(plan.items()):
         n_t = k_t * req.candidates_per_grasp
         got = retrieve(loaded.bank, feature, t, min(req.n_retr, n_t))
-        arrays, k = gai_candidates(loaded.net, clouds, sid, got, n_t, n_t, req.seed)
+        arrays, k = gai_candidates(loaded.net, clouds, sid, got, n_t, n_t, req.seed, req.fill, req.jitter)
         from_retr[t], n_cand = k, n_cand + n_t
         keep = np.isfinite(arrays["log_prob"])
         if scene is not None:
