@@ -191,3 +191,4 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     held_rows = {r["method"]: r for r in run_held_out(tuned, setting, prof.run_dir / "gai" / "tune").to_pylist()}
     assert list(held_rows) == ["Base", "Base+Comp", "GAI (run)", f"GAI {setting.name}"]
     assert len({r["n_grasps"] for r in held_rows.values()}) == 1 and held_rows["Base"]["diff_vs_Base"] == 0.0
+    assert held_rows["Base+Comp"]["diff_vs_Base+Comp"] == 0.0 and "comp_diff_lo" in held_rows["Base"]

@@ -229,6 +229,9 @@ def run_held_out(run: TunedRun, setting: RetrievalSetting, out: Path) -> pa.Tabl
             "GAI (run)": (pq.read_table(run.gai / "results_base_comp_data_ret.parquet"), {})}  # fmt: skip
     rows[f"GAI {setting.name}"] = (run.gai_results(setting, scenes, (), out / f"held_out_{setting.name}"), {})
     table = compare(rows, "Base")
+    vs_comp = compare(rows, "Base+Comp")  # GAI's own effect: the same model without retrieval
+    for col, new_col in (("diff_vs_Base+Comp", "diff_vs_Base+Comp"), ("diff_lo", "comp_diff_lo"), ("diff_hi", "comp_diff_hi")):
+        table = table.append_column(new_col, vs_comp.column(col))
     note = (f"{len(scenes)} held-out scenes; the setting was chosen on the validation split (validation.md), "
             "this is its one measurement on held-out objects. Base, Base+Comp and GAI (run) are the run's own rows.")
     write_parquet(table, out / f"held_out_{setting.name}.parquet")
