@@ -8,15 +8,16 @@ Owns:
                   logits), head 2 single-label (CE); kind "single" = the Dexonomy-style classifier
                   on the global feature alone; standardisation and NaN fill stored as buffers;
   * ``train``     `train_selector` (seeded, batch = f(seed, step), atomic checkpoints, exact resume,
-                  loss curves) and `load_selector`; head-1 targets are the soft success rates;
+                  loss curves) and `load_selector`; head-1 targets are each type's success rate over the
+                  object's best (``relative``; ``soft`` rates and thresholded rates are the alternatives);
   * ``select``    the selection rule `select_types` (head 1 >= τ -> uniform per grasp, else head-2
                   argmax; τ semantics incl. τ = 1.0 documented there), `retrieved_inputs` (test-time
                   s^retr as the net was trained) and the baselines `SingleLabelSelector`,
                   `RandomSelector`, `OracleSelector`, `DasSelector` (`standard_selectors`: Table 2's set);
   * ``tables``    Table 2 (Parquet + Markdown, object-bootstrap 95 % CIs, types / object) and Fig. 6
                   (GSR and D against τ, Parquet + PNG);
-  * ``synthetic`` / ``experiment``  synthetic ledgers with a known truth and the soft-vs-threshold
-                  head-1 experiment (``python -m ragrasp.das.experiment``).
+  * ``synthetic`` / ``experiment``  synthetic ledgers with a known truth and the head-1 target
+                  experiment (relative vs soft vs thresholded, high- and low-success regimes; ``python -m ragrasp.das.experiment``).
 
 Must not import: Prefect, ``flows``, ``tasks``, nor the grasp-model training / sampling code (the
 pipeline wires this library in, never the other way round). It reads ``ragrasp.retrieval``

@@ -34,8 +34,11 @@ class SelectorConfig(Versioned, BaseModel):
     #: retrieved objects per scene for s^retr (1 = the paper) and how their rates are combined
     k_retrieved: int = Field(1, ge=1)
     weighting: Literal["inverse_distance", "uniform"] = "inverse_distance"
-    #: head-1 targets: the scene's own success rates ("soft", chosen) or 1[rate >= head1_bar]
-    head1_targets: Literal["soft", "threshold"] = "soft"
+    #: head-1 targets: each rate over the scene's best rate ("relative", the default: τ thresholds
+    #: success *relative to the object's best type*, which keeps τ meaningful when absolute rates are
+    #: low), the scene's own success rates ("soft") or 1[rate >= head1_bar] ("threshold");
+    #: measured in `ragrasp.das.experiment`
+    head1_targets: Literal["soft", "threshold", "relative"] = "relative"
     head1_bar: float = Field(0.5, gt=0, lt=1)
     hidden: int = Field(256, ge=4)
     n_blocks: int = Field(2, ge=0)

@@ -2,10 +2,15 @@
 
 Targets from each training scene's *own* ledger rates r (T,), NaN where a type was not evaluated:
 
-* head 1 (BCE with logits): ``soft`` = r itself, so sigmoid(head 1) estimates the success rate and
+* head 1 (BCE with logits), ``relative`` (the default) or ``soft``, see below. ``soft`` = r itself, so sigmoid(head 1) estimates the success rate and
   τ thresholds an estimated rate, as the paper describes τ; ``threshold`` = 1[r >= head1_bar] (the
   rejected alternative: τ in [0.3, 0.9] then hardly changes the candidate set, measured in
-  `ragrasp.das.experiment`). NaN entries are masked out of the loss.
+  `ragrasp.das.experiment`); ``relative`` = r / max_t r (0 where nothing succeeded): "this type
+  succeeds at least a fraction τ as often as the object's best type". Soft targets make τ an absolute
+  success bar, so where every rate is low (our Stage I: 7-33 % per type) no type ever reaches
+  τ >= 0.5 and DAS collapses to its head 2; relative targets keep the τ sweep meaningful there and
+  match soft targets where rates are high (`ragrasp.das.experiment`, both regimes), hence the default.
+  NaN entries are masked out of the loss.
 * head 2 (CE): a uniform distribution over the types that tie for the scene's highest rate; a
   scene whose best rate is 0 (nothing succeeded) carries no "most probable type" and is weighted 0.
 
@@ -55,8 +60,13 @@ def selector_targets(rates: np.ndarray, cfg: SelectorConfig) -> dict[str, np.nda
     r = np.asarray(rates, dtype=np.float64)
     fin = np.isfinite(r)
     r0 = np.where(fin, r, 0.0)
-    y1 = r0 if cfg.head1_targets == "soft" else (r0 >= cfg.head1_bar).astype(np.float64)
     best = np.where(fin, r, -np.inf).max(axis=1, keepdims=True)
+    if cfg.head1_targets == "soft":
+        y1 = r0
+    elif cfg.head1_targets == "relative":
+        y1 = np.where(best > 0, r0 / np.where(best > 0, best, 1.0), 0.0)
+    else:
+        y1 = (r0 >= cfg.head1_bar).astype(np.float64)
     tie = fin & (r >= best)
     y2 = tie / np.maximum(tie.sum(1, keepdims=True), 1)
     w2 = (best[:, 0] > 0).astype(np.float64)
