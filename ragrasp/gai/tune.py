@@ -208,7 +208,7 @@ def run_validation(run: TunedRun, settings: list[RetrievalSetting], val_fraction
                                                                                "kept_retrieved": 0.0})}  # fmt: skip
     for s in settings:
         res = run.gai_results(s, scenes, val_objects, out / s.name)
-        rows[s.name] = (res, {"n_retr": s.n_retr, "fill": s.fill, "jitter": s.jitter,
+        rows[s.name] = (res, {"n_retr": s.n_retr, "fill": s.fill, "jitter": s.jitter if s.fill == "jitter" else 0.0,
                               "kept_retrieved": _kept_retrieved(out / s.name / "samples")})  # fmt: skip
     table = compare(rows, "comp_random")
     note = (f"Validation split: {len(val_objects)} of {len(set(run.index.object_ids))} training objects "
