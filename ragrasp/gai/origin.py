@@ -19,14 +19,14 @@ import pyarrow as pa
 from ragrasp.dataset.store import is_complete, list_shards, read_shard
 from ragrasp.gai.ablation import GAI, GT_RET
 
-__all__ = ["RETRIEVAL_ROWS", "origin_markdown", "origin_table"]
+__all__ = ["RETRIEVAL_ROWS", "kept_origins", "origin_markdown", "origin_table"]
 
 #: the retrieval rows of Table 4 in a run's ``gai`` folder: (samples folder, per-grasp results file, method)
 RETRIEVAL_ROWS = (("samples_gt_ret", "results_base_comp_ret.parquet", GT_RET),
                   ("samples_gai", "results_base_comp_data_ret.parquet", GAI))  # fmt: skip
 
 
-def _origins(samples_root: Path) -> dict[str, str]:
+def kept_origins(samples_root: Path) -> dict[str, str]:
     """{results record id: origin} for every shard that records origins (older shards do not)."""
     out: dict[str, str] = {}
     for sid in list_shards(samples_root):
@@ -43,7 +43,7 @@ def _origins(samples_root: Path) -> dict[str, str]:
 def origin_table(samples_root: str | os.PathLike, results: pa.Table, method: str) -> pa.Table | None:
     """Rows (method, origin, type_id, n_kept, n_success, gsr %) per type and pooled (type_id -1); None
     when the shards record no origins."""
-    origins = _origins(Path(samples_root))
+    origins = kept_origins(Path(samples_root))
     if not origins:
         return None
     rids = results.column("record_id").to_pylist()
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         for samples, results, method in RETRIEVAL_ROWS:
             bank_root = banks[samples]
             root = gai / samples
-            if not _origins(root):
+            if not kept_origins(root):
                 root = _resampled_origins(prof, root, bank_root, Path(tmp) / samples)
             tables.append(origin_table(root, pq.read_table(gai / results), method))
     print(origin_markdown(tables))

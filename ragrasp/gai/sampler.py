@@ -70,6 +70,12 @@ class GaiReport:
         return self.n_kept_from_retrieval / self.n_kept if self.n_kept else float("nan")
 
 
+def _n_jittered(fill: str, k: int, n: int) -> int:
+    """Candidates that are perturbed retrieved latents: the fill beyond ``k`` retrieved, when jittering
+    (and something was retrieved to perturb)."""
+    return n - k if fill == "jitter" and 0 < k < n else 0
+
+
 @torch.no_grad()
 def gai_candidates(model, clouds: SceneClouds, test_scene: str, retrieved: Retrieved, n: int, keep: int,
                    seed: int = 0, fill: Fill = "random", jitter: float = 0.25) -> tuple[dict[str, np.ndarray], int]:  # fmt: skip
@@ -90,7 +96,7 @@ def gai_candidates(model, clouds: SceneClouds, test_scene: str, retrieved: Retri
         z = model.latents_of(torch.as_tensor(retrieved.squeeze[rows][None]), clouds([sid]), tid, complete=False)
         zr.append(z[0][0])
         zt.append(z[1][0])
-    jittered = fill == "jitter" and k > 0
+    jittered = _n_jittered(fill, k, n) > 0
     if k < n:
         gen = torch.Generator().manual_seed(derive_seed(seed + 1, f"{test_scene}#{retrieved.type_id}"))
         if jittered:
@@ -146,7 +152,7 @@ def gai_sample_to_store(model, tag: str, clouds: SceneClouds, bank: GraspBank, t
             origin += arrays.pop("origin").tolist()
             groups.append((int(t), arrays))
             from_retrieval[str(t)] = k
-            jittered[str(t)] = n_t - k if fill == "jitter" and k > 0 else 0
+            jittered[str(t)] = _n_jittered(fill, k, n_t)
             report.n_jittered += jittered[str(t)]
             report.n_candidates += n_t
             report.n_from_retrieval += k

@@ -165,12 +165,11 @@ class TunedRun:
 
 
 def _kept_retrieved(samples: Path) -> float:
-    got = total = 0
-    for sid in list_shards(samples):
-        origin = read_shard(samples, sid).attrs.get("origin", [])
-        got += sum(o != "random" for o in origin)
-        total += len(origin)
-    return got / total if total else float("nan")
+    """Share of kept grasps that are retrieved latents or jittered copies (the shards' origin records)."""
+    from ragrasp.gai.origin import kept_origins
+
+    origin = list(kept_origins(samples).values())
+    return sum(o != "random" for o in origin) / len(origin) if origin else float("nan")
 
 
 def compare(rows: dict[str, tuple[pa.Table, dict]], reference: str, n_boot: int = 1000) -> pa.Table:
