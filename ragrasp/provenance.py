@@ -20,8 +20,11 @@ from pathlib import Path
 _PACKAGE = Path(__file__).resolve().parent
 _SUFFIXES = (".py", ".yaml", ".json")
 
-#: Parts of ragrasp that every stage uses; always part of a scoped version.
-BASE: tuple[str, ...] = ("profiles", "config", "errors", "atomic", "validation", "__init__")
+#: Parts of ragrasp that every stage uses; always part of a scoped version. The profile YAML files
+#: are not: a profile's values reach a task only as its inputs (config objects), which are part of
+#: every cache key already, so a profile edit recomputes exactly the tasks whose settings it changes
+#: (hashing the files made a comment in `gai.yaml` re-run Stage 0). No task loads a profile itself.
+BASE: tuple[str, ...] = ("config", "errors", "atomic", "validation", "__init__")
 
 
 def _unit_files(unit: str, package: Path) -> list[Path]:

@@ -97,9 +97,13 @@ def random_sample_task(checkpoint: Path, *, spec: SampleSpec, cfg: Stage3Config,
 @task(name="evaluate-samples", **cached_options(code=GAI_CODE))
 def evaluate_samples_task(samples: Path | tuple, test_scenes: list[str], objects_cfg: ObjectSetConfig,
                           protocol: EvalProtocol, out_path: Path) -> Path:  # fmt: skip
-    """Evaluate every grasp of a samples store (verdicts written back); per-grasp results Parquet."""
+    """Evaluate every grasp of a samples store; the per-grasp results Parquet is the only output.
+
+    The samples store is left untouched (no verdict write-back): the sampling task that made it has a
+    cache record older than any write here, so writing into it would make the cache's mtime check
+    distrust that record and re-sample every Stage III / Fig. 5 / Stage II store on a resumed run."""
     root = samples[0] if isinstance(samples, tuple) else samples
-    table = evaluate_store(root, test_scenes, object_set(objects_cfg), protocol=protocol, workers=1)
+    table = evaluate_store(root, test_scenes, object_set(objects_cfg), protocol=protocol, workers=1, write_back=False)
     return write_parquet(table, out_path)
 
 

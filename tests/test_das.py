@@ -175,6 +175,9 @@ def test_targets_soft_threshold_and_ties():
     assert SelectorConfig().head1_targets == "relative"  # the default: rates over the object's best
     np.testing.assert_allclose(rel["y1"], [[1.0, 0.5, 0.25, 0.0], [0, 0, 0, 0]])  # nothing succeeded -> all 0
     np.testing.assert_allclose(rel["y2"], [[1, 0, 0, 0], [1 / 3, 1 / 3, 0, 1 / 3]])
+    rthr = selector_targets(np.array([[0.2, 0.1, 0.15, np.nan], [0.0, 0.0, np.nan, 0.0]]),
+                            SelectorConfig(head1_targets="relative_threshold", head1_bar=0.7))  # fmt: skip
+    np.testing.assert_array_equal(rthr["y1"], [[1, 0, 1, 0], [0, 0, 0, 0]])  # 0.15 >= 0.7 x 0.2; none when best is 0
 
 
 # ------------------------------------------------------------------------------------------------ τ semantics
@@ -340,3 +343,34 @@ def test_package_imports_stay_inside_its_contract():
                 [node.module or ""] if isinstance(node, ast.ImportFrom) else [])  # fmt: skip
             for name in names:
                 assert not any(name == f or name.startswith(f + ".") for f in forbidden), (path.name, name)
+
+
+# ------------------------------------------------------------------------------------------------ validation split
+
+
+def test_validate_variants_trains_without_validation_objects_and_picks_by_the_declared_rule(tmp_path):
+    from ragrasp.das.validate import pick, subset_index, validate_variants
+
+    data = synthetic_type_data(n_train_objects=16, n_test_objects=2, seed=5)
+    base = SelectorConfig(hidden=32, head_hidden=16, max_iter=60, val_fraction=0.0, ckpt_every=10_000)
+    variants = {"relative": {}, "thr": {"head1_targets": "relative_threshold", "head1_bar": 0.5, "weight_decay": 0.0,
+                                        "max_iter_factor": 2}}  # fmt: skip
+    table = validate_variants(data.index, data.table, base, tmp_path, variants=variants, val_fraction=0.25, keep=10)
+    rows = table.to_pylist()
+    n_val = rows[0]["n_val_objects"]
+    assert n_val == 4 and all(r["n_val_objects"] == n_val for r in rows)
+    # every selector was trained on the other 12 objects' scenes only
+    for name in ("single", "relative", "thr"):
+        state = torch.load(tmp_path / name / "checkpoint.pt", weights_only=False)
+        assert state["data"]["n_train"] == len(data.index) - rows[0]["n_val_scenes"]
+    thr_state = torch.load(tmp_path / "thr" / "checkpoint.pt", weights_only=False)
+    assert thr_state["step"] == 120 and thr_state["config"]["weight_decay"] == 0.0
+    by = {(r["selector"], r["mode"], r["tau"]): r for r in rows if r["selector"].startswith(("relative", "thr"))}
+    assert by[("relative", "exact", 1.0)] == {**by[("relative", "exact", 1.1)], "tau": 1.0}  # exact 1.0 = head 2
+    oracle = next(r for r in rows if r["selector"] == "oracle")
+    assert all(oracle["expected_success"] >= r["expected_success"] - 1e-9 for r in rows)  # the upper bound
+    choice = pick(table, tolerance=100.0)  # every reading qualifies: the most types per object wins
+    assert choice["types_per_object"] == max(r["types_per_object"] for r in rows if r["tau"] == 1.0)
+    assert pick(table, tolerance=-100.0)["selector"] is None
+    assert subset_index(data.index, {data.index.object_ids[0]}).object_ids == (data.index.object_ids[0],) * \
+        data.index.object_ids.count(data.index.object_ids[0])

@@ -30,7 +30,7 @@ def test_models_edit_changes_models_scope_only(package_copy):
     assert after[()] != before[()]  # the unscoped version still covers everything
 
 
-@pytest.mark.parametrize("edited", ["sim/metrics.py", "errors.py", "profiles/tiny.yaml", "config.py"])
+@pytest.mark.parametrize("edited", ["sim/metrics.py", "errors.py", "config.py"])
 def test_shared_or_imported_edit_changes_synthesis_scope(package_copy, edited):
     before = code_version(*SYNTH, package=package_copy)
     path = package_copy / edited
@@ -38,12 +38,34 @@ def test_shared_or_imported_edit_changes_synthesis_scope(package_copy, edited):
     assert code_version(*SYNTH, package=package_copy) != before
 
 
+def test_profile_edit_changes_no_scope(package_copy):
+    """Profile values reach tasks as inputs (part of every key), so the YAML files are not code."""
+    before = {s: code_version(*s, package=package_copy) for s in [SYNTH, (*SYNTH, "models", "gai", "das")]}
+    path = package_copy / "profiles" / "gai.yaml"
+    path.write_text(path.read_text() + "\n# edited\n")
+    assert {s: code_version(*s, package=package_copy) for s in before} == before
+    assert not any(p.parent.name == "profiles" and p.suffix == ".yaml" for p in
+                   (package_copy / u for u in code_units(*SYNTH, package=package_copy)))
+
+
+def test_no_task_module_loads_a_profile():
+    """The premise of leaving profiles out of code versions: tasks get config objects, never a profile."""
+    import ast
+
+    tasks_dir = PACKAGE.parent / "tasks"
+    for path in tasks_dir.glob("*.py"):
+        names = {a.name for node in ast.walk(ast.parse(path.read_text())) if isinstance(node, ast.ImportFrom)
+                 for a in node.names}  # fmt: skip
+        assert not names & {"load_profile", "Profile"}, path
+
+
 def test_imports_are_followed(package_copy):
     """A scope covers what its packages import, module by module: Stage 0 reaches `config`, which
     imports two small torch-free settings modules (`gai/config.py`, `models/train_settings.py`), but
     not the model code itself; a new import of model code pulls that file in."""
     units = code_units("synthesis", package=package_copy)
-    assert {"synthesis", "sim", "hand", "objects", "dataset", "errors", "atomic", "profiles"} <= set(units)
+    assert {"synthesis", "sim", "hand", "objects", "dataset", "errors", "atomic"} <= set(units)
+    assert "profiles" not in units
     assert "bench" not in units and "das" not in units
 
     def edit_changes_synthesis_scope(rel: str) -> bool:
@@ -94,7 +116,10 @@ def test_code_version_known_answer_and_what_it_ignores(tmp_path):
     only, not on where the tree lives, its mtimes, bytecode or non-source files."""
     pkg = _tiny_package(tmp_path / "a" / "ragrasp")
     assert code_version(package=pkg) == "d3990a222f297e60"
-    assert code_version("sim", package=pkg) == code_version(package=pkg)  # sim + BASE is the whole tree
+    bare = _tiny_package(tmp_path / "c" / "ragrasp")
+    (bare / "profiles" / "tiny.yaml").unlink()
+    # sim + BASE is the whole tree but the profile YAML (profile values are task inputs, not code)
+    assert code_version("sim", package=pkg) == code_version(package=bare) != code_version(package=pkg)
     elsewhere = _tiny_package(tmp_path / "b" / "deeper" / "ragrasp")
     assert code_version(package=elsewhere) == code_version(package=pkg)
     (pkg / "sim" / "__pycache__").mkdir()

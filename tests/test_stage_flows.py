@@ -66,11 +66,12 @@ def test_synthesize_task_writes_a_synth_shard_and_yield(stage_profile):
 def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_profile):
     """The whole RAGrasp chain on 3 objects, then the leakage guards: no held-out object in D^succ,
     the retrieval index, the completion training scenes or the Stage I ledger (the statistics Stage II
-    reads), and held-out verdicts written back by evaluation never land in a store retrieval reads."""
+    reads), held-out verdicts never land in a store retrieval reads, and a second run of the chain is
+    served from the cache (no sampling task re-runs: evaluation does not touch the sample stores)."""
     import json
 
     from prefect.client.orchestration import get_client
-    from prefect.client.schemas.filters import TaskRunFilter, TaskRunFilterName
+    from prefect.client.schemas.filters import TaskRunFilter, TaskRunFilterFlowRunId, TaskRunFilterName
     from prefect.context import get_run_context
 
     from flows.das import stage2_stage
@@ -154,7 +155,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
         assert 0.0 <= r["gsr"] <= 100.0 and (r["gsr_lo"] <= r["gsr"] <= r["gsr_hi"] or r["gsr_lo"] != r["gsr_lo"])
     gai_store = prof.run_dir / "gai" / "samples_gai"
     assert sorted(list_shards(gai_store)) == sorted(run.held_out)
-    assert all(read_shard(gai_store, s).evaluated.all() for s in run.held_out)
+    assert not any(read_shard(gai_store, s).evaluated.any() for s in run.held_out)  # verdicts live in results only
     assert {parse_scene_id(s)[0] for s in list_shards(s1.succ_root)} == train  # unchanged by Stage III
     fractions = s3["retrieved_fraction"]
     assert 0.0 < fractions["Base+Comp+Ret"] <= 1.0  # Stage 0 grasps of every type exist
@@ -169,6 +170,21 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert t2["das_tau1.1"]["gsr"] == t2["single"]["gsr"] and t2["das_tau1.1"]["d"] == t2["single"]["d"]
     assert s2["distinct_plans"] < len(t2)  # identical plans were sampled once
     assert (prof.run_dir / "das" / "fig6.png").stat().st_size > 1000
+
+    # a resumed run is served from the cache: no Stage III / Fig. 5 / Stage II store is sampled or evaluated again
+    # (evaluation used to write verdicts into the sample stores, which made every sampling record stale)
+    import time
+
+    *_, second_id = stages()
+    heavy_names = ("stage3-", "evaluate-samples")
+    for _ in range(60):  # task-run states reach the server as events, a moment after the flow returns
+        with get_client(sync_client=True) as client:
+            again = client.read_task_runs(task_run_filter=TaskRunFilter(flow_run_id=TaskRunFilterFlowRunId(any_=[second_id])))
+        heavy = [r for r in again if r.name.startswith(heavy_names)]
+        if heavy and all(r.state.is_final() for r in heavy):
+            break
+        time.sleep(0.5)
+    assert heavy and not [(r.name, r.state.name) for r in heavy if r.state.name != "Cached"]
 
     # Stage I's parallel benchmark re-collects the run's own Stage I: same ledger and grasps on 1 and 2 workers
     from ragrasp.bench.stage1 import measure

@@ -36,9 +36,10 @@ class SelectorConfig(Versioned, BaseModel):
     weighting: Literal["inverse_distance", "uniform"] = "inverse_distance"
     #: head-1 targets: each rate over the scene's best rate ("relative", the default: τ thresholds
     #: success *relative to the object's best type*, which keeps τ meaningful when absolute rates are
-    #: low), the scene's own success rates ("soft") or 1[rate >= head1_bar] ("threshold");
-    #: measured in `ragrasp.das.experiment`
-    head1_targets: Literal["soft", "threshold", "relative"] = "relative"
+    #: low), the scene's own success rates ("soft"), 1[rate >= head1_bar] ("threshold") or
+    #: 1[rate >= head1_bar x best rate] ("relative_threshold": binary "feasible" labels, the paper's
+    #: wording, on the relative scale); measured in `ragrasp.das.experiment` and `ragrasp.das.validate`
+    head1_targets: Literal["soft", "threshold", "relative", "relative_threshold"] = "relative"
     head1_bar: float = Field(0.5, gt=0, lt=1)
     hidden: int = Field(256, ge=4)
     n_blocks: int = Field(2, ge=0)

@@ -10,6 +10,10 @@ Targets from each training scene's *own* ledger rates r (T,), NaN where a type w
   success bar, so where every rate is low (our Stage I: 7-33 % per type) no type ever reaches
   τ >= 0.5 and DAS collapses to its head 2; relative targets keep the τ sweep meaningful there and
   match soft targets where rates are high (`ragrasp.das.experiment`, both regimes), hence the default.
+  ``relative_threshold`` = 1[r >= head1_bar x max_t r] (0 where nothing succeeded): binary
+  "feasible" labels as the paper words head 1, on the relative scale; trained without weight decay
+  its confident logits pass float32 saturation, so float32 τ = 1.0 admits several types
+  (`ragrasp.das.validate` compares it with the default on a validation split of training objects).
   NaN entries are masked out of the loss.
 * head 2 (CE): a uniform distribution over the types that tie for the scene's highest rate; a
   scene whose best rate is 0 (nothing succeeded) carries no "most probable type" and is weighted 0.
@@ -65,6 +69,8 @@ def selector_targets(rates: np.ndarray, cfg: SelectorConfig) -> dict[str, np.nda
         y1 = r0
     elif cfg.head1_targets == "relative":
         y1 = np.where(best > 0, r0 / np.where(best > 0, best, 1.0), 0.0)
+    elif cfg.head1_targets == "relative_threshold":
+        y1 = ((best > 0) & (r0 >= cfg.head1_bar * best)).astype(np.float64)
     else:
         y1 = (r0 >= cfg.head1_bar).astype(np.float64)
     tie = fin & (r >= best)

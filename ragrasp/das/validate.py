@@ -1,0 +1,193 @@
+"""DAS settings chosen on a validation split of the *training* objects, never on held-out ones.
+
+Table 2 measures selectors on held-out objects once; which head-1 targets, schedule and τ reading
+(exact logits or float32 sigmoids, `ragrasp.das.select`) to report is decided here, on a finished run:
+
+1. a seeded ``val_fraction`` of the run's training objects becomes the validation split V;
+2. every variant (and the single-label baseline) is trained on the other training objects only
+   (their own index rows and Stage I ledger rows; leave-self-out retrieval among them);
+3. V's scenes get their s^retr from those objects alone, as held-out scenes would, and each
+   selector's type plan (``keep`` grasps per scene) is scored with V's own Stage I ledger rates
+   as the truth: the expected success of the chosen types and the distinct types per object.
+
+Nothing is simulated, so this is cheap (seconds per variant) and it never reads a held-out verdict;
+the caveat is that Stage I rates come from +Comp random latents, not from GAI sampling, so the
+numbers rank variants rather than predict Table 2.
+
+``python -m ragrasp.das.validate --profile demo [--storage-root DIR] [--variants NAME ...]`` writes
+``<run>/das/validate/validation.{md,parquet}`` and prints JSON (last line): the rows and the variant
+the declared rule picks (the issue's τ = 1.0 target read on V: most types per object at τ = 1.0
+among variants whose expected success there is within ``--tolerance`` points of single-label).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from ragrasp.atomic import write_parquet, write_text
+from ragrasp.das.data import SuccessTable, retrieved_rates
+from ragrasp.das.model import SelectorConfig
+from ragrasp.das.select import TABLE2_TAUS, DasSelector, RandomSelector, SingleLabelSelector, TypeSelector
+from ragrasp.das.train import load_selector, split_objects, train_selector
+from ragrasp.retrieval.index import RetrievalIndex
+
+__all__ = ["VARIANTS", "pick", "subset_index", "validate_variants", "validation_markdown"]
+
+#: Named head-1 variants (overrides of the run's Stage II selector settings). "saturating" schedules
+#: drop weight decay and train 4x longer so that confident head-1 logits can pass float32 saturation.
+VARIANTS: dict[str, dict] = {
+    "relative": {},
+    "relative_saturating": {"weight_decay": 0.0, "max_iter_factor": 4},
+    "relative_threshold0.5_saturating": {"head1_targets": "relative_threshold", "head1_bar": 0.5,
+                                         "weight_decay": 0.0, "max_iter_factor": 4},  # fmt: skip
+    "relative_threshold0.8_saturating": {"head1_targets": "relative_threshold", "head1_bar": 0.8,
+                                         "weight_decay": 0.0, "max_iter_factor": 4},  # fmt: skip
+}
+
+
+def subset_index(index: RetrievalIndex, keep_objects: set[str]) -> RetrievalIndex:
+    """The index rows of ``keep_objects`` only (order kept)."""
+    rows = [i for i, o in enumerate(index.object_ids) if o in keep_objects]
+    return RetrievalIndex(tuple(index.scene_ids[i] for i in rows), tuple(index.object_ids[i] for i in rows),
+                          index.features[rows])  # fmt: skip
+
+
+def variant_config(base: SelectorConfig, overrides: Mapping) -> SelectorConfig:
+    """``base`` with a variant's overrides (``max_iter_factor`` scales the base schedule)."""
+    over = dict(overrides)
+    factor = int(over.pop("max_iter_factor", 1))
+    return base.model_copy(update={**over, "max_iter": base.max_iter * factor})
+
+
+def _score(picks: np.ndarray, truth: np.ndarray, type_ids: Sequence[int], objects: Sequence[str]) -> dict[str, float]:
+    """Expected success % of the chosen types (V's ledger rates) and distinct types per object."""
+    col = {int(t): j for j, t in enumerate(type_ids)}
+    cols = np.vectorize(col.__getitem__)(picks)
+    chosen = np.take_along_axis(np.nan_to_num(truth, nan=0.0), cols, axis=1)
+    per_object: dict[str, set[int]] = {}
+    for o, row in zip(objects, picks):
+        per_object.setdefault(o, set()).update(int(x) for x in row)
+    return {"expected_success": 100.0 * float(chosen.mean()),
+            "types_per_object": float(np.mean([len(v) for v in per_object.values()]))}  # fmt: skip
+
+
+def validate_variants(
+    index: RetrievalIndex,
+    table: SuccessTable,
+    base: SelectorConfig,
+    out_dir: str | Path,
+    *,
+    variants: Mapping[str, Mapping] = VARIANTS,
+    val_fraction: float = 0.25,
+    split_seed: int = 0,
+    keep: int = 10,
+    taus: Sequence[float] = TABLE2_TAUS,
+    seed: int = 0,
+) -> pa.Table:
+    """One row per (selector, τ mode, τ) on V; selectors are cached (resumed) under ``out_dir``."""
+    out_dir = Path(out_dir)
+    val = split_objects(index.object_ids, val_fraction, split_seed)
+    if not val:
+        raise ValueError(f"validation split of {len(set(index.object_ids))} training objects is empty "
+                         "(DAS validation needs >= 2 training objects)")  # fmt: skip
+    train_index = subset_index(index, set(index.object_ids) - val)
+    vrows = [i for i, o in enumerate(index.object_ids) if o in val]
+    v_scenes = [index.scene_ids[i] for i in vrows]
+    v_objects = [index.object_ids[i] for i in vrows]
+    v_feats = index.features[vrows]
+    truth = table.rates[table.rows(v_scenes, where="validation ledger")]
+    fixed = {"val_fraction": 0.0, "seed": int(seed)}
+    rows: list[dict] = []
+
+    def add(selector: TypeSelector, name: str, mode: str, tau: float, s: np.ndarray | None) -> None:
+        picks = selector.select(v_feats, s, keep, seed, scene_ids=v_scenes)
+        rows.append({"selector": name, "mode": mode, "tau": float(tau), "n_val_objects": len(val),
+                     "n_val_scenes": len(v_scenes), **_score(picks, truth, selector.type_ids, v_objects)})  # fmt: skip
+
+    single_cfg = base.model_copy(update={**fixed, "kind": "single"})
+    single = load_selector(train_selector(single_cfg, train_index, table, out_dir / "single"))
+    add(SingleLabelSelector(single), "single", "-", float("nan"), None)
+    add(RandomSelector(single.type_ids), "random", "-", float("nan"), None)
+    best = np.nanargmax(np.nan_to_num(truth, nan=-1.0), axis=1)
+    oracle_picks = np.repeat(np.asarray(single.type_ids)[best][:, None], keep, axis=1)
+    rows.append({"selector": "oracle", "mode": "-", "tau": float("nan"), "n_val_objects": len(val),
+                 "n_val_scenes": len(v_scenes), **_score(oracle_picks, truth, single.type_ids, v_objects)})  # fmt: skip
+    for name, over in variants.items():
+        cfg = variant_config(base, {**over, **fixed, "kind": "das"})
+        net = load_selector(train_selector(cfg, train_index, table, out_dir / name))
+        s = retrieved_rates(train_index, table, v_feats, k=cfg.k_retrieved, weighting=cfg.weighting)[0]
+        for mode in ("exact", "float32"):
+            for tau in taus:
+                add(DasSelector(net, float(tau), mode), name, mode, float(tau), s)
+    return pa.Table.from_pylist(rows)
+
+
+def pick(table: pa.Table, tolerance: float = 2.0) -> dict:
+    """The declared rule: among (variant, mode) readings of τ = 1.0 whose expected success is within
+    ``tolerance`` points of single-label, the most types per object (ties: table order, so the
+    default variant wins a tie)."""
+    rows = table.to_pylist()
+    single = next(r for r in rows if r["selector"] == "single")
+    ok = [r for r in rows if r["tau"] == 1.0 and r["expected_success"] >= single["expected_success"] - tolerance]
+    if not ok:
+        return {"selector": None, "reason": f"no τ = 1.0 reading within {tolerance} points of single-label"}
+    best = max(ok, key=lambda r: r["types_per_object"])  # max keeps the first of equals
+    return {"selector": best["selector"], "mode": best["mode"], "expected_success": best["expected_success"],
+            "types_per_object": best["types_per_object"], "single_expected_success": single["expected_success"],
+            "single_types_per_object": single["types_per_object"]}  # fmt: skip
+
+
+def validation_markdown(table: pa.Table, choice: dict, title: str) -> str:
+    rows = table.to_pylist()
+    n_obj, n_sc = rows[0]["n_val_objects"], rows[0]["n_val_scenes"]
+    lines = [f"# {title}", "",
+             f"Validation split: {n_obj} training objects ({n_sc} scenes), excluded from every selector's training",
+             "and from retrieval; truth = their own Stage I per-type rates (+Comp random latents), so the",
+             "numbers rank settings, they do not predict Table 2. No held-out object is read.", "",
+             "| selector | τ mode | τ | expected success % | types / object |", "|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        tau = "–" if not np.isfinite(r["tau"]) else f"{r['tau']:g}"
+        lines.append(f"| {r['selector']} | {r['mode']} | {tau} | {r['expected_success']:.1f} | {r['types_per_object']:.2f} |")
+    lines += ["", f"Rule (most types / object at τ = 1.0 within 2 points of single-label): `{json.dumps(choice)}`", ""]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import torch
+
+    from ragrasp.config import load_profile
+    from ragrasp.validation import validate_config
+
+    torch.set_num_threads(1)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--profile", default="demo")
+    ap.add_argument("--storage-root", default=None, help="the finished run's storage root (default: the profile's)")
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--val-fraction", type=float, default=0.25)
+    ap.add_argument("--tolerance", type=float, default=2.0)
+    args = ap.parse_args(argv)
+    prof = load_profile(args.profile, {"storage_root": args.storage_root} if args.storage_root else None)
+    gai = prof.run_dir / "gai"
+    index = RetrievalIndex.load(gai / "index")
+    table = SuccessTable.from_ledger(gai / "stage1_ledger.parquet")
+    base = validate_config(SelectorConfig, {**prof.stage2.selector, "seed": prof.stage2.seed}, "stage2.selector")
+    out = prof.run_dir / "das" / "validate"
+    result = validate_variants(index, table, base, out, variants={k: VARIANTS[k] for k in args.variants},
+                               val_fraction=args.val_fraction, keep=prof.learning.keep, seed=prof.stage2.seed)  # fmt: skip
+    choice = pick(result, args.tolerance)
+    md = validation_markdown(result, choice, f"{prof.name}: DAS settings on a validation split of training objects")
+    write_parquet(result, out / "validation.parquet")
+    write_text(md, out / "validation.md")
+    print(md)
+    print(json.dumps({"choice": choice, "rows": result.to_pylist()}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
