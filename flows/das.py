@@ -21,6 +21,7 @@ from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.das import SelectorConfig
+from ragrasp.das.validate import can_validate
 from ragrasp.models.sampling import parse_scene_id
 from ragrasp.stage2.plans import plan_hash
 from ragrasp.validation import validate_config
@@ -39,10 +40,16 @@ def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_resu
     sel = {kind: validate_config(SelectorConfig, {**cfg.selector, "kind": kind, "seed": cfg.seed}, "stage2.selector")
            for kind in ("das", "single")}  # fmt: skip
     ckpts = {k: t.train_selector.submit(c, s1.index, s1.ledger, out / k) for k, c in sel.items()}
+    train_objects = [parse_scene_id(s)[0] for s in run.train_scenes]
+    points = None
+    if cfg.operating_points and can_validate(train_objects, cfg.val_fraction):
+        points = t.operating_points.submit(sel["das"], s1.index, s1.ledger, out / "validate", cfg, prof.learning.keep)
+    elif cfg.operating_points:
+        print(f"stage 2: no div / succ rows ({len(set(train_objects))} training objects: a validation split needs >= 3)")
     ckpt = run.checkpoints[COMP_METHOD]
     plans = t.type_plans(ckpts["das"], ckpts["single"], comp_ckpt=ckpt, index_dir=s1.index, ledger_path=s1.ledger,
                          oracle_results=oracle_results, test_scenes=run.held_out, pointcloud_root=prof.pointcloud_root,
-                         cfg=cfg, keep=prof.learning.keep)  # fmt: skip
+                         cfg=cfg, keep=prof.learning.keep, points=points)  # fmt: skip
     by_hash, results = {}, {}
     for name, plan in plans.items():
         key = plan_hash(plan)

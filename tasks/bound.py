@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from tasks.common import _policy, with_storage
-from tasks.das import train_selector_task, type_plans_task
+from tasks.das import operating_points_task, train_selector_task, type_plans_task
 from tasks.evaluation import evaluate_chunk, merge_results
 from tasks.gai import (collect_scene_task, evaluate_samples_task, gai_sample_task, index_task, random_sample_task,
                        train_completion_task)  # fmt: skip
@@ -69,6 +69,7 @@ class StageTasks:
     evaluate_samples = _Bound(evaluate_samples_task)
     train_selector = _Bound(train_selector_task)
     type_plans = _Bound(type_plans_task)
+    operating_points = _Bound(operating_points_task)
 
     def __init__(self, root: Path) -> None:
         self.root = Path(root)

@@ -11,7 +11,9 @@ from prefect import task
 from prefect.artifacts import create_markdown_artifact
 
 from ragrasp.das import DasSelector, SelectorConfig, SuccessTable, load_selector, retrieved_inputs, standard_selectors
+from ragrasp.atomic import write_parquet, write_text
 from ragrasp.das import train_selector, write_fig6, write_table2
+from ragrasp.das.validate import operating_points, validate_variants, validation_markdown
 from ragrasp.gai.config import Stage2Config
 from ragrasp.gai.conditioning import model_and_clouds, scene_features
 from ragrasp.models.sampling import parse_scene_id
@@ -31,10 +33,26 @@ def train_selector_task(cfg: SelectorConfig, index_dir: Path, ledger_path: Path,
     return train_selector(cfg, RetrievalIndex.load(index_dir), SuccessTable.from_ledger(ledger_path), out_dir)
 
 
+@task(name="choose-operating-points", **cached_options(code=DAS_CODE))
+def operating_points_task(cfg: SelectorConfig, index_dir: Path, ledger_path: Path, out_dir: Path, stage2: Stage2Config,
+                          keep: int) -> dict[str, float | None]:  # fmt: skip
+    """τ of "Ours(div)" / "Ours(succ)" from a validation split of the training objects (no held-out data):
+    the configured selector and the single-label baseline retrained without V, scored on V's ledger."""
+    torch.set_num_threads(1)
+    table = validate_variants(RetrievalIndex.load(index_dir), SuccessTable.from_ledger(ledger_path), cfg, out_dir,
+                              variants={"das": {}}, val_fraction=stage2.val_fraction, keep=keep, taus=stage2.taus,
+                              seed=stage2.seed)  # fmt: skip
+    points = operating_points(table, "das", "exact", stage2.tolerance)
+    write_parquet(table, out_dir / "validation.parquet")
+    write_text(validation_markdown(table, {"operating_points": points}, "DAS τ on a validation split of training objects"),
+               out_dir / "validation.md")  # fmt: skip
+    return points
+
+
 @task(name="type-plans", **cached_options(code=DAS_CODE))
 def type_plans_task(das_ckpt: Path, single_ckpt: Path, *, comp_ckpt: Path, index_dir: Path, ledger_path: Path,
                     oracle_results: Path, test_scenes: list[str], pointcloud_root: Path, cfg: Stage2Config,
-                    keep: int) -> dict[str, Plan]:  # fmt: skip
+                    keep: int, points: dict[str, float | None] | None = None) -> dict[str, Plan]:  # fmt: skip
     """{selector name: {test scene: {type: kept grasps}}} for single-label, random, oracle and DAS at
     every tau of ``cfg`` (the whole Stage II section is keyed: a changed selector setting retrains into
     the same checkpoint path, so the path alone would serve stale plans)."""
@@ -49,6 +67,10 @@ def type_plans_task(das_ckpt: Path, single_ckpt: Path, *, comp_ckpt: Path, index
     if cfg.float32_tau_one:
         sel = DasSelector(das, 1.0, "float32", name="das_tau1_float32")
         selectors[sel.name] = sel
+    for point, tau in (points or {}).items():  # same plans as the sweep's τ: sampled once (plan hash)
+        if tau is not None:
+            sel = DasSelector(das, float(tau), name=f"das_{point}_tau{float(tau):g}")
+            selectors[sel.name] = sel
     return {name: plans_from_selections(sel.select(feats, s_retr, keep, cfg.seed, scene_ids=test_scenes), test_scenes)
             for name, sel in selectors.items()}  # fmt: skip
 

@@ -374,3 +374,25 @@ def test_validate_variants_trains_without_validation_objects_and_picks_by_the_de
     assert pick(table, tolerance=-100.0)["selector"] is None
     assert subset_index(data.index, {data.index.object_ids[0]}).object_ids == (data.index.object_ids[0],) * \
         data.index.object_ids.count(data.index.object_ids[0])
+
+
+def test_operating_points_task_chooses_tau_on_training_objects_only(tmp_path):
+    """The Stage II task behind Table 2's div / succ rows: τ from V's ledger, written with its table."""
+    from ragrasp.das.validate import can_validate, operating_points
+    from tasks.das import operating_points_task
+    from ragrasp.gai.config import Stage2Config
+
+    data = synthetic_type_data(n_train_objects=12, n_test_objects=2, seed=6)
+    index_dir = data.index.save(tmp_path / "index")
+    ledger = tmp_path / "ledger.parquet"
+    pq.write_table(data.ledger, ledger)
+    cfg = SelectorConfig(hidden=32, head_hidden=16, max_iter=40, val_fraction=0.0, ckpt_every=10_000)
+    stage2 = Stage2Config(taus=(0.5, 0.9, 1.1))
+    points = operating_points_task.fn(cfg, index_dir, ledger, tmp_path / "validate", stage2, 10)
+    table = pq.read_table(tmp_path / "validate" / "validation.parquet")
+    assert points == operating_points(table, "das", "exact", stage2.tolerance)
+    assert points["succ"] in stage2.taus and (points["div"] is None or points["div"] in stage2.taus)
+    das_rows = {r["tau"]: r for r in table.to_pylist() if r["selector"] == "das" and r["mode"] == "exact"}
+    assert das_rows[points["succ"]]["expected_success"] == max(r["expected_success"] for r in das_rows.values())
+    assert "operating_points" in (tmp_path / "validate" / "validation.md").read_text()
+    assert not can_validate(["a", "a", "b"], 0.25) and can_validate(["a", "b", "c"], 0.25)

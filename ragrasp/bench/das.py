@@ -6,7 +6,9 @@ one JSON object from Stage II's own outputs (`<run>/das/table2.parquet`, `fig6.p
 single_gsr / single_d (the single-label classifier), das_gsr / das_d (DAS at tau = 1.0, exact
 probabilities: by construction the single-label head, see `ragrasp.das.select`), das_f32_gsr /
 das_f32_d (tau = 1.0 with float32 sigmoids, the saturation behaviour), random_gsr / random_d,
-oracle_gsr, tau_sweep (list of {tau, gsr, d, types_per_object}), minutes and first_run_minutes.
+oracle_gsr, tau_sweep (list of {tau, gsr, d, types_per_object}), div_tau / div_gsr / div_d and
+succ_tau / succ_gsr / succ_d (the paper's "Ours(div)" and "Ours(succ)" rows, τ chosen on a
+validation split of training objects: `ragrasp.das.validate`), minutes and first_run_minutes.
 """
 
 from __future__ import annotations
@@ -26,7 +28,18 @@ def summarize(run_dir) -> dict:
             "das_gsr": get("das_tau1", "gsr"), "das_d": get("das_tau1", "d"),
             "das_f32_gsr": get("das_tau1_float32", "gsr"), "das_f32_d": get("das_tau1_float32", "d"),
             "random_gsr": get("random", "gsr"), "random_d": get("random", "d"), "oracle_gsr": get("oracle", "gsr"),
-            "tau_sweep": sweep}  # fmt: skip
+            "tau_sweep": sweep, **_operating_points(rows)}  # fmt: skip
+
+
+def _operating_points(rows: dict[str, dict]) -> dict:
+    """div_* / succ_*: the Table-2 rows whose τ was chosen on a validation split (``das_div_tau<τ>``)."""
+    out = {}
+    for point in ("div", "succ"):
+        name = next((m for m in rows if m.startswith(f"das_{point}_tau")), None)
+        r = rows.get(name, {})
+        out.update({f"{point}_tau": float(name.rsplit("tau", 1)[1]) if name else None,
+                    f"{point}_gsr": r.get("gsr", float("nan")), f"{point}_d": r.get("d", float("nan"))})  # fmt: skip
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

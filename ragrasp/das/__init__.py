@@ -16,6 +16,9 @@ Owns:
                   `RandomSelector`, `OracleSelector`, `DasSelector` (`standard_selectors`: Table 2's set);
   * ``tables``    Table 2 (Parquet + Markdown, object-bootstrap 95 % CIs, types / object) and Fig. 6
                   (GSR and D against τ, Parquet + PNG);
+  * ``validate``  settings and τ chosen on a validation split of the *training* objects (no simulation,
+                  no held-out data): `operating_points` gives Table 2's "Ours(div)" / "Ours(succ)" τ;
+                  ``python -m ragrasp.das.validate`` compares head-1 target variants on a finished run;
   * ``synthetic`` / ``experiment``  synthetic ledgers with a known truth and the head-1 target
                   experiment (relative vs soft vs thresholded, high- and low-success regimes; ``python -m ragrasp.das.experiment``).
 

@@ -37,7 +37,8 @@ from ragrasp.das.select import TABLE2_TAUS, DasSelector, RandomSelector, SingleL
 from ragrasp.das.train import load_selector, split_objects, train_selector
 from ragrasp.retrieval.index import RetrievalIndex
 
-__all__ = ["VARIANTS", "pick", "subset_index", "validate_variants", "validation_markdown"]
+__all__ = ["VARIANTS", "can_validate", "operating_points", "pick", "subset_index", "validate_variants",
+           "validation_markdown"]
 
 #: Named head-1 variants (overrides of the run's Stage II selector settings). "saturating" schedules
 #: drop weight decay and train 4x longer so that confident head-1 logits can pass float32 saturation.
@@ -49,6 +50,12 @@ VARIANTS: dict[str, dict] = {
     "relative_threshold0.8_saturating": {"head1_targets": "relative_threshold", "head1_bar": 0.8,
                                          "weight_decay": 0.0, "max_iter_factor": 4},  # fmt: skip
 }
+
+
+def can_validate(object_ids: Sequence[str], val_fraction: float, split_seed: int = 0) -> bool:
+    """Whether a validation split leaves >= 2 training objects (leave-self-out retrieval needs them)."""
+    n = len(set(object_ids))
+    return n - len(split_objects(tuple(object_ids), val_fraction, split_seed)) >= 2 and n >= 3
 
 
 def subset_index(index: RetrievalIndex, keep_objects: set[str]) -> RetrievalIndex:
@@ -93,9 +100,9 @@ def validate_variants(
     """One row per (selector, τ mode, τ) on V; selectors are cached (resumed) under ``out_dir``."""
     out_dir = Path(out_dir)
     val = split_objects(index.object_ids, val_fraction, split_seed)
-    if not val:
-        raise ValueError(f"validation split of {len(set(index.object_ids))} training objects is empty "
-                         "(DAS validation needs >= 2 training objects)")  # fmt: skip
+    if not can_validate(index.object_ids, val_fraction, split_seed):
+        raise ValueError(f"a validation split of {len(set(index.object_ids))} training objects leaves fewer than 2 "
+                         "to train on (DAS validation needs >= 3 training objects)")  # fmt: skip
     train_index = subset_index(index, set(index.object_ids) - val)
     vrows = [i for i, o in enumerate(index.object_ids) if o in val]
     v_scenes = [index.scene_ids[i] for i in vrows]
@@ -141,6 +148,24 @@ def pick(table: pa.Table, tolerance: float = 2.0) -> dict:
     return {"selector": best["selector"], "mode": best["mode"], "expected_success": best["expected_success"],
             "types_per_object": best["types_per_object"], "single_expected_success": single["expected_success"],
             "single_types_per_object": single["types_per_object"]}  # fmt: skip
+
+
+def operating_points(table: pa.Table, selector: str = "relative", mode: str = "exact",
+                     tolerance: float = 2.0) -> dict[str, float | None]:  # fmt: skip
+    """The paper's two Table-2 points, read off V for one selector's τ sweep (never off held-out data):
+
+    * ``succ``: the τ with the highest expected success (ties: the higher τ);
+    * ``div``: the τ with the most types per object among those whose expected success is within
+      ``tolerance`` points of single-label (ties: the higher success, then the higher τ); None if none.
+    """
+    rows = [r for r in table.to_pylist() if r["selector"] == selector and r["mode"] == mode]
+    if not rows:
+        raise ValueError(f"no rows of selector {selector!r} in mode {mode!r} in the validation table")
+    single = next(r for r in table.to_pylist() if r["selector"] == "single")["expected_success"]
+    succ = max(rows, key=lambda r: (r["expected_success"], r["tau"]))
+    ok = [r for r in rows if r["expected_success"] >= single - tolerance]
+    div = max(ok, key=lambda r: (r["types_per_object"], r["expected_success"], r["tau"])) if ok else None
+    return {"succ": succ["tau"], "div": None if div is None else div["tau"]}
 
 
 def validation_markdown(table: pa.Table, choice: dict, title: str) -> str:

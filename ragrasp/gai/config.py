@@ -67,7 +67,11 @@ class Stage2Config(BaseModel):
     """Stage II (DAS) and the type-conditioned evaluation (Table 2, Fig. 6). ``selector``: overrides of
     `ragrasp.das.SelectorConfig` for both the DAS net and the single-label baseline (same schedule);
     ``taus``: the DAS sweep; ``float32_tau_one``: also report DAS at tau = 1.0 with float32 sigmoids
-    (the saturation behaviour of a plain float32 implementation, see `ragrasp.das.select`)."""
+    (the saturation behaviour of a plain float32 implementation, see `ragrasp.das.select`).
+    ``operating_points``: also report the paper's "Ours(div)" and "Ours(succ)" rows, their τ chosen
+    among ``taus`` on a validation split (``val_fraction`` of the training objects, no simulation,
+    `ragrasp.das.validate`): succ = best expected success there, div = most types per object within
+    ``tolerance`` points of single-label there."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -75,4 +79,7 @@ class Stage2Config(BaseModel):
     selector: dict[str, Any] = Field(default_factory=dict)
     taus: tuple[float, ...] = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1)
     float32_tau_one: bool = True
+    operating_points: bool = True
+    val_fraction: float = Field(0.25, gt=0, lt=1)
+    tolerance: float = Field(2.0, ge=0)
     seed: int = 0
