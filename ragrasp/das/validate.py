@@ -15,7 +15,7 @@ the caveat is that Stage I rates come from +Comp random latents, not from GAI sa
 numbers rank variants rather than predict Table 2.
 
 ``python -m ragrasp.das.validate --profile demo [--storage-root DIR] [--variants NAME ...]`` writes
-``<run>/das/validate/validation.{md,parquet}`` and prints JSON (last line): the rows and the variant
+``<run>/das/head1_variants/validation.{md,parquet}`` and prints JSON (last line): the rows and the variant
 the declared rule picks (the issue's τ = 1.0 target read on V: most types per object at τ = 1.0
 among variants whose expected success there is within ``--tolerance`` points of single-label).
 """
@@ -202,7 +202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     index = RetrievalIndex.load(gai / "index")
     table = SuccessTable.from_ledger(gai / "stage1_ledger.parquet")
     base = validate_config(SelectorConfig, {**prof.stage2.selector, "seed": prof.stage2.seed}, "stage2.selector")
-    out = prof.run_dir / "das" / "validate"
+    out = prof.run_dir / "das" / "head1_variants"  # (Stage II's own τ choice writes das/validate/)
     result = validate_variants(index, table, base, out, variants={k: VARIANTS[k] for k in args.variants},
                                val_fraction=args.val_fraction, keep=prof.learning.keep, seed=prof.stage2.seed)  # fmt: skip
     choice = pick(result, args.tolerance)
