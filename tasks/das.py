@@ -44,8 +44,10 @@ def operating_points_task(cfg: SelectorConfig, index_dir: Path, ledger_path: Pat
                               seed=stage2.seed)  # fmt: skip
     points = operating_points(table, "das", "exact", stage2.tolerance)
     write_parquet(table, out_dir / "validation.parquet")
-    write_text(validation_markdown(table, {"operating_points": points}, "DAS τ on a validation split of training objects"),
-               out_dir / "validation.md")  # fmt: skip
+    rule = (f"succ = highest expected success; div = most types / object within {stage2.tolerance:g} points of "
+            "single-label; exact τ of the DAS sweep")  # fmt: skip
+    write_text(validation_markdown(table, {"operating_points": points}, "DAS τ on a validation split of training objects",
+                                   rule), out_dir / "validation.md")  # fmt: skip
     return points
 
 

@@ -12,6 +12,12 @@ float32 implementation (and presumably the paper's): float32 rounds the sigmoid 
 above ~16.6, so τ = 1.0 then admits the types the net is *extremely* confident about, a set that
 grows with training length and shrinks with weight decay, i.e. a saturation artefact rather than
 a calibrated probability. Both modes are deterministic; `saturation_logit` gives the float32 cutoff.
+Measured with `ragrasp.das.validate` (validation split of training objects): on the gai run and on
+a synthetic ledger at our success level, float32 τ = 1.0 equals head 2 after the profiles' schedule
+and after 4x that schedule without weight decay, for relative and for binary (``relative_threshold``)
+targets; only 20 000 iterations at constant lr without weight decay (synthetic, binary targets)
+pushed held-out logits to ~90, and float32 τ = 1.0 then admitted 2.1-2.4 types per object instead
+of 2.0 at similar expected success, i.e. the paper's τ = 1.0 behaviour appears with training length.
 
 Every selector maps (test_features (m, F), s_retrieved (m, T), n_grasps, seed[, scene_ids]) to
 (m, n_grasps) int64 taxonomy type ids. Random draws use ``default_rng([seed, key])`` per scene, the

@@ -168,7 +168,8 @@ def operating_points(table: pa.Table, selector: str = "relative", mode: str = "e
     return {"succ": succ["tau"], "div": None if div is None else div["tau"]}
 
 
-def validation_markdown(table: pa.Table, choice: dict, title: str) -> str:
+def validation_markdown(table: pa.Table, choice: dict, title: str,
+                        rule: str = "most types / object at τ = 1.0 within 2 points of single-label") -> str:  # fmt: skip
     rows = table.to_pylist()
     n_obj, n_sc = rows[0]["n_val_objects"], rows[0]["n_val_scenes"]
     lines = [f"# {title}", "",
@@ -179,7 +180,7 @@ def validation_markdown(table: pa.Table, choice: dict, title: str) -> str:
     for r in rows:
         tau = "–" if not np.isfinite(r["tau"]) else f"{r['tau']:g}"
         lines.append(f"| {r['selector']} | {r['mode']} | {tau} | {r['expected_success']:.1f} | {r['types_per_object']:.2f} |")
-    lines += ["", f"Rule (most types / object at τ = 1.0 within 2 points of single-label): `{json.dumps(choice)}`", ""]
+    lines += ["", f"Rule ({rule}): `{json.dumps(choice)}`", ""]
     return "\n".join(lines)
 
 

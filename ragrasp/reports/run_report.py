@@ -24,10 +24,11 @@ from ragrasp.reports.timings import read_timings
 __all__ = ["write_run_report"]
 
 
-def _copy(src: Path, out_dir: Path) -> str:
-    with atomic_path(out_dir / src.name) as tmp:
+def _copy(src: Path, out_dir: Path, name: str | None = None) -> str:
+    name = name or src.name
+    with atomic_path(out_dir / name) as tmp:
         shutil.copyfile(src, tmp)
-    return src.name
+    return name
 
 
 def _stage1_section(ledger: Path) -> list[str]:
@@ -96,6 +97,10 @@ def write_run_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike, tit
     if (das / "table2.md").exists():
         lines += [(das / "table2.md").read_text().replace("\n# ", "\n## "), ""]
         _copy(das / "table2.parquet", out_dir)
+    if (das / "validate" / "validation.md").exists():  # how the div / succ rows got their τ
+        text = (das / "validate" / "validation.md").read_text().split("\n", 1)[1]
+        lines += ["### How Table 2's div / succ τ were chosen (validation split of training objects)", text, ""]
+        _copy(das / "validate" / "validation.parquet", out_dir, "das_validation.parquet")
     if (das / "fig6.png").exists():
         lines += ["## Fig. 6: GSR and diversity D against the DAS threshold τ", "",
                   f"![Fig. 6]({_copy(das / 'fig6.png', out_dir)})", "", f"Data: `{_copy(das / 'fig6.parquet', out_dir)}`.", ""]  # fmt: skip
