@@ -8,7 +8,8 @@ on held-out objects), gain_rel (= gai / base), paired_ci_low / paired_ci_high (9
 per-object GSR difference GAI - Base, points), n_heldout_scenes, retrieved_fraction (share of GAI
 candidates that are retrieved latents), retrieval_derived_fraction (retrieved or jittered copies of
 them, `stage3.fill: jitter`), minutes (this call's wall time; a cached rerun is fast) and
-first_run_minutes (the pipeline's wall time in its first, from-empty run, `timings.json`).
+first_run_minutes (the pipeline's wall time from empty storage to its first complete run, interrupted
+attempts before it included, `timings.json`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import pyarrow.parquet as pq
 from ragrasp.config import PROJECT_ROOT, load_profile
 from ragrasp.dataset.store import list_shards, read_shard
 from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
-from ragrasp.reports.timings import read_timings
+from ragrasp.reports.timings import from_empty_minutes, read_timings
 
 
 def _retrieved_fractions(samples_root: Path) -> tuple[float, float]:
@@ -80,7 +81,7 @@ def pipeline_bench(doc: str, summarize_run, argv: list[str] | None = None) -> in
     out = summarize_run(prof.run_dir)
     out["minutes"] = round((time.perf_counter() - t0) / 60.0, 2)
     runs = read_timings(prof.run_dir)
-    out["first_run_minutes"] = round(runs[0]["total_s"] / 60.0, 2) if runs else float("nan")
+    out["first_run_minutes"] = from_empty_minutes(runs)
     for k, v in out.items():
         print(f"{k:>20}: {v}")
     print(json.dumps(out))

@@ -250,7 +250,7 @@ def _gallery(b: _Builder, lookup) -> None:
 def _timings(b: _Builder) -> None:
     runs = read_timings(b.run_dir)
     if runs:
-        rows = [{"started (UTC)": r["started"], "commit": r["commit"],
+        rows = [{"started (UTC)": r["started"], "commit": r["commit"], "complete": r.get("complete", True),
                  **{k: round(v / 60, 2) for k, v in r["stages_s"].items()}, "total min": round(r["total_s"] / 60, 2)}
                 for r in runs]  # fmt: skip
         cols = list(dict.fromkeys(k for r in rows for k in r))

@@ -19,7 +19,7 @@ import pyarrow.parquet as pq
 from ragrasp.atomic import atomic_path, write_parquet, write_text
 from ragrasp.dataset.schema import type_name
 from ragrasp.gai.origin import RETRIEVAL_ROWS, origin_markdown, origin_table
-from ragrasp.reports.timings import read_timings
+from ragrasp.reports.timings import from_empty_minutes, read_timings
 
 __all__ = ["write_run_report"]
 
@@ -68,11 +68,13 @@ def _timing_section(run_dir: Path) -> list[str]:
         return []
     stages = list(dict.fromkeys(k for r in runs for k in r["stages_s"]))
     lines = ["## Wall time per stage (minutes)", "", "Every run of this profile's pipeline in this storage root; "
-             "later runs are served from the cache.", "",
+             "later runs are served from the cache; *interrupted* runs stopped after the stages shown "
+             f"(from empty storage to the first complete run: {from_empty_minutes(runs):.1f} min).", "",
              "| started (UTC) | commit | " + " | ".join(stages) + " | total |", "|" + "---|" * (len(stages) + 3)]  # fmt: skip
     for r in runs:
         cells = [f"{r['stages_s'][s] / 60:.1f}" if s in r["stages_s"] else "–" for s in stages]
-        lines.append(f"| {r['started']} | `{r['commit']}` | " + " | ".join(cells) + f" | {r['total_s'] / 60:.1f} |")
+        mark = "" if r.get("complete", True) else " *interrupted*"
+        lines.append(f"| {r['started']}{mark} | `{r['commit']}` | " + " | ".join(cells) + f" | {r['total_s'] / 60:.1f} |")
     return lines + [""]
 
 

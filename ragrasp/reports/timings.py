@@ -2,7 +2,9 @@
 
 Why a history and not one record: a resumed or fully cached run takes seconds per stage; keeping
 each run's record (with its start time and code commit) lets the report show the from-empty run next
-to later cached ones instead of overwriting it.
+to later cached ones instead of overwriting it. A run's record is written after *every* stage
+(``complete: false`` until `StageClock.save`), so a run that dies keeps the stages it finished and
+the cost of an interrupted from-empty run is not lost when its resumed rerun is the one that ends.
 """
 
 from __future__ import annotations
@@ -11,12 +13,13 @@ import json
 import os
 import subprocess
 import time
+import uuid
 from contextlib import contextmanager
 from pathlib import Path
 
 from ragrasp.atomic import write_text
 
-__all__ = ["StageClock", "git_commit", "read_timings"]
+__all__ = ["StageClock", "from_empty_minutes", "git_commit", "read_timings"]
 
 FILE = "timings.json"
 
@@ -39,6 +42,17 @@ def read_timings(run_dir: str | os.PathLike) -> list[dict]:
     return json.loads(path.read_text()) if path.exists() else []
 
 
+def from_empty_minutes(runs: list[dict]) -> float:
+    """Wall time from empty storage to the first completed run: the first complete record plus every
+    interrupted record before it (each resumed where the last stopped). NaN with no complete run."""
+    total = 0.0
+    for r in runs:
+        total += r["total_s"]
+        if r.get("complete", True):  # records written before this field existed were complete
+            return round(total / 60.0, 2)
+    return float("nan")
+
+
 class StageClock:
     """Times named stages of one run; `save` appends this run to the run directory's history."""
 
@@ -47,6 +61,7 @@ class StageClock:
         self.started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         self.commit = git_commit()
         self.stages: dict[str, float] = {}
+        self.run_id = uuid.uuid4().hex[:12]  # this run's record, rewritten after each stage
         self._t0 = time.perf_counter()
 
     @contextmanager
@@ -56,11 +71,18 @@ class StageClock:
             yield
         finally:
             self.stages[name] = round(time.perf_counter() - t0, 2)
+            self._write(complete=False)
 
-    def record(self) -> dict:
+    def record(self, complete: bool = True) -> dict:
         return {"profile": self.profile, "started": self.started, "commit": self.commit, "stages_s": dict(self.stages),
-                "total_s": round(time.perf_counter() - self._t0, 2)}  # fmt: skip
+                "total_s": round(time.perf_counter() - self._t0, 2), "complete": complete, "run_id": self.run_id}  # fmt: skip
 
     def save(self) -> Path:
-        history = read_timings(self.run_dir) + [self.record()]
-        return write_text(json.dumps(history, indent=1), self.run_dir / FILE)
+        """This run's final record (``complete: true``)."""
+        return self._write(complete=True)
+
+    def _write(self, complete: bool) -> Path:
+        """Append this run's record, or replace the one it wrote after its previous stage."""
+        history = [r for r in read_timings(self.run_dir) if r.get("run_id") != self.run_id]
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        return write_text(json.dumps(history + [self.record(complete)], indent=1), self.run_dir / FILE)
