@@ -10,8 +10,8 @@ import torch
 from prefect import task
 from prefect.artifacts import create_markdown_artifact
 
-from ragrasp.das import DasSelector, SelectorConfig, SuccessTable, load_selector, retrieved_inputs, standard_selectors
 from ragrasp.atomic import write_parquet, write_text
+from ragrasp.das import DasSelector, SelectorConfig, SuccessTable, load_selector, retrieved_inputs, standard_selectors
 from ragrasp.das import train_selector, write_fig6, write_table2
 from ragrasp.das.validate import operating_points, validate_variants, validation_markdown
 from ragrasp.gai.config import Stage2Config
