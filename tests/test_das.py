@@ -396,3 +396,19 @@ def test_operating_points_task_chooses_tau_on_training_objects_only(tmp_path):
     assert das_rows[points["succ"]]["expected_success"] == max(r["expected_success"] for r in das_rows.values())
     assert "operating_points" in (tmp_path / "validate" / "validation.md").read_text()
     assert not can_validate(["a", "a", "b"], 0.25) and can_validate(["a", "b", "c"], 0.25)
+
+
+def test_validate_cli_on_a_synthetic_ledger(tmp_path, capsys):
+    import json
+
+    from ragrasp.das.validate import main
+
+    assert main(["--synthetic", "0.35", "--out", str(tmp_path), "--set", "max_iter=5", "hidden=8", "head_hidden=4",
+                 "weight_decay=0", "--variants", "relative", "relative_threshold0.8"]) == 0  # fmt: skip
+    last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert {r["selector"] for r in last["rows"]} == {"single", "random", "oracle", "relative", "relative_threshold0.8"}
+    state = torch.load(tmp_path / "relative_threshold0.8" / "checkpoint.pt", weights_only=False)
+    assert state["config"]["max_iter"] == 5 and state["config"]["weight_decay"] == 0.0
+    assert state["config"]["head1_targets"] == "relative_threshold" and (tmp_path / "validation.md").exists()
+    with pytest.raises(SystemExit):
+        main(["--synthetic", "0.35"])  # no --out

@@ -71,7 +71,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     import json
 
     from prefect.client.orchestration import get_client
-    from prefect.client.schemas.filters import TaskRunFilter, TaskRunFilterFlowRunId, TaskRunFilterName
+    from prefect.client.schemas.filters import TaskRunFilter, TaskRunFilterName
     from prefect.context import get_run_context
 
     from flows.das import stage2_stage
@@ -172,19 +172,17 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert (prof.run_dir / "das" / "fig6.png").stat().st_size > 1000
 
     # a resumed run is served from the cache: no Stage III / Fig. 5 / Stage II store is sampled or evaluated again
-    # (evaluation used to write verdicts into the sample stores, which made every sampling record stale)
-    import time
+    # (evaluation used to write verdicts into the sample stores, which made every sampling record stale). Checked on
+    # the files themselves: a re-sampled store or a re-run evaluation rewrites them.
+    def sampled_files() -> dict[str, int]:
+        files = [p for d in ("gai", "das") for p in (prof.run_dir / d).rglob("*") if p.is_file()
+                 and ("samples" in p.relative_to(prof.run_dir).parts[1] or p.name.startswith("results")
+                      or p.parent.name == "results")]  # fmt: skip
+        return {str(p): p.stat().st_mtime_ns for p in files}
 
-    *_, second_id = stages()
-    heavy_names = ("stage3-", "evaluate-samples")
-    for _ in range(60):  # task-run states reach the server as events, a moment after the flow returns
-        with get_client(sync_client=True) as client:
-            again = client.read_task_runs(task_run_filter=TaskRunFilter(flow_run_id=TaskRunFilterFlowRunId(any_=[second_id])))
-        heavy = [r for r in again if r.name.startswith(heavy_names)]
-        if heavy and all(r.state.is_final() for r in heavy):
-            break
-        time.sleep(0.5)
-    assert heavy and not [(r.name, r.state.name) for r in heavy if r.state.name != "Cached"]
+    before = sampled_files()
+    stages()
+    assert len(before) > 20 and sampled_files() == before
 
     # Stage I's parallel benchmark re-collects the run's own Stage I: same ledger and grasps on 1 and 2 workers
     from ragrasp.bench.stage1 import measure

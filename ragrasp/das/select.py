@@ -17,7 +17,9 @@ a synthetic ledger at our success level, float32 τ = 1.0 equals head 2 after th
 and after 4x that schedule without weight decay, for relative and for binary (``relative_threshold``)
 targets; only 20 000 iterations at constant lr without weight decay (synthetic, binary targets)
 pushed held-out logits to ~90, and float32 τ = 1.0 then admitted 2.1-2.4 types per object instead
-of 2.0 at similar expected success, i.e. the paper's τ = 1.0 behaviour appears with training length.
+of 2.0 at similar expected success, i.e. the paper's τ = 1.0 behaviour appears with training length
+(``python -m ragrasp.das.validate --synthetic 0.35 --out DIR --set max_iter=20000 lr_min=0.001
+weight_decay=0 --variants relative_threshold0.8 relative_threshold0.5``).
 
 Every selector maps (test_features (m, F), s_retrieved (m, T), n_grasps, seed[, scene_ids]) to
 (m, n_grasps) int64 taxonomy type ids. Random draws use ``default_rng([seed, key])`` per scene, the
