@@ -68,6 +68,7 @@ from ragrasp.das.model import SelectorConfig
 from ragrasp.das.select import DasSelector, RandomSelector, SingleLabelSelector, TypeSelector
 from ragrasp.das.synthetic import SyntheticTypeData, synthetic_type_data
 from ragrasp.das.train import load_selector, train_selector
+from ragrasp.das.validate import chosen_rates, plan_types_per_object
 
 __all__ = ["TAUS", "compare_head1_targets", "held_out_metrics", "main"]
 
@@ -78,16 +79,11 @@ def held_out_metrics(selector: TypeSelector, data: SyntheticTypeData, s_test: np
                      seed: int = 0) -> dict[str, float]:  # fmt: skip
     """Top-type accuracy, mean true success of the chosen types, distinct types per object."""
     picks = selector.select(data.test_features, s_test, n_grasps, seed, scene_ids=list(data.test_scene_ids))
-    col = {t: j for j, t in enumerate(data.type_ids)}
     truth = np.stack([data.true_rates[s] for s in data.test_scene_ids])
-    cols = np.vectorize(col.__getitem__)(picks)
-    chosen = np.take_along_axis(truth, cols, axis=1)
+    cols, chosen = chosen_rates(picks, truth, data.type_ids)
     best = truth.argmax(axis=1)
-    per_object: dict[str, set[int]] = {}
-    for o, row in zip(data.test_object_ids, picks):
-        per_object.setdefault(o, set()).update(int(x) for x in row)
     return {"top_type_acc": float((cols == best[:, None]).mean()), "mean_success": float(chosen.mean()),
-            "types_per_object": float(np.mean([len(v) for v in per_object.values()]))}  # fmt: skip
+            "types_per_object": plan_types_per_object(picks, data.test_object_ids)}  # fmt: skip
 
 
 def _calibration(net, data: SyntheticTypeData, s_test: np.ndarray, relative: bool = False) -> float:

@@ -35,11 +35,12 @@ import yaml
 from ragrasp.atomic import write_parquet, write_text
 from ragrasp.das.data import SuccessTable, retrieved_rates
 from ragrasp.das.model import SelectorConfig
-from ragrasp.das.select import TABLE2_TAUS, DasSelector, RandomSelector, SingleLabelSelector, TypeSelector
+from ragrasp.das.select import (TABLE2_TAUS, DasSelector, OracleSelector, RandomSelector, SingleLabelSelector,
+                                TypeSelector)
 from ragrasp.das.train import load_selector, split_objects, train_selector
 from ragrasp.retrieval.index import RetrievalIndex
 
-__all__ = ["VARIANTS", "can_validate", "operating_points", "pick", "subset_index", "validate_variants",
+__all__ = ["VARIANTS", "can_validate", "operating_points", "pick", "plan_scores", "subset_index", "validate_variants",
            "validation_markdown"]
 
 #: Named head-1 variants (overrides of the run's Stage II selector settings). "saturating" schedules
@@ -63,8 +64,7 @@ DEFAULT_VARIANTS = ("relative", "relative_saturating", "relative_threshold0.5_sa
 
 def can_validate(object_ids: Sequence[str], val_fraction: float, split_seed: int = 0) -> bool:
     """Whether a validation split leaves >= 2 training objects (leave-self-out retrieval needs them)."""
-    n = len(set(object_ids))
-    return n - len(split_objects(tuple(object_ids), val_fraction, split_seed)) >= 2 and n >= 3
+    return len(set(object_ids)) - len(split_objects(tuple(object_ids), val_fraction, split_seed)) >= 2
 
 
 def subset_index(index: RetrievalIndex, keep_objects: set[str]) -> RetrievalIndex:
@@ -81,16 +81,27 @@ def variant_config(base: SelectorConfig, overrides: Mapping) -> SelectorConfig:
     return base.model_copy(update={**over, "max_iter": base.max_iter * factor})
 
 
-def _score(picks: np.ndarray, truth: np.ndarray, type_ids: Sequence[int], objects: Sequence[str]) -> dict[str, float]:
-    """Expected success % of the chosen types (V's ledger rates) and distinct types per object."""
+def chosen_rates(picks: np.ndarray, truth: np.ndarray, type_ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """(column of each pick on ``type_ids``' axis, the rate ``truth`` (m, T) gives it) for a type plan
+    ``picks`` (m, n_grasps) of taxonomy ids."""
     col = {int(t): j for j, t in enumerate(type_ids)}
     cols = np.vectorize(col.__getitem__)(picks)
-    chosen = np.take_along_axis(np.nan_to_num(truth, nan=0.0), cols, axis=1)
+    return cols, np.take_along_axis(truth, cols, axis=1)
+
+
+def plan_types_per_object(picks: np.ndarray, objects: Sequence[str]) -> float:
+    """Mean number of distinct types a plan gives each object (all its scenes pooled)."""
     per_object: dict[str, set[int]] = {}
     for o, row in zip(objects, picks):
         per_object.setdefault(o, set()).update(int(x) for x in row)
-    return {"expected_success": 100.0 * float(chosen.mean()),
-            "types_per_object": float(np.mean([len(v) for v in per_object.values()]))}  # fmt: skip
+    return float(np.mean([len(v) for v in per_object.values()]))
+
+
+def plan_scores(picks: np.ndarray, truth: np.ndarray, type_ids: Sequence[int], objects: Sequence[str]) -> dict[str, float]:
+    """Expected success % of the chosen types (``truth``: (m, T) rates, NaN counts as 0) and distinct
+    types per object, for a type plan ``picks`` (m, n_grasps)."""
+    _, chosen = chosen_rates(picks, np.nan_to_num(truth, nan=0.0), type_ids)
+    return {"expected_success": 100.0 * float(chosen.mean()), "types_per_object": plan_types_per_object(picks, objects)}
 
 
 def validate_variants(
@@ -124,16 +135,13 @@ def validate_variants(
     def add(selector: TypeSelector, name: str, mode: str, tau: float, s: np.ndarray | None) -> None:
         picks = selector.select(v_feats, s, keep, seed, scene_ids=v_scenes)
         rows.append({"selector": name, "mode": mode, "tau": float(tau), "n_val_objects": len(val),
-                     "n_val_scenes": len(v_scenes), **_score(picks, truth, selector.type_ids, v_objects)})  # fmt: skip
+                     "n_val_scenes": len(v_scenes), **plan_scores(picks, truth, selector.type_ids, v_objects)})  # fmt: skip
 
     single_cfg = base.model_copy(update={**fixed, "kind": "single"})
     single = load_selector(train_selector(single_cfg, train_index, table, out_dir / "single"))
     add(SingleLabelSelector(single), "single", "-", float("nan"), None)
     add(RandomSelector(single.type_ids), "random", "-", float("nan"), None)
-    best = np.nanargmax(np.nan_to_num(truth, nan=-1.0), axis=1)
-    oracle_picks = np.repeat(np.asarray(single.type_ids)[best][:, None], keep, axis=1)
-    rows.append({"selector": "oracle", "mode": "-", "tau": float("nan"), "n_val_objects": len(val),
-                 "n_val_scenes": len(v_scenes), **_score(oracle_picks, truth, single.type_ids, v_objects)})  # fmt: skip
+    add(OracleSelector(table), "oracle", "-", float("nan"), None)  # V's own best type: the upper bound
     for name, over in variants.items():
         cfg = variant_config(base, {**over, **fixed, "kind": "das"})
         net = load_selector(train_selector(cfg, train_index, table, out_dir / name))
