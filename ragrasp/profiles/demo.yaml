@@ -1,9 +1,9 @@
 # demo: the demo-scale run whose report is committed under docs/results/demo/ -- every stage (objects,
 # views, Stage 0, completion, Base and +Comp nflow, Stage I, Stage III + the four ablation rows, Fig. 5,
-# Stage II + Table 2 / Fig. 6) on 54 procedural objects x 2 scales = 108 scenes (about 14 held-out
-# objects), the six high-yield types of the gai profile. Sized for about 1.5-2.5 h on 2 cores from empty
-# storage: 4 scales (216 scenes) with 14 types and the demo preset's 2000-iteration schedule for three
-# generators is a 4-5 h run here. The diffusion baseline is trained by `full`, not here.
+# Stage II + Table 2 / Fig. 6) on 54 procedural objects x 2 scales = 108 scenes (18 held-out
+# objects), the six high-yield types of the gai profile. From empty storage: 68 min on 2 quiet cores
+# (Dec 18), 148 min on loaded ones (Dec 16); 4 scales (216 scenes) with 14 types and the demo preset's
+# 2000-iteration schedule for three generators would be a 4-5 h run here. The diffusion baseline is trained by `full`, not here.
 name: demo
 objects:
   source: procedural
