@@ -206,3 +206,15 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert list(held_rows) == ["Base", "Base+Comp", "GAI (run)", f"GAI {setting.name}"]
     assert len({r["n_grasps"] for r in held_rows.values()}) == 1 and held_rows["Base"]["diff_vs_Base"] == 0.0
     assert held_rows["Base+Comp"]["diff_vs_Base+Comp"] == 0.0 and "comp_diff_lo" in held_rows["Base"]
+
+    # a DAS head-1 variant is measured on held-out scenes the way Stage II measures its DAS: the default variant
+    # ("relative" = Stage II's own settings and seed) retrained outside Stage II reproduces Stage II's tau = 1 grasps
+    from ragrasp.stage2.held_out import measure_variant
+
+    das_rows, das_out = measure_variant(prof, "relative", 1.0, "exact", workers=1)
+    das_rows = {r["method"]: r for r in das_rows.to_pylist()}
+    assert list(das_rows) == ["single (run)", "das_tau1 (run)", "das_relative_tau1_exact"]
+    assert das_rows["single (run)"]["gsr"] == t2["single"]["gsr"] and das_rows["das_tau1 (run)"]["d"] == t2["das_tau1"]["d"]
+    assert das_rows["das_relative_tau1_exact"]["gsr"] == t2["das_tau1"]["gsr"]
+    assert das_rows["das_relative_tau1_exact"]["d"] == t2["das_tau1"]["d"]
+    assert {parse_scene_id(s)[0] for s in list_shards(das_out / "samples")} == {parse_scene_id(s)[0] for s in run.held_out}

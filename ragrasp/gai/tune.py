@@ -115,7 +115,8 @@ class TunedRun:
         root = self.gai / "samples_gai"
         return sorted(s for s in list_shards(root) if is_complete(root, s))
 
-    def _evaluate(self, samples: Path, scenes: list[str], out: Path) -> pa.Table:
+    def evaluate_to(self, samples: Path, scenes: list[str], out: Path) -> pa.Table:
+        """Simulate the kept grasps of ``samples`` under the run's protocol; per-grasp results -> ``out``."""
         from ragrasp.models.evaluation import evaluate_store
 
         table = evaluate_store(samples, scenes, self.objects, protocol=self.prof.evaluation.protocol,
@@ -123,7 +124,8 @@ class TunedRun:
         write_parquet(table, out)
         return table
 
-    def _cached(self, out_dir: Path, meta: dict) -> pa.Table | None:
+    def cached_results(self, out_dir: Path, meta: dict) -> pa.Table | None:
+        """``out_dir``'s results when its ``meta.json`` records the same inputs, else None (re-simulate)."""
         path, meta_path = out_dir / "results.parquet", out_dir / "meta.json"
         if path.exists() and meta_path.exists() and json.loads(meta_path.read_text()) == meta:
             return pq.read_table(path)
@@ -137,14 +139,14 @@ class TunedRun:
 
         meta = {"setting": asdict(setting), "scenes": scenes, "exclude": list(exclude), "tag": self.tag,
                 "n": self.n, "keep": self.keep, "seed": self.seed, "types": self.types}  # fmt: skip
-        hit = self._cached(out_dir, meta)
+        hit = self.cached_results(out_dir, meta)
         if hit is not None:
             return hit
         feats = dict(zip(scenes, scene_features(self.net, self.clouds, scenes)))
         gai_sample_to_store(self.net, self.tag, self.clouds, self.bank, feats, self.types, out_dir / "samples",
                             n=self.n, keep=self.keep, n_retr=setting.n_retr, seed=self.seed, source_name="dsucc",
                             fill=setting.fill, jitter=setting.jitter, exclude_objects=exclude, overwrite=True)  # fmt: skip
-        table = self._evaluate(out_dir / "samples", scenes, out_dir / "results.parquet")
+        table = self.evaluate_to(out_dir / "samples", scenes, out_dir / "results.parquet")
         write_text(json.dumps(meta), out_dir / "meta.json")
         return table
 
@@ -154,12 +156,12 @@ class TunedRun:
 
         meta = {"setting": "random", "scenes": scenes, "tag": self.tag, "n": self.n, "keep": self.keep,
                 "seed": self.seed, "types": self.types}  # fmt: skip
-        hit = self._cached(out_dir, meta)
+        hit = self.cached_results(out_dir, meta)
         if hit is not None:
             return hit
         sample_to_store(self.checkpoint, scenes, out_dir / "samples", self.prof.pointcloud_root, type_ids=self.types,
                         n=self.n, keep=self.keep, mode="completion", seed=self.seed, overwrite=True)  # fmt: skip
-        table = self._evaluate(out_dir / "samples", scenes, out_dir / "results.parquet")
+        table = self.evaluate_to(out_dir / "samples", scenes, out_dir / "results.parquet")
         write_text(json.dumps(meta), out_dir / "meta.json")
         return table
 
