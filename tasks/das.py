@@ -18,7 +18,7 @@ from ragrasp.gai.config import Stage2Config
 from ragrasp.gai.conditioning import model_and_clouds, scene_features
 from ragrasp.models.sampling import parse_scene_id
 from ragrasp.retrieval.index import RetrievalIndex
-from ragrasp.stage2.plans import Plan, oracle_table, plans_from_selections
+from ragrasp.stage2.plans import Plan, oracle_table, plan_of
 from tasks.common import cached_options
 from tasks.gai import GAI_CODE
 
@@ -73,8 +73,7 @@ def type_plans_task(das_ckpt: Path, single_ckpt: Path, *, comp_ckpt: Path, index
         if tau is not None:
             sel = DasSelector(das, float(tau), name=f"das_{point}_tau{float(tau):g}")
             selectors[sel.name] = sel
-    return {name: plans_from_selections(sel.select(feats, s_retr, keep, cfg.seed, scene_ids=test_scenes), test_scenes)
-            for name, sel in selectors.items()}  # fmt: skip
+    return {name: plan_of(sel, feats, s_retr, test_scenes, keep, cfg.seed) for name, sel in selectors.items()}
 
 
 @task(name="report-table2")

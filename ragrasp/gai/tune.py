@@ -131,19 +131,23 @@ class TunedRun:
             return pq.read_table(path)
         return None
 
-    def gai_results(self, setting: RetrievalSetting, scenes: list[str], exclude: tuple[str, ...], out_dir: Path) -> pa.Table:
+    def gai_results(self, setting: RetrievalSetting, scenes: list[str], exclude: tuple[str, ...], out_dir: Path,
+                    plan: dict[str, dict[int, int]] | None = None) -> pa.Table:  # fmt: skip
         """Per-grasp results of GAI sampling with ``setting`` on ``scenes`` (retrieving from D^succ minus
-        ``exclude``), simulated; reused when ``out_dir`` holds them for the same inputs."""
+        ``exclude``), simulated; reused when ``out_dir`` holds them for the same inputs. ``plan``: a type
+        selector's {scene: {type: kept}} (`gai_sample_to_store`); None = every type, type-unconditioned."""
         from ragrasp.gai.conditioning import scene_features
         from ragrasp.gai.sampler import gai_sample_to_store
 
         meta = {"setting": asdict(setting), "scenes": scenes, "exclude": list(exclude), "tag": self.tag,
                 "n": self.n, "keep": self.keep, "seed": self.seed, "types": self.types}  # fmt: skip
+        if plan is not None:  # JSON keys are strings: compare the plan in that form
+            meta["plan"] = {sid: {str(t): int(c) for t, c in p.items()} for sid, p in plan.items()}
         hit = self.cached_results(out_dir, meta)
         if hit is not None:
             return hit
         feats = dict(zip(scenes, scene_features(self.net, self.clouds, scenes)))
-        gai_sample_to_store(self.net, self.tag, self.clouds, self.bank, feats, self.types, out_dir / "samples",
+        gai_sample_to_store(self.net, self.tag, self.clouds, self.bank, feats, plan or self.types, out_dir / "samples",
                             n=self.n, keep=self.keep, n_retr=setting.n_retr, seed=self.seed, source_name="dsucc",
                             fill=setting.fill, jitter=setting.jitter, exclude_objects=exclude, overwrite=True)  # fmt: skip
         table = self.evaluate_to(out_dir / "samples", scenes, out_dir / "results.parquet")

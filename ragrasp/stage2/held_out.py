@@ -30,18 +30,14 @@ import pyarrow.parquet as pq
 from ragrasp.atomic import write_text
 from ragrasp.das.data import SuccessTable
 from ragrasp.das.model import SelectorConfig
-from ragrasp.das.select import DasSelector, SingleLabelSelector, TypeSelector, retrieved_inputs
+from ragrasp.das.select import DasSelector, SingleLabelSelector, retrieved_inputs
 from ragrasp.das.tables import write_table2
 from ragrasp.das.train import load_selector, train_selector
 from ragrasp.das.validate import VARIANTS, variant_config
 from ragrasp.models.sampling import parse_scene_id
-from ragrasp.stage2.plans import Plan, plan_hash, plans_from_selections
+from ragrasp.stage2.plans import Plan, plan_hash, plan_of
 
 __all__ = ["measure_variant"]
-
-
-def _plan(selector: TypeSelector, feats, s_retr, scenes: list[str], keep: int, seed: int) -> Plan:
-    return plans_from_selections(selector.select(feats, s_retr, keep, seed, scene_ids=scenes), scenes)
 
 
 def _stage2_results(das_dir: Path, plan: Plan, row: str) -> pa.Table:
@@ -58,8 +54,7 @@ def measure_variant(prof, variant: str, tau: float = 1.0, mode: str = "float32",
     import torch
 
     from ragrasp.gai.conditioning import scene_features
-    from ragrasp.gai.sampler import gai_sample_to_store
-    from ragrasp.gai.tune import TunedRun
+    from ragrasp.gai.tune import RetrievalSetting, TunedRun
     from ragrasp.validation import validate_config
 
     if variant not in VARIANTS:
@@ -76,27 +71,19 @@ def measure_variant(prof, variant: str, tau: float = 1.0, mode: str = "float32",
     feats = scene_features(run.net, run.clouds, scenes)
     exclude = [(parse_scene_id(s)[0],) for s in scenes]
     keep, seed = prof.learning.keep, prof.stage2.seed
-    plan = _plan(DasSelector(net, float(tau), mode), feats, retrieved_inputs(net, run.index, table, feats, exclude),
-                 scenes, keep, seed)  # fmt: skip
+    plan = plan_of(DasSelector(net, float(tau), mode), feats, retrieved_inputs(net, run.index, table, feats, exclude),
+                   scenes, keep, seed)  # fmt: skip
     # the run's own rows: Stage II's selectors re-planned exactly as Stage II planned them
     run_das = load_selector(das_dir / "das" / "checkpoint.pt")
     run_single = load_selector(das_dir / "single" / "checkpoint.pt")
     run_s = retrieved_inputs(run_das, run.index, table, feats, exclude)
-    rows = {"single (run)": _stage2_results(das_dir, _plan(SingleLabelSelector(run_single), feats, None, scenes,
-                                                          keep, seed), "single"),
-            "das_tau1 (run)": _stage2_results(das_dir, _plan(DasSelector(run_das, 1.0), feats, run_s, scenes, keep,
-                                                            seed), "das_tau1")}  # fmt: skip
-    meta = {"variant": variant, "tau": tau, "mode": mode, "plan": plan_hash(plan), "tag": run.tag,
-            "stage3": prof.stage3.model_dump(mode="json"), "n": run.n, "keep": keep}  # fmt: skip
-    results = run.cached_results(out, meta)
-    if results is None:
-        s3 = prof.stage3
-        gai_sample_to_store(run.net, run.tag, run.clouds, run.bank, dict(zip(scenes, feats)), plan, out / "samples",
-                            n=run.n, keep=keep, n_retr=s3.n_retr, seed=s3.seed, fill=s3.fill, jitter=s3.jitter,
-                            source_name="dsucc", overwrite=True)  # fmt: skip
-        results = run.evaluate_to(out / "samples", scenes, out / "results.parquet")
-        write_text(json.dumps(meta), out / "meta.json")
-    rows[f"das_{variant}_tau{tau:g}_{mode}"] = results
+    rows = {"single (run)": _stage2_results(das_dir, plan_of(SingleLabelSelector(run_single), feats, None, scenes,
+                                                             keep, seed), "single"),
+            "das_tau1 (run)": _stage2_results(das_dir, plan_of(DasSelector(run_das, 1.0), feats, run_s, scenes, keep,
+                                                               seed), "das_tau1")}  # fmt: skip
+    s3 = prof.stage3  # Stage III's retrieval settings and seed, as Stage II samples its plans
+    rows[f"das_{variant}_tau{tau:g}_{mode}"] = run.gai_results(RetrievalSetting(s3.n_retr, s3.fill, s3.jitter), scenes,
+                                                               (), out, plan=plan)  # fmt: skip
     pq_path, md_path = write_table2(rows, out, n_boot=prof.stage3.bootstrap, seed=seed)
     note = (f"\n{len(scenes)} held-out scenes. The variant and its τ reading were chosen on the validation split of "
             "training objects (`python -m ragrasp.das.validate`: the run's das/head1_variants/validation.md); this is its "

@@ -20,7 +20,7 @@ import pyarrow as pa
 
 from ragrasp.das import SuccessTable
 
-__all__ = ["Plan", "oracle_table", "plan_hash", "plans_from_selections"]
+__all__ = ["Plan", "oracle_table", "plan_hash", "plan_of", "plans_from_selections"]
 
 Plan = dict[str, dict[int, int]]
 
@@ -28,6 +28,12 @@ Plan = dict[str, dict[int, int]]
 def plans_from_selections(selections: np.ndarray, scene_ids: Sequence[str]) -> Plan:
     """(m, keep) type ids -> {scene id: {type id: count}} (types ascending)."""
     return {sid: dict(sorted(Counter(int(t) for t in row).items())) for sid, row in zip(scene_ids, selections)}
+
+
+def plan_of(selector, test_features: np.ndarray, s_retrieved: np.ndarray | None, scene_ids: Sequence[str], keep: int,
+            seed: int) -> Plan:  # fmt: skip
+    """A type selector's plan for ``scene_ids``: its seeded draws of ``keep`` types per scene, counted."""
+    return plans_from_selections(selector.select(test_features, s_retrieved, keep, seed, scene_ids=scene_ids), scene_ids)
 
 
 def plan_hash(plan: Mapping[str, Mapping[int, int]]) -> str:
