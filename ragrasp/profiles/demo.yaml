@@ -3,7 +3,8 @@
 # Stage II + Table 2 / Fig. 6) on 54 procedural objects x 2 scales = 108 scenes (18 held-out
 # objects), the six high-yield types of the gai profile. From empty storage: 68 min on 2 quiet cores
 # (Dec 18), 148 min on loaded ones (Dec 16); 4 scales (216 scenes) with 14 types and the demo preset's
-# 2000-iteration schedule for three generators would be a 4-5 h run here. The diffusion baseline is trained by `full`, not here.
+# 2000-iteration schedule for three generators would be a 4-5 h run here. The diffusion baseline is trained next to
+# nflow so that Table 3 shows the GAI row next to both type-unconditioned baselines (paper Table 3).
 name: demo
 objects:
   source: procedural
@@ -26,7 +27,7 @@ synthesis:
   seed: 0
 learning:
   preset: demo
-  methods: [nflow]
+  methods: [nflow, diffusion]
   train_overrides: {batch_size: 64, n_points: 512, max_iter: 1500, val_every: 250, val_batches: 2, ckpt_every: 250}
   n_candidates: 100
   keep: 10
