@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, field_validator, model_serializer, model_validator
 
 from ragrasp.validation import validate_config
 from ragrasp.objects.procedural import ALL_KINDS
@@ -41,6 +41,9 @@ class ObjectSetConfig(BaseModel):
     decomposition: non-convex meshes: "auto" (CoACD if installed, else convex hull), "coacd", "hull".
     decomposition_cache: folder of cached CoACD results; a profile sets `<storage_root>/cache/
         decomposition` (everything a run writes stays under its storage root).
+    exclude: object ids left out of the set (every scale), e.g. another run's held-out objects, so
+        that a validation run (`ragrasp.gai.validation_run`) never sees them; an id the source does
+        not produce is an error, not a silent no-op.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -56,6 +59,16 @@ class ObjectSetConfig(BaseModel):
     decomposition: Literal["auto", "coacd", "hull"] = "auto"
     coacd: CoacdParams = CoacdParams()
     decomposition_cache: Path | None = None
+    exclude: tuple[str, ...] = ()
+
+    @model_serializer(mode="wrap")
+    def _omit_empty_exclude(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        """Leave ``exclude`` out of the dump while it is empty: the dump keys every cache, so object
+        sets that existed before the field keep their cache keys (and their finished runs)."""
+        data = handler(self)
+        if not self.exclude:
+            data.pop("exclude", None)
+        return data
 
     @field_validator("kinds")
     @classmethod

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pyarrow as pa
 
-from ragrasp.errors import ObjectError, UnknownObjectError
+from ragrasp.errors import ConfigError, ObjectError, UnknownObjectError
 from ragrasp.objects.asset import ObjectAsset, scene_id
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.objects.decompose import STATUS_COACD, STATUS_HULL, collision_parts
@@ -91,12 +91,22 @@ class ObjectSet:
 
 
 def raw_objects(cfg: ObjectSetConfig) -> Iterable[RawObject | BadObject]:
-    """The configured source's raw objects (and bad entries), in a deterministic order."""
+    """The configured source's raw objects (and bad entries), in a deterministic order, without
+    ``cfg.exclude`` (each excluded id must be one the source produces)."""
     if cfg.source == "procedural":
-        return procedural_objects(cfg.n_objects, cfg.seed, cfg.kinds)
-    if cfg.source == "mesh_folder":
-        return mesh_folder_objects(cfg.mesh_dir, cfg.limit)
-    return random_urdf_objects(cfg.limit)
+        objects = procedural_objects(cfg.n_objects, cfg.seed, cfg.kinds)
+    elif cfg.source == "mesh_folder":
+        objects = mesh_folder_objects(cfg.mesh_dir, cfg.limit)
+    else:
+        objects = random_urdf_objects(cfg.limit)
+    if not cfg.exclude:
+        return objects
+    objects = list(objects)
+    unknown = sorted(set(cfg.exclude) - {o.object_id for o in objects})
+    if unknown:
+        raise ConfigError(f"objects.exclude: {unknown} are not objects of this {cfg.source} set "
+                          f"({len(objects)} objects, e.g. {[o.object_id for o in objects[:3]]})")  # fmt: skip
+    return [o for o in objects if o.object_id not in set(cfg.exclude)]
 
 
 def build_object_set(cfg: ObjectSetConfig, cache_dir: str | Path | None = None) -> ObjectSet:
