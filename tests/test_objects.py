@@ -212,6 +212,22 @@ def test_config_rejects_unknown_keys_with_a_clear_error():
     assert config_mod._KINDS == ALL_KINDS
 
 
+def test_exclude_leaves_objects_out_and_keeps_old_cache_keys():
+    """``exclude`` drops whole objects (every scale), names an unknown id, and is left out of the dump
+    while empty, so the cache keys of object sets written before the field existed do not change."""
+    from ragrasp.objects.library import raw_objects
+
+    cfg = ObjectSetConfig(n_objects=4, kinds=("box", "capsule"), scales=(0.06, 0.1))
+    ids = [o.object_id for o in raw_objects(cfg)]
+    assert "exclude" not in cfg.model_dump(mode="json") and "exclude" not in ObjectSetConfig().model_dump()
+    cut = ObjectSetConfig(n_objects=4, kinds=("box", "capsule"), scales=(0.06, 0.1), exclude=(ids[1],))
+    assert cut.model_dump(mode="json")["exclude"] == [ids[1]] and cut.model_dump() != cfg.model_dump()
+    assert [o.object_id for o in raw_objects(cut)] == [i for i in ids if i != ids[1]]
+    assert {a.object_id for a in build_object_set(cut).assets} == set(ids) - {ids[1]}
+    with pytest.raises(ConfigError, match=r"objects.exclude: \['teapot_000'\] are not objects of this procedural set"):
+        raw_objects(ObjectSetConfig(n_objects=4, kinds=("box", "capsule"), exclude=("teapot_000",)))
+
+
 # ------------------------------------------------------------------------------ mesh folder
 
 

@@ -207,6 +207,31 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert len({r["n_grasps"] for r in held_rows.values()}) == 1 and held_rows["Base"]["diff_vs_Base"] == 0.0
     assert held_rows["Base+Comp"]["diff_vs_Base+Comp"] == 0.0 and "comp_diff_lo" in held_rows["Base"]
 
+    # a validation run (ragrasp.gai.validation_run) is this profile minus exactly this run's held-out objects; its
+    # own split then holds out training objects only, and --unseen compares settings on those
+    import yaml
+
+    from ragrasp.gai.tune import best_setting, run_unseen
+    from ragrasp.gai.validation_run import parent_held_out_objects, validation_profile
+    from ragrasp.objects.library import build_object_set
+
+    assert parent_held_out_objects(prof) == sorted(held)  # computed from the object set = the training stage's split
+    vdata = validation_profile(prof)
+    assert vdata["name"] == f"{prof.name}_val" and vdata["objects"]["exclude"] == sorted(held)
+    assert vdata["stage2"]["enabled"] is False and vdata["learning"]["methods"] == ["nflow"]
+    (prof.root / "val.yaml").write_text(yaml.safe_dump(vdata))
+    vprof = load_profile(prof.root / "val.yaml")
+    assert {a.object_id for a in build_object_set(vprof.objects).assets} == train
+    assert set(parent_held_out_objects(vprof)) < train and parent_held_out_objects(vprof)
+    settings = [setting, RetrievalSetting(2)]
+    unseen_table = run_unseen(tuned, settings, prof.run_dir / "gai" / "tune")
+    unseen = {r["method"]: r for r in unseen_table.to_pylist()}
+    assert list(unseen) == ["Base", "Base+Comp", "GAI (run)", f"GAI {setting.name}", "GAI retr2"]
+    assert unseen[f"GAI {setting.name}"]["gsr"] == held_rows[f"GAI {setting.name}"]["gsr"]  # same inputs, cached
+    pick = best_setting(unseen_table, settings, "Base")
+    best_gsr = max(unseen[f"GAI {s.name}"]["gsr"] for s in settings)
+    assert pick["best_setting"] in {s.spec for s in settings} and unseen["GAI " + pick["best"]]["gsr"] == best_gsr
+
     # a DAS head-1 variant is measured on held-out scenes the way Stage II measures its DAS: the default variant
     # ("relative" = Stage II's own settings and seed) retrained outside Stage II reproduces Stage II's tau = 1 grasps
     from ragrasp.stage2.held_out import measure_variant

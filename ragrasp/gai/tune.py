@@ -19,6 +19,11 @@ writes ``<run>/gai/tune/validation.{md,parquet}`` and prints JSON (last line) wi
 best setting. ``--held-out SETTING`` then measures one setting once on the run's held-out scenes next
 to the run's own Base, +Comp and GAI rows (``held_out_<name>.{md,parquet}``). Each setting's
 per-grasp results are kept (``<name>/results.parquet``), so a rerun only simulates new settings.
+
+``--unseen`` removes the caveat at the price of a second run: on a validation run
+(`ragrasp.gai.validation_run`: the parent's training objects only, split again), the settings are
+compared on that run's held-out objects, which its flow and D^succ never saw
+(``unseen_validation.{md,parquet}``, best setting in the JSON).
 """
 
 from __future__ import annotations
@@ -226,23 +231,50 @@ def run_validation(run: TunedRun, settings: list[RetrievalSetting], val_fraction
     return table
 
 
-def run_held_out(run: TunedRun, setting: RetrievalSetting, out: Path) -> pa.Table:
+def run_rows(run: TunedRun, settings: list[RetrievalSetting], out: Path, stem: str, title: str, note: str) -> pa.Table:
+    """The run's own Base, Base+Comp and GAI rows next to GAI with each of ``settings`` on the run's
+    held-out scenes (paired differences vs Base and vs Base+Comp) -> ``out/<stem>.{md,parquet}``."""
     scenes = run.held_out_scenes()
     models = run.prof.run_dir / "models"
     rows = {"Base": (pq.read_table(models / "nflow" / "eval" / "nflow_grasps.parquet"), {}),
             "Base+Comp": (pq.read_table(models / "nflow_comp" / "eval" / "nflow_grasps.parquet"), {}),
             "GAI (run)": (pq.read_table(run.gai / "results_base_comp_data_ret.parquet"), {})}  # fmt: skip
-    rows[f"GAI {setting.name}"] = (run.gai_results(setting, scenes, (), out / f"held_out_{setting.name}"), {})
+    for setting in settings:
+        rows[f"GAI {setting.name}"] = (run.gai_results(setting, scenes, (), out / f"held_out_{setting.name}"), {})
     table = compare(rows, "Base")
     vs_comp = compare(rows, "Base+Comp")  # GAI's own effect: the same model without retrieval
     for col, new_col in (("diff_vs_Base+Comp", "diff_vs_Base+Comp"), ("diff_lo", "comp_diff_lo"), ("diff_hi", "comp_diff_hi")):
         table = table.append_column(new_col, vs_comp.column(col))
-    note = (f"{len(scenes)} held-out scenes; the setting was chosen on the validation split (validation.md), "
-            "this is its one measurement on held-out objects. Base, Base+Comp and GAI (run) are the run's own rows.")
-    write_parquet(table, out / f"held_out_{setting.name}.parquet")
-    write_text(_markdown(table, f"{run.prof.name}: GAI {setting.name} on held-out objects", note),
-               out / f"held_out_{setting.name}.md")  # fmt: skip
+    write_parquet(table, out / f"{stem}.parquet")
+    write_text(_markdown(table, f"{run.prof.name}: {title}", f"{len(scenes)} held-out scenes; {note}"), out / f"{stem}.md")
     return table
+
+
+def run_held_out(run: TunedRun, setting: RetrievalSetting, out: Path) -> pa.Table:
+    """One setting chosen on validation, measured once on the run's held-out objects."""
+    note = ("the setting was chosen on the validation split (validation.md), this is its one measurement on "
+            "held-out objects. Base, Base+Comp and GAI (run) are the run's own rows.")
+    return run_rows(run, [setting], out, f"held_out_{setting.name}", f"GAI {setting.name} on held-out objects", note)
+
+
+def run_unseen(run: TunedRun, settings: list[RetrievalSetting], out: Path) -> pa.Table:
+    """Settings compared on a validation run's held-out objects (`ragrasp.gai.validation_run`): objects
+    of the parent's training split that none of this run's models or D^succ has seen."""
+    excluded = len(run.prof.objects.exclude)
+    note = (f"this is a validation run ({excluded} objects of the parent profile excluded, "
+            "`ragrasp.gai.validation_run`): its held-out objects are training objects of the parent that none of "
+            "this run's models, D^succ or retrieval index has seen, so settings are compared as they would act on "
+            "the parent's held-out objects, which are never read. Base, Base+Comp and GAI (run) are this run's own rows.")
+    return run_rows(run, settings, out, "unseen_validation", "Stage III retrieval settings on a validation run", note)
+
+
+def best_setting(table: pa.Table, settings: list[RetrievalSetting], reference: str) -> dict:
+    """The declared rule: the setting with the highest GSR (first listed on a tie) among ``settings``."""
+    names = {s.name: s.spec for s in settings}
+    prefix = "" if reference == "comp_random" else "GAI "
+    rows = [r for r in table.to_pylist() if r["method"].removeprefix(prefix) in names]
+    best = max(rows, key=lambda r: r["gsr"])["method"].removeprefix(prefix)
+    return {"best": best, "best_setting": names[best]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -259,13 +291,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="seed of the validation split")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--held-out", default=None, metavar="SETTING", help="measure this one setting on held-out scenes")
+    ap.add_argument("--unseen", action="store_true",
+                    help="the profile is a validation run (ragrasp.gai.validation_run): compare --settings on its "
+                         "held-out objects")  # fmt: skip
     a = ap.parse_args(argv)
     try:
         settings = [parse_setting(s) for s in a.settings]
         held = parse_setting(a.held_out) if a.held_out else None
     except ValueError as exc:
         ap.error(str(exc))
+    if a.unseen and held is not None:
+        ap.error("--unseen compares --settings on a validation run; --held-out measures one setting: pick one")
     prof = load_profile(a.profile, {"storage_root": a.storage_root} if a.storage_root else None)
+    if a.unseen and not prof.objects.exclude:
+        ap.error(f"--unseen: profile {prof.name!r} excludes no objects, so it is not a validation run; write one with "
+                 "python -m ragrasp.gai.validation_run")  # fmt: skip
     run = TunedRun(prof, a.workers)
     out = run.gai / "tune"
     if held is not None:
@@ -273,12 +313,14 @@ def main(argv: list[str] | None = None) -> int:
         print((out / f"held_out_{held.name}.md").read_text())
         print(json.dumps({"held_out": table.to_pylist()}))
         return 0
+    if a.unseen:
+        table = run_unseen(run, settings, out)
+        print((out / "unseen_validation.md").read_text())
+        print(json.dumps({"rows": table.to_pylist(), **best_setting(table, settings, "Base")}))
+        return 0
     table = run_validation(run, settings, a.val_fraction, a.seed, out)
     print((out / "validation.md").read_text())
-    gai_rows = [r for r in table.to_pylist() if r["method"] != "comp_random"]
-    best = max(gai_rows, key=lambda r: r["gsr"])["method"]
-    spec = {s.name: s.spec for s in settings}[best]
-    print(json.dumps({"rows": table.to_pylist(), "best": best, "best_setting": spec}))
+    print(json.dumps({"rows": table.to_pylist(), **best_setting(table, settings, "comp_random")}))
     return 0
 
 
