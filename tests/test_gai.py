@@ -244,3 +244,27 @@ def test_validation_split_and_setting_parser():
     for bad in ("x", "10:noise", "-1", "10:jitter:-1", "1:jitter:1:2"):
         with pytest.raises(ValueError, match="setting"):
             parse_setting(bad)
+
+
+def test_validation_run_profile_excludes_the_parents_held_out_objects(tmp_path, capsys):
+    """`python -m ragrasp.gai.validation_run` writes a loadable profile: the parent's objects minus
+    exactly the parent's held-out ones, only the stages Stage III tuning needs, and `tune --unseen`
+    refuses a profile that excludes nothing (it would be a run whose held-out objects are real ones)."""
+    from ragrasp.config import load_profile
+    from ragrasp.gai import tune, validation_run
+    from ragrasp.objects.library import raw_objects
+
+    parent = load_profile("demo")
+    out = tmp_path / "demo_val.yaml"
+    assert validation_run.main(["--profile", "demo", "--out", str(out)]) == 0
+    val = load_profile(out)
+    held = validation_run.parent_held_out_objects(parent)
+    assert val.name == "demo_val" and list(val.objects.exclude) == held and len(held) == 18
+    parent_ids = {o.object_id for o in raw_objects(parent.objects)}
+    assert {o.object_id for o in raw_objects(val.objects)} == parent_ids - set(held)
+    assert not set(validation_run.parent_held_out_objects(val)) & set(held)  # its held-out: parent training objects
+    assert val.learning.methods == ("nflow",) and not val.stage2.enabled and not val.stage3.fig5
+    assert val.synthesis == parent.synthesis and val.learning.train_overrides == parent.learning.train_overrides
+    with pytest.raises(SystemExit):
+        tune.main(["--profile", "demo", "--unseen"])
+    assert "excludes no objects" in capsys.readouterr().err
