@@ -250,10 +250,11 @@ def run_rows(run: TunedRun, settings: list[RetrievalSetting], out: Path, stem: s
     return table
 
 
-def run_held_out(run: TunedRun, setting: RetrievalSetting, out: Path) -> pa.Table:
-    """One setting chosen on validation, measured once on the run's held-out objects."""
-    note = ("the setting was chosen on the validation split (validation.md), this is its one measurement on "
-            "held-out objects. Base, Base+Comp and GAI (run) are the run's own rows.")
+def run_held_out(run: TunedRun, setting: RetrievalSetting, out: Path,
+                 chosen_on: str = "the validation split (validation.md)") -> pa.Table:  # fmt: skip
+    """One setting chosen on validation (``chosen_on`` says where), measured once on the run's held-out objects."""
+    note = (f"the setting was chosen on {chosen_on}, this is its one measurement on held-out objects. Base, "
+            "Base+Comp and GAI (run) are the run's own rows.")
     return run_rows(run, [setting], out, f"held_out_{setting.name}", f"GAI {setting.name} on held-out objects", note)
 
 
@@ -291,6 +292,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="seed of the validation split")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--held-out", default=None, metavar="SETTING", help="measure this one setting on held-out scenes")
+    ap.add_argument("--chosen-on", default="the validation split (validation.md)",
+                    help="--held-out: where the setting was chosen, for the table's note")
     ap.add_argument("--unseen", action="store_true",
                     help="the profile is a validation run (ragrasp.gai.validation_run): compare --settings on its "
                          "held-out objects")  # fmt: skip
@@ -309,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
     run = TunedRun(prof, a.workers)
     out = run.gai / "tune"
     if held is not None:
-        table = run_held_out(run, held, out)
+        table = run_held_out(run, held, out, a.chosen_on)
         print((out / f"held_out_{held.name}.md").read_text())
         print(json.dumps({"held_out": table.to_pylist()}))
         return 0
