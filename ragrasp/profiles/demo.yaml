@@ -39,10 +39,7 @@ stage1:
   n_pred: 16
   candidates_factor: 10
 stage3:
-  # 3 retrieved latents + jittered fill (sigma 0.25, the default): chosen on the validation run demo_val
-  # (`python -m ragrasp.gai.validation_run --profile demo`, then `ragrasp.gai.tune --unseen`;
-  # docs/results/demo/tune/unseen_validation.md), whose held-out objects are training objects here
-  n_retr: 3
+  # n_retr / fill / jitter: the Stage3Config defaults (10 retrieved, jittered fill; chosen by ragrasp.gai.tune)
   bootstrap: 1000
 stage2:
   selector: {max_iter: 1000, val_fraction: 0.0}
