@@ -228,7 +228,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     unseen = {r["method"]: r for r in unseen_table.to_pylist()}
     assert list(unseen) == ["Base", "Base+Comp", "GAI (run)", f"GAI {setting.name}", "GAI retr2"]
     assert unseen[f"GAI {setting.name}"]["gsr"] == held_rows[f"GAI {setting.name}"]["gsr"]  # same inputs, cached
-    pick = best_setting(unseen_table, settings, "Base")
+    pick = best_setting(unseen_table, settings)
     best_gsr = max(unseen[f"GAI {s.name}"]["gsr"] for s in settings)
     assert pick["best_setting"] in {s.spec for s in settings} and unseen["GAI " + pick["best"]]["gsr"] == best_gsr
 

@@ -269,13 +269,13 @@ def run_unseen(run: TunedRun, settings: list[RetrievalSetting], out: Path) -> pa
     return run_rows(run, settings, out, "unseen_validation", "Stage III retrieval settings on a validation run", note)
 
 
-def best_setting(table: pa.Table, settings: list[RetrievalSetting], reference: str) -> dict:
-    """The declared rule: the setting with the highest GSR (first listed on a tie) among ``settings``."""
-    names = {s.name: s.spec for s in settings}
-    prefix = "" if reference == "comp_random" else "GAI "
-    rows = [r for r in table.to_pylist() if r["method"].removeprefix(prefix) in names]
-    best = max(rows, key=lambda r: r["gsr"])["method"].removeprefix(prefix)
-    return {"best": best, "best_setting": names[best]}
+def best_setting(table: pa.Table, settings: list[RetrievalSetting]) -> dict:
+    """The declared rule: the setting with the highest GSR (first listed on a tie) among ``settings``;
+    a setting's row is named after it (validation split) or ``GAI <name>`` (held-out / unseen tables)."""
+    specs = {s.name: s.spec for s in settings}
+    named = {**{n: n for n in specs}, **{f"GAI {n}": n for n in specs}}
+    best = named[max((r for r in table.to_pylist() if r["method"] in named), key=lambda r: r["gsr"])["method"]]
+    return {"best": best, "best_setting": specs[best]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -319,11 +319,11 @@ def main(argv: list[str] | None = None) -> int:
     if a.unseen:
         table = run_unseen(run, settings, out)
         print((out / "unseen_validation.md").read_text())
-        print(json.dumps({"rows": table.to_pylist(), **best_setting(table, settings, "Base")}))
+        print(json.dumps({"rows": table.to_pylist(), **best_setting(table, settings)}))
         return 0
     table = run_validation(run, settings, a.val_fraction, a.seed, out)
     print((out / "validation.md").read_text())
-    print(json.dumps({"rows": table.to_pylist(), **best_setting(table, settings, "comp_random")}))
+    print(json.dumps({"rows": table.to_pylist(), **best_setting(table, settings)}))
     return 0
 
 

@@ -101,12 +101,12 @@ def raw_objects(cfg: ObjectSetConfig) -> Iterable[RawObject | BadObject]:
         objects = random_urdf_objects(cfg.limit)
     if not cfg.exclude:
         return objects
-    objects = list(objects)
-    unknown = sorted(set(cfg.exclude) - {o.object_id for o in objects})
+    objects, exclude = list(objects), set(cfg.exclude)
+    unknown = sorted(exclude - {o.object_id for o in objects})
     if unknown:
         raise ConfigError(f"objects.exclude: {unknown} are not objects of this {cfg.source} set "
                           f"({len(objects)} objects, e.g. {[o.object_id for o in objects[:3]]})")  # fmt: skip
-    return [o for o in objects if o.object_id not in set(cfg.exclude)]
+    return [o for o in objects if o.object_id not in exclude]
 
 
 def build_object_set(cfg: ObjectSetConfig, cache_dir: str | Path | None = None) -> ObjectSet:

@@ -2,8 +2,8 @@
 # views, Stage 0, completion, Base and +Comp nflow, Stage I, Stage III + the four ablation rows, Fig. 5,
 # Stage II + Table 2 / Fig. 6) on 54 procedural objects x 2 scales = 108 scenes (18 held-out
 # objects), the six high-yield types of the gai profile. From empty storage: 68 min on 2 quiet cores
-# without diffusion (Dec 18), 88.5 min with it on 2 cores shared with a niced second run (Dec 19); 4 scales (216 scenes) with 14 types and the demo preset's
-# 2000-iteration schedule for three generators would be a 4-5 h run here. The diffusion baseline is trained next to
+# without diffusion (Dec 18), 88.5 min with it on 2 cores shared with a niced second run (Dec 19);
+# 4 scales (216 scenes) with 14 types and the demo preset's 2000-iteration schedule for three generators would be a 4-5 h run here. The diffusion baseline is trained next to
 # nflow so that Table 3 shows the GAI row next to both type-unconditioned baselines (paper Table 3).
 name: demo
 objects:
