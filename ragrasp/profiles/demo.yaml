@@ -39,7 +39,11 @@ stage1:
   n_pred: 16
   candidates_factor: 10
 stage3:
-  # n_retr / fill / jitter: the Stage3Config defaults (10 retrieved, jittered fill; chosen by ragrasp.gai.tune)
+  # 3 retrieved latents + jittered fill (sigma 0.25, the Stage3Config default): the highest GSR of seven
+  # settings on the validation run demo_val, whose held-out objects are demo training objects none of its
+  # models saw (python -m ragrasp.gai.tune --profile demo_val.yaml --unseen;
+  # docs/results/demo/tune/unseen_validation.md). fill / jitter: the Stage3Config defaults.
+  n_retr: 3
   bootstrap: 1000
 stage2:
   selector: {max_iter: 1000, val_fraction: 0.0}
