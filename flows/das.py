@@ -26,7 +26,7 @@ from ragrasp.models.sampling import parse_scene_id
 from ragrasp.stage2.plans import plan_hash
 from ragrasp.validation import validate_config
 from tasks.bound import stage_tasks
-from tasks.das import table2_task
+from tasks.das import table2_task, tau_diagnostics_task
 
 
 def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_results: Path) -> dict | None:
@@ -64,6 +64,9 @@ def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_resu
     paths = {name: done[plan_hash(plans[name])] for name in results}
     taus = {f"das_tau{t:g}": float(t) for t in cfg.taus}
     report = table2_task(paths, taus, out, prof.stage3.bootstrap, cfg.seed, f"{prof.name} type-conditioned (Table 2)")
+    tau_diagnostics_task(ckpts["das"].result(), comp_ckpt=ckpt, index_dir=s1.index, ledger_path=s1.ledger,
+                         oracle_results=oracle_results, test_scenes=run.held_out, pointcloud_root=prof.pointcloud_root,
+                         taus=list(cfg.taus), table2_path=report["table2"], out_dir=out)  # fmt: skip
     print(f"stage 2: {len(plans)} selectors, {len(by_hash)} distinct plans sampled")
     return {"table2": str(report["table2_md"]), "fig6": str(report["fig6_png"]), "distinct_plans": len(by_hash),
             "selectors": sorted(plans)}  # fmt: skip

@@ -17,6 +17,7 @@ from ragrasp.das.validate import operating_points, validate_variants, validation
 from ragrasp.gai.config import Stage2Config
 from ragrasp.gai.conditioning import model_and_clouds, scene_features
 from ragrasp.models.sampling import parse_scene_id
+from ragrasp.reports.das_tau import write_tau_diagnostics
 from ragrasp.retrieval.index import RetrievalIndex
 from ragrasp.stage2.plans import Plan, oracle_table, plan_of
 from tasks.common import cached_options
@@ -51,6 +52,16 @@ def operating_points_task(cfg: SelectorConfig, index_dir: Path, ledger_path: Pat
     return points
 
 
+def _selector_inputs(das, comp_ckpt: Path, index_dir: Path, ledger_path: Path, test_scenes: list[str],
+                     pointcloud_root: Path):  # fmt: skip
+    """(test features, s^retr) of the held-out scenes, exactly as every selector sees them."""
+    net, _, clouds = model_and_clouds(comp_ckpt, pointcloud_root)
+    feats = scene_features(net, clouds, test_scenes)
+    s_retr = retrieved_inputs(das, RetrievalIndex.load(index_dir), SuccessTable.from_ledger(ledger_path, das.type_ids),
+                              feats, exclude_objects=[(parse_scene_id(s)[0],) for s in test_scenes])  # fmt: skip
+    return feats, s_retr
+
+
 @task(name="type-plans", **cached_options(code=DAS_CODE))
 def type_plans_task(das_ckpt: Path, single_ckpt: Path, *, comp_ckpt: Path, index_dir: Path, ledger_path: Path,
                     oracle_results: Path, test_scenes: list[str], pointcloud_root: Path, cfg: Stage2Config,
@@ -60,10 +71,7 @@ def type_plans_task(das_ckpt: Path, single_ckpt: Path, *, comp_ckpt: Path, index
     the same checkpoint path, so the path alone would serve stale plans)."""
     torch.set_num_threads(1)
     das, single = load_selector(das_ckpt), load_selector(single_ckpt)
-    net, _, clouds = model_and_clouds(comp_ckpt, pointcloud_root)
-    feats = scene_features(net, clouds, test_scenes)
-    s_retr = retrieved_inputs(das, RetrievalIndex.load(index_dir), SuccessTable.from_ledger(ledger_path, das.type_ids),
-                              feats, exclude_objects=[(parse_scene_id(s)[0],) for s in test_scenes])  # fmt: skip
+    feats, s_retr = _selector_inputs(das, comp_ckpt, index_dir, ledger_path, test_scenes, pointcloud_root)
     selectors = standard_selectors(das, single, oracle_table(pq.read_table(oracle_results), das.type_ids),
                                    taus=cfg.taus)  # fmt: skip
     if cfg.float32_tau_one:
@@ -87,3 +95,19 @@ def table2_task(result_paths: dict[str, Path], taus: dict[str, float], out_dir: 
     create_markdown_artifact(key="".join(c if c.isalnum() else "-" for c in title.lower()).strip("-") + "-table2",
                              markdown=t2_md.read_text(), description=title)  # fmt: skip
     return {"table2": t2_pq, "table2_md": t2_md, "fig6": f6_pq, "fig6_png": f6_png}
+
+
+@task(name="tau-diagnostics")
+def tau_diagnostics_task(das_ckpt: Path, *, comp_ckpt: Path, index_dir: Path, ledger_path: Path, oracle_results: Path,
+                         test_scenes: list[str], pointcloud_root: Path, taus: list[float], table2_path: Path,
+                         out_dir: Path) -> Path:  # fmt: skip
+    """Why Table 2's τ rows look as they do (`ragrasp.reports.das_tau`): head-1 admission per τ on the
+    held-out scenes, feasible types per scene, the τ = 1.0 target. Not cached: seconds, no simulation."""
+    torch.set_num_threads(1)
+    das = load_selector(das_ckpt)
+    feats, s_retr = _selector_inputs(das, comp_ckpt, index_dir, ledger_path, test_scenes, pointcloud_root)
+    multi, _ = das.logits(feats, s_retr)
+    train = SuccessTable.from_ledger(ledger_path, das.type_ids)
+    held = oracle_table(pq.read_table(oracle_results), das.type_ids)
+    _, md = write_tau_diagnostics(multi, taus, train.rates, held.rates, pq.read_table(table2_path), out_dir)
+    return md

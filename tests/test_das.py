@@ -329,6 +329,35 @@ def test_table2_and_fig6_writers(tmp_path):
         write_table2({"x": res["single"].drop_columns(["type_id"])}, tmp_path)
 
 
+def test_tau_diagnostics_count_admissions_feasible_types_and_the_target(tmp_path):
+    """The report's τ section: admission per τ in both modes (a saturated logit is admitted by float32
+    τ = 1.0 only), feasible types per scene, and the τ = 1.0 target rule checked against Table 2."""
+    from ragrasp.reports.das_tau import admission_table, feasible_types, tau_target_rows, write_tau_diagnostics
+
+    logits = np.array([[20.0, 0.0, -3.0], [2.0, 1.0, -20.0]], np.float32)  # p: [1.0(f32), .5, .05], [.88, .73, 0]
+    adm = {(r["mode"], r["tau"]): r for r in admission_table(logits, (0.5, 0.8, 1.0, 1.1)).to_pylist()}
+    assert adm[("exact", 0.5)]["mean_types_admitted"] == 2.0  # 20, 0 (p = 0.5 exactly), then 2, 1
+    assert adm[("exact", 0.8)]["mean_types_admitted"] == 1.0 and adm[("exact", 0.8)]["fallback_share"] == 0.0
+    assert adm[("exact", 1.0)]["mean_types_admitted"] == 0.0 and adm[("exact", 1.0)]["fallback_share"] == 1.0
+    assert adm[("float32", 1.0)]["mean_types_admitted"] == 0.5 and adm[("float32", 1.1)]["mean_types_admitted"] == 0.0
+    rates = np.array([[0.8, 0.5, 0.1], [0.0, 0.0, np.nan], [0.2, 0.15, 0.6]])
+    f = feasible_types(rates)
+    assert f["scenes"] == 3 and f["relative"] == pytest.approx((2 + 0 + 1) / 3) and f["absolute"] == pytest.approx(3 / 3)
+    t2 = pa.Table.from_pylist([{"method": "single", "gsr": 66.0, "d": 47.0, "types_per_object": 1.7},
+                               {"method": "das_tau0.5", "gsr": 65.0, "d": 41.0, "types_per_object": 3.5},
+                               {"method": "das_tau1", "gsr": 66.0, "d": 46.5, "types_per_object": 1.8}])  # fmt: skip
+    rows = {r["tau"]: r for r in tau_target_rows(t2, (0.5, 0.8, 1.0))}
+    assert sorted(rows) == [0.5, 1.0] and rows[0.5]["meets"] and not rows[1.0]["meets"]
+    assert rows[0.5]["delta_d"] == pytest.approx(-6.0) and rows[1.0]["delta_gsr"] == 0.0
+    pq_path, md_path = write_tau_diagnostics(logits, (0.5, 1.0), rates, rates[:2], t2, tmp_path)
+    md = md_path.read_text()
+    assert "largest logit **20.00**" in md and "float32 τ = 1.0 would admit 0.50 types" in md
+    assert "the target does not hold" in md and "meeting the target's rule: 0.5." in md
+    assert pq.read_table(pq_path).num_rows == 4
+    with pytest.raises(ValueError, match="no 'single' row"):
+        tau_target_rows(t2.filter(pa.compute.not_equal(t2["method"], "single")), (0.5,))
+
+
 def test_package_imports_stay_inside_its_contract():
     """ragrasp.das must not import Prefect, the flows/tasks packages, or the grasp-model code."""
     import ast

@@ -170,6 +170,8 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert t2["das_tau1.1"]["gsr"] == t2["single"]["gsr"] and t2["das_tau1.1"]["d"] == t2["single"]["d"]
     assert s2["distinct_plans"] < len(t2)  # identical plans were sampled once
     assert (prof.run_dir / "das" / "fig6.png").stat().st_size > 1000
+    tau_md = (prof.run_dir / "das" / "tau_diagnostics.md").read_text()  # why the τ rows look as they do
+    assert "largest logit" in tau_md and "At τ = 1.0" in tau_md
 
     # a resumed run is served from the cache: no Stage III / Fig. 5 / Stage II store is sampled or evaluated again
     # (evaluation used to write verdicts into the sample stores, which made every sampling record stale). Checked on

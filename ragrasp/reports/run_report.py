@@ -1,7 +1,7 @@
 """The run report: one Markdown page (+ its PNGs and Parquet tables) from a run directory's artifacts.
 
 Sections appear when their artifacts exist (a tiny run without Fig. 5 snapshots still gets a report):
-Table 4 (GAI ablation), Fig. 5, Table 2 and Fig. 6 (type-conditioned, DAS), Table 3 (per-type,
+Table 4 (GAI ablation), Fig. 5, Table 2, Fig. 6 and the τ diagnostics (type-conditioned, DAS), Table 3 (per-type,
 type-unconditioned, with the GAI row), the Stage I yield per type,
 wall time per stage and the commit of every run. `write_run_report(run_dir, out_dir)` copies the
 referenced files next to the page, so ``out_dir`` (e.g. ``docs/results/<profile>``) is self-contained.
@@ -106,6 +106,9 @@ def write_run_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike, tit
     if (das / "fig6.png").exists():
         lines += ["## Fig. 6: GSR and diversity D against the DAS threshold τ", "",
                   f"![Fig. 6]({_copy(das / 'fig6.png', out_dir)})", "", f"Data: `{_copy(das / 'fig6.parquet', out_dir)}`.", ""]  # fmt: skip
+    if (das / "tau_diagnostics.md").exists():  # why the τ rows look as they do (`ragrasp.reports.das_tau`)
+        lines += [(das / "tau_diagnostics.md").read_text(), ""]
+        _copy(das / "tau_diagnostics.parquet", out_dir)
     if (models / "table3.md").exists():
         lines += ["## Type-unconditioned per-type success (Table 3 shape)", "",
                   (models / "table3.md").read_text().replace("## ", "### "), ""]  # fmt: skip
