@@ -109,5 +109,6 @@ def tau_diagnostics_task(das_ckpt: Path, *, comp_ckpt: Path, index_dir: Path, le
     multi, _ = das.logits(feats, s_retr)
     train = SuccessTable.from_ledger(ledger_path, das.type_ids)
     held = oracle_table(pq.read_table(oracle_results), das.type_ids)
-    _, md = write_tau_diagnostics(multi, taus, train.rates, held.rates, pq.read_table(table2_path), out_dir)
+    held_rates = held.rates[held.rows(test_scenes, where="type-unconditioned GAI evaluation")]  # the logits' row order
+    _, md = write_tau_diagnostics(multi, taus, train.rates, held_rates, pq.read_table(table2_path), out_dir)
     return md

@@ -3,6 +3,8 @@ seeded training with exact resume, a learnable task where DAS beats random, Tabl
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -351,9 +353,15 @@ def test_tau_diagnostics_count_admissions_feasible_types_and_the_target(tmp_path
     assert rows[0.5]["delta_d"] == pytest.approx(-6.0) and rows[1.0]["delta_gsr"] == 0.0
     pq_path, md_path = write_tau_diagnostics(logits, (0.5, 1.0), rates, rates[:2], t2, tmp_path)
     md = md_path.read_text()
-    assert "largest logit **20.00**" in md and "float32 τ = 1.0 would admit 0.50 types" in md
+    assert "largest logit **20.00**" in md and "only float32 rounding would admit a type (0.50 per scene)" in md
     assert "the target does not hold" in md and "meeting the target's rule: 0.5." in md
-    assert pq.read_table(pq_path).num_rows == 4
+    diag = {(r["mode"], r["tau"]): r for r in pq.read_table(pq_path).to_pylist()}
+    assert len(diag) == 4  # head 1 vs the held-out feasible types [[T, T, F], [F, F, F]]
+    assert diag[("exact", 0.5)]["admitted_feasible_share"] == 0.5 and diag[("exact", 0.5)]["feasible_admitted_share"] == 1.0
+    assert math.isnan(diag[("exact", 1.0)]["admitted_feasible_share"]) and diag[("exact", 1.0)]["feasible_admitted_share"] == 0.0
+    assert "| 0.5 | 2.00 | 0 % | 50 % | 100 % | 2.00 |" in md
+    with pytest.raises(ValueError, match="held-out rates have shape"):
+        admission_table(logits, (0.5,), rates)
     with pytest.raises(ValueError, match="no 'single' row"):
         tau_target_rows(t2.filter(pa.compute.not_equal(t2["method"], "single")), (0.5,))
 
