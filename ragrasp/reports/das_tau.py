@@ -111,8 +111,9 @@ def tau_diagnostics_markdown(admission: pa.Table, max_logit: float, train_feasib
     lines = ["### Why τ behaves as it does here (τ diagnostics)", "",
              f"Head 1 on the held-out scenes (Table 2's inputs): largest logit **{max_logit:.2f}**; float32 rounds the "
              f"sigmoid to 1.0 only above {sat:.2f}, and exact mode never admits a type at τ ≥ 1.", "",
-             "Exact mode; the last two columns compare head 1 with the held-out scenes' type-unconditioned GAI "
-             "evaluation (a type is feasible there at ≥ 0.5 × the scene's best observed rate).", "",
+             "Every column but the last is exact mode; *admitted types feasible* and *feasible types admitted* compare "
+             "head 1 with the held-out scenes' type-unconditioned GAI evaluation (a type is feasible there at ≥ 0.5 × "
+             "the scene's best observed rate).", "",
              "| τ | types admitted / scene | scenes on head 2 | admitted types feasible | feasible types admitted "
              "| types admitted / scene (float32) |", "|---|---|---|---|---|---|"]  # fmt: skip
     by = {(r["mode"], r["tau"]): r for r in adm}
