@@ -54,12 +54,14 @@ def operating_points_task(cfg: SelectorConfig, index_dir: Path, ledger_path: Pat
 
 def _selector_inputs(das, comp_ckpt: Path, index_dir: Path, ledger_path: Path, test_scenes: list[str],
                      pointcloud_root: Path):  # fmt: skip
-    """(test features, s^retr) of the held-out scenes, exactly as every selector sees them."""
+    """(test features, s^retr, the training ledger's success table) of the held-out scenes, exactly as
+    every selector sees them."""
     net, _, clouds = model_and_clouds(comp_ckpt, pointcloud_root)
     feats = scene_features(net, clouds, test_scenes)
-    s_retr = retrieved_inputs(das, RetrievalIndex.load(index_dir), SuccessTable.from_ledger(ledger_path, das.type_ids),
-                              feats, exclude_objects=[(parse_scene_id(s)[0],) for s in test_scenes])  # fmt: skip
-    return feats, s_retr
+    table = SuccessTable.from_ledger(ledger_path, das.type_ids)
+    s_retr = retrieved_inputs(das, RetrievalIndex.load(index_dir), table, feats,
+                              exclude_objects=[(parse_scene_id(s)[0],) for s in test_scenes])  # fmt: skip
+    return feats, s_retr, table
 
 
 @task(name="type-plans", **cached_options(code=DAS_CODE))
@@ -71,7 +73,7 @@ def type_plans_task(das_ckpt: Path, single_ckpt: Path, *, comp_ckpt: Path, index
     the same checkpoint path, so the path alone would serve stale plans)."""
     torch.set_num_threads(1)
     das, single = load_selector(das_ckpt), load_selector(single_ckpt)
-    feats, s_retr = _selector_inputs(das, comp_ckpt, index_dir, ledger_path, test_scenes, pointcloud_root)
+    feats, s_retr, _ = _selector_inputs(das, comp_ckpt, index_dir, ledger_path, test_scenes, pointcloud_root)
     selectors = standard_selectors(das, single, oracle_table(pq.read_table(oracle_results), das.type_ids),
                                    taus=cfg.taus)  # fmt: skip
     if cfg.float32_tau_one:
@@ -105,9 +107,8 @@ def tau_diagnostics_task(das_ckpt: Path, *, comp_ckpt: Path, index_dir: Path, le
     held-out scenes, feasible types per scene, the τ = 1.0 target. Not cached: seconds, no simulation."""
     torch.set_num_threads(1)
     das = load_selector(das_ckpt)
-    feats, s_retr = _selector_inputs(das, comp_ckpt, index_dir, ledger_path, test_scenes, pointcloud_root)
+    feats, s_retr, train = _selector_inputs(das, comp_ckpt, index_dir, ledger_path, test_scenes, pointcloud_root)
     multi, _ = das.logits(feats, s_retr)
-    train = SuccessTable.from_ledger(ledger_path, das.type_ids)
     held = oracle_table(pq.read_table(oracle_results), das.type_ids)
     held_rates = held.rates[held.rows(test_scenes, where="type-unconditioned GAI evaluation")]  # the logits' row order
     _, md = write_tau_diagnostics(multi, taus, train.rates, held_rates, pq.read_table(table2_path), out_dir)
