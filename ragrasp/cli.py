@@ -245,7 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    from ragrasp.inference.cli import join_dash_values  # `--up -z`: a value starting with '-'
+
+    args = build_parser().parse_args(join_dash_values(list(sys.argv[1:] if argv is None else argv)))
     try:
         return args.fn(args)
     except RagraspError as exc:

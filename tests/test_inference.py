@@ -6,67 +6,28 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-import torch
 import trimesh
 
 from ragrasp.cli import main as cli_main
-from ragrasp.das import SelectorConfig, SuccessTable, train_selector
-from ragrasp.das.data import LEDGER_SCHEMA
-from ragrasp.gai.conditioning import model_and_clouds, scene_features
-from ragrasp.inference import GraspRequest, InputError, grasp_object, load_trained, load_user_object, resolve_run
+from ragrasp.inference.errors import InputError
+from ragrasp.inference.inputs import load_user_object
 from ragrasp.inference.outputs import write_outputs
-from ragrasp.inference.runs import find_runs
-from ragrasp.models.checkpoints import save_completion_checkpoint
-from ragrasp.models.completion import CompletionConfig, CompletionNet
-from ragrasp.models.sampling import parse_scene_id
-from ragrasp.models.training import TrainConfig, train_model
+from ragrasp.inference.pipeline import grasp_object, load_trained
+from ragrasp.inference.request import GraspRequest
+from ragrasp.inference.runs import find_runs, resolve_run
 from ragrasp.retrieval.index import RetrievalIndex
 from ragrasp.sim.grasp_set import load_grasp_set
-from ragrasp.testing.fixtures import synthetic_fixture
+from tests.grasp_run import TYPES, build_run
 
 pytestmark = pytest.mark.usefixtures("torch_one_thread")
-
-SMALL = {"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,
-         "encoder": {"out_dim": 16, "n_centres": (8, 4), "k_neighbours": (8, 4), "sa1_widths": (16,),
-                     "sa2_widths": (16,), "global_widths": (16,)}}  # fmt: skip
-TYPES = (1, 2)
-
-
-def _build_run(storage, name: str, das: bool) -> None:
-    """A trained GAI run in the pipeline's layout: +Comp nflow (completion attached), index, D^succ
-    (the synthetic store's valid grasps, so retrieval has successes), ledger, optionally DAS."""
-    run = storage / "runs" / name
-    scenes = synthetic_fixture(run / "gai" / "dsucc", storage / "pointclouds", n_objects=4, type_ids=TYPES,
-                               grasps_per_type=4, n_views=2, n_points_view=256)  # fmt: skip
-    torch.manual_seed(0)
-    comp = save_completion_checkpoint(run / "models" / "completion" / "completion.pt",
-                                      CompletionNet(CompletionConfig(n_coarse=32, fold_grid=2, feat_dim=32, fold_dim=8)))  # fmt: skip
-    cfg = TrainConfig.preset_config("tiny", model=SMALL, batch_size=8, n_points=64, max_iter=4, ckpt_every=100,
-                                    val_batches=0, completion_checkpoint=str(comp))  # fmt: skip
-    out = run / "models" / "nflow_comp" / ("data-0123456789abcdef" if das else "")  # both layouts of the pipeline
-    ckpt = train_model(cfg, run / "gai" / "dsucc", storage / "pointclouds", out,
-                       train_scenes=scenes, val_scenes=[], progress=False)  # fmt: skip
-    net, _, clouds = model_and_clouds(ckpt, storage / "pointclouds")
-    index = RetrievalIndex(tuple(scenes), tuple(parse_scene_id(s)[0] for s in scenes), scene_features(net, clouds, scenes))
-    index.save(run / "gai" / "index")
-    rows = [{"scene_id": s, "object_id": parse_scene_id(s)[0], "scale": parse_scene_id(s)[1], "type_id": t,
-             "n_generated": 4, "n_evaluated": 4, "n_success": (i + t) % 5} for i, s in enumerate(scenes) for t in TYPES]  # fmt: skip
-    table = pa.Table.from_pylist(rows, schema=pa.schema(LEDGER_SCHEMA))
-    pq.write_table(table, run / "gai" / "stage1_ledger.parquet")
-    if das:
-        sel = SelectorConfig(hidden=32, head_hidden=16, n_blocks=1, batch_size=4, max_iter=20, val_every=100,
-                             ckpt_every=1000, val_fraction=0.25)  # fmt: skip
-        train_selector(sel, index, SuccessTable.from_ledger(table), run / "das" / "das")
-
 
 @pytest.fixture(scope="module")
 def storage(tmp_path_factory):
     root = tmp_path_factory.mktemp("grasp") / "storage"
-    _build_run(root, "plain", das=False)
-    _build_run(root, "withdas", das=True)
+    build_run(root, "plain", das=False)
+    build_run(root, "withdas", das=True)
     return root
 
 
@@ -153,13 +114,12 @@ def _bad_inputs(d):
     a[7, 2] = np.inf
     np.save(d / "nan.npy", a)
     np.savetxt(d / "huge.xyz", np.random.default_rng(0).random((500, 3)) * 80.0)
-    b1, b2 = trimesh.creation.box((0.05,) * 3), trimesh.creation.box((0.05,) * 3)
-    b2.apply_translation((0.2, 0, 0))
-    trimesh.util.concatenate([b1, b2]).export(d / "two.stl")
-    box = trimesh.creation.box((0.05, 0.06, 0.07))
-    trimesh.Trimesh(box.vertices, box.faces[:-2]).export(d / "open.obj")
+    sheet = trimesh.Trimesh([[0, 0, 0], [0.05, 0, 0.05], [0, 0.06, 0.03], [0.05, 0.06, 0.08]], [[0, 1, 2], [1, 3, 2]])
+    sheet.export(d / "flat.obj")  # a tilted flat sheet: no volume, whatever its orientation
+    t = np.linspace(0, 0.08, 500)[:, None]
+    np.save(d / "line.npy", t * np.array([[1.0, 1.0, 1.0]]))
     return {"empty.npy": "empty point cloud", "few.npy": "only 50 points", "nan.npy": "NaN/inf",
-            "huge.xyz": "--units mm", "two.stl": "2 separate bodies", "open.obj": "not watertight",
+            "huge.xyz": "--units mm", "flat.obj": "zero volume", "line.npy": "one line",
             "missing.ply": "no such file"}  # fmt: skip
 
 

@@ -1,16 +1,18 @@
 """Inference on a user's object (`ragrasp grasp`): no Prefect, one trained run, one object.
 
-- `inputs`: mesh / captured cloud -> validated object in our frame (one-line errors, nothing written);
-- `runs`: which trained run (explicit, or the most capable one in storage);
-- `pipeline`: completion -> type choice (DAS / --type / --types) -> GAI sampling -> top-k,
-  tabletop filter, optional MuJoCo verification;
-- `outputs`: Parquet/NPZ + DexGraspBench layout, PNG contact sheet, one-screen summary;
-- `cli`: the argparse sub-command.
+The public steps, in the order the command runs them (a service calls the same functions):
+
+1. check the request: `check_object_args` (input file kind, units / size / up / camera),
+   `check_request` (-k, types, τ, seed, table, verify -> `GraspRequest`), `check_outputs` (no output
+   replaces an input or a file the command did not write);
+2. read the object: `load_user_object` (mesh or captured cloud -> `UserObject` in our frame);
+   `check_table` (a tabletop above the object);
+3. the run: `resolve_run`, `run_types` + `check_run_types`, `stage3_settings` ->
+   `GraspRequest.with_settings`, then `load_trained` (once per process);
+4. compute: `grasp_object` -> `GraspResult`;
+5. write: `write_outputs` (Parquet/NPZ, DexGraspBench folder, PNG sheet, summary), `summary_text`.
+
+Modules: `errors` (`InputError`: every failure, one line, exit 2, nothing written), `inputs`
+(+ `filecheck`: truncated files), `request`, `runs`, `pipeline`, `outputs`, `cli`. The package imports
+nothing itself, so `ragrasp --help` and `ragrasp.inference.cli` stay light (torch loads in `pipeline`).
 """
-
-from ragrasp.inference.inputs import InputError, UserObject, load_user_object
-from ragrasp.inference.pipeline import GraspRequest, GraspResult, grasp_object, load_trained
-from ragrasp.inference.runs import TrainedRun, find_runs, resolve_run
-
-__all__ = ["GraspRequest", "GraspResult", "InputError", "TrainedRun", "UserObject", "find_runs", "grasp_object",
-           "load_trained", "load_user_object", "resolve_run"]

@@ -1,8 +1,15 @@
 """`ragrasp grasp` argparse wiring (kept here so `ragrasp/cli.py` only registers it).
 
     ragrasp grasp mesh.obj -o g.parquet                 most capable run in storage/, DAS or all types
-    ragrasp grasp scan.ply --units mm --up y -o g.npz   a captured partial cloud
+    ragrasp grasp scan.ply --units mm --up -y -o g.npz  a captured partial cloud
     ragrasp grasp mug.stl --run storage/runs/demo --type 1 -k 20 --verify --table bottom -o g.parquet
+    ragrasp grasp toy.obj --size 0.08 -o g.parquet      a mesh of unknown units, rescaled to 8 cm half-diagonal
+
+Order of work (`run`): every argument and output path is checked first (`check_args`: values, the
+input file's kind, no output replacing an input or a file this command did not write), then the
+input file is read and validated, then the run is found and its ledger / Stage III settings read,
+and only then is the model loaded and anything rendered or sampled. Any problem on the way is one
+line and exit 2 with nothing written.
 """
 
 from __future__ import annotations
@@ -10,75 +17,125 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from dataclasses import dataclass
+from pathlib import Path
 
-__all__ = ["add_parser", "run"]
+__all__ = ["CheckedArgs", "add_parser", "check_args", "join_dash_values", "run"]
 
-
-def _types(value: str) -> str | list[int]:
-    if value == "all":
-        return value
-    try:
-        return [int(v) for v in value.split(",") if v]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--types {value!r}: expected 'all' or comma-separated type ids") from None
+#: Options whose values may start with '-' (``--up -z``): argparse would read such a value as an option.
+DASH_VALUE_OPTIONS = ("--up",)
 
 
-def _table(value: str) -> float | str:
-    if value == "bottom":
-        return value
-    try:
-        return float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--table {value!r}: expected a height in metres or 'bottom'") from None
+def join_dash_values(argv: list[str]) -> list[str]:
+    """``['--up', '-z']`` -> ``['--up=-z']`` so the documented spelling parses (argparse takes any word
+    starting with '-' that is not a negative number for an option); everything else is unchanged."""
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a in DASH_VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") and len(argv[i + 1]) == 2:
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Register ``grasp`` on the ``ragrasp`` sub-command parser."""
+    """Register ``grasp`` on the ``ragrasp`` sub-command parser. Values are kept as given and checked by
+    `check_args` (one-line errors naming the flag), not by argparse types."""
     p = subparsers.add_parser("grasp", help="grasps for your own mesh or captured point cloud (GAI inference)",
                               description=__doc__.splitlines()[0])  # fmt: skip
-    p.add_argument("input", help="mesh (OBJ/STL/PLY/GLB) or partial cloud (PLY/PCD/NPY/XYZ)")
+    p.add_argument("input", help="mesh (OBJ/STL/PLY/GLB/OFF) or partial cloud (PLY/PCD/NPY/XYZ)")
     p.add_argument("--out", "-o", required=True, help="grasp file (.parquet or .npz); sheet/summary/DGB next to it")
     p.add_argument("--run", help="run directory storage/runs/<profile> or its +Comp checkpoint (default: best in storage)")
     p.add_argument("--storage", default=None, help="storage root searched when --run is not given (default: ./storage)")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--type", type=int, dest="type_id", help="one grasp type id for every grasp")
-    g.add_argument("--types", type=_types, help="'all' or comma-separated type ids (grasps split evenly)")
-    p.add_argument("-k", type=int, default=10, help="number of grasps (default 10)")
-    p.add_argument("--units", default="m", choices=("m", "cm", "mm"), help="units of the input file")
+    p.add_argument("--type", dest="type_id", help="one grasp type id for every grasp")
+    p.add_argument("--types", help="'all' or distinct comma-separated type ids (grasps split evenly)")
+    p.add_argument("-k", default="10", help="number of grasps, 1-1000 (default 10)")
+    p.add_argument("--units", help="units of the input file: m, cm or mm (default m)")
+    p.add_argument("--size", help="mesh only: rescale to this AABB half-diagonal [m] (for meshes of unknown units)")
     p.add_argument("--up", help="input axis that points up: x, y, z, -x, -y, -z (default z)")
     p.add_argument("--camera", help="cloud only: 4x4 camera-to-world pose (.npy / text file / 16 numbers, metres)")
     p.add_argument("--verify", action="store_true", help="MuJoCo six-force test of every grasp (needs a mesh)")
-    p.add_argument("--table", type=_table, help="drop grasps whose hand goes below this tabletop height [m] "
-                                                "(input frame, after --up) or 'bottom' (the object's lowest point)")  # fmt: skip
-    p.add_argument("--tau", type=float, default=0.5, help="DAS threshold τ (default 0.5)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--table", help="drop grasps whose hand goes below this tabletop height [m] "
+                                   "(input frame, after --up) or 'bottom' (the object's lowest point)")  # fmt: skip
+    p.add_argument("--tau", default="0.5", help="DAS probability threshold τ >= 0 (default 0.5)")
+    p.add_argument("--seed", default="0", help="random seed, 0-4294967295 (default 0)")
     p.add_argument("--no-sheet", action="store_true", help="skip the PNG contact sheet")
     p.add_argument("--no-dgb", action="store_true", help="skip the DexGraspBench layout")
     p.set_defaults(fn=run)
     return p
 
 
+@dataclass(frozen=True)
+class CheckedArgs:
+    """The command's arguments after `check_args`: input kind, the request, the output paths, and the
+    files the command reads (never to be replaced)."""
+
+    kind: str
+    request: object  # GraspRequest
+    paths: dict
+    inputs: tuple[Path, ...]
+    storage: Path
+
+
+def _storage(value: str | None) -> Path:
+    from ragrasp.config import PROJECT_ROOT
+    from ragrasp.inference.errors import InputError
+
+    if value is not None:
+        if not Path(value).is_dir():
+            raise InputError(f"--storage {value}: no such folder; expected a storage root holding runs/")
+        return Path(value)
+    return Path(os.getcwd()) / "storage" if os.path.isdir("storage") else PROJECT_ROOT / "storage"
+
+
+def check_args(args) -> CheckedArgs:
+    """Every argument and output path checked; reads no geometry (a PLY header at most)."""
+    from ragrasp.inference.inputs import check_object_args
+    from ragrasp.inference.outputs import check_outputs
+    from ragrasp.inference.request import check_request
+
+    kind = check_object_args(args.input, args.units, args.up, args.camera, args.size)
+    req = check_request(args.k, args.type_id, args.types, args.tau, args.seed, args.table, args.verify, kind)
+    inputs = [Path(args.input)]
+    if args.camera is not None and Path(args.camera).is_file():
+        inputs.append(Path(args.camera))
+    paths = check_outputs(args.out, inputs, sheet=not args.no_sheet, dgb=not args.no_dgb)
+    if args.run is not None and not Path(args.run).exists():
+        from ragrasp.inference.errors import InputError
+
+        raise InputError(f"--run {args.run}: no such run directory or checkpoint")
+    return CheckedArgs(kind, req, paths, tuple(inputs), _storage(args.storage))
+
+
 def run(args) -> int:
-    """Validate the input, compute, write; errors raise InputError (one line, nothing written)."""
+    """Check, read the input, find the run, compute, write; errors raise InputError (one line, nothing written)."""
+    from ragrasp.inference.inputs import load_user_object
+    from ragrasp.inference.outputs import check_outputs, summary_text, write_outputs
+    from ragrasp.inference.pipeline import check_table
+    from ragrasp.inference.request import check_run_types
+    from ragrasp.inference.runs import resolve_run, run_types, stage3_settings
+
+    c = check_args(args)
+    obj = load_user_object(args.input, args.units, args.up, args.camera, args.size)
+    check_table(obj, c.request.table_z)
+    run_ = resolve_run(args.run, c.storage)
+    check_outputs(args.out, c.inputs, sheet=not args.no_sheet, dgb=not args.no_dgb, inside_forbidden=[run_.run_dir])
+    check_run_types(c.request, run_.name, run_types(run_))
+    req = c.request.with_settings(stage3_settings(run_))
+
     import torch
 
-    from ragrasp.config import PROJECT_ROOT
-    from ragrasp.inference.inputs import load_user_object
-    from ragrasp.inference.outputs import output_paths, summary_text, write_outputs
-    from ragrasp.inference.pipeline import GraspRequest, grasp_object, load_trained
-    from ragrasp.inference.runs import resolve_run
+    from ragrasp.inference.pipeline import grasp_object, load_trained
 
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1") or 1))
-    output_paths(args.out)  # bad -o before any work
-    obj = load_user_object(args.input, args.units, args.up, args.camera)
-    storage = args.storage or (os.path.join(os.getcwd(), "storage") if os.path.isdir("storage") else PROJECT_ROOT / "storage")
-    run_ = resolve_run(args.run, storage)
     loaded = load_trained(run_)
-    req = GraspRequest(k=args.k, type_id=args.type_id, types=args.types, tau=args.tau, seed=args.seed,
-                       table_z=args.table, verify=args.verify)  # fmt: skip
     res = grasp_object(loaded, obj, req, storage_root=run_.run_dir.parent.parent)
     res.timings = {"load run": loaded.seconds, **res.timings}
-    paths = write_outputs(res, args.out, sheet=not args.no_sheet, dgb=not args.no_dgb)
+    paths = write_outputs(res, args.out, sheet=not args.no_sheet, dgb=not args.no_dgb, inputs=c.inputs,
+                          inside_forbidden=[run_.run_dir])  # fmt: skip
     print(summary_text(res, paths))
     sys.stdout.flush()
     return 0

@@ -2,6 +2,14 @@
 contact sheet of the top grasps, and a one-screen text summary. All written atomically, and only
 after every grasp was computed, so a failure leaves nothing half-written.
 
+No data loss (`check_outputs`, run before any work and again just before writing): an output path
+may hold only a file this command wrote earlier (recognised by its mark: the grasp file's
+``ragrasp_grasp`` metadata, the PNG's ``ragrasp_grasp`` text chunk, the summary's first line, the
+``.ragrasp_grasp`` marker file inside ``<stem>_dgb/``), which a re-run replaces; any other existing
+file or folder there is refused, and so is any output that is, or whose ``_dgb`` folder holds, an input
+(the object file, the --camera file) or that lies inside the run. Temporary names are hidden,
+unique siblings (`ragrasp.atomic`), never a name a user could own.
+
 Poses are ragrasp's 29-number layout in the *object frame* (origin = the object's AABB centre,
 metres, +z up), like every other grasp file of the project (`ragrasp render` / `evaluate` read them);
 the file's metadata holds ``frame_offset`` / ``frame_rotation`` / ``units`` to map them back to the
@@ -12,29 +20,117 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
 
-from ragrasp.atomic import atomic_path, write_parquet, write_text
+from ragrasp.atomic import atomic_path, publish_dir, write_parquet, write_text
 from ragrasp.dataset.schema import type_name
 from ragrasp.hand.constants import POSE_DIM
-from ragrasp.inference.inputs import InputError
-from ragrasp.inference.pipeline import GraspResult
+from ragrasp.inference.errors import InputError
 
-__all__ = ["contact_sheet", "output_paths", "summary_text", "write_outputs"]
+if TYPE_CHECKING:  # the pipeline imports torch; output checks run before it is needed
+    from ragrasp.inference.pipeline import GraspResult
+
+__all__ = ["DGB_MARKER", "check_outputs", "contact_sheet", "output_paths", "summary_text", "write_outputs",
+           "written_by_grasp"]  # fmt: skip
+
+META_KEY = "ragrasp_grasp"
+DGB_MARKER = ".ragrasp_grasp"
+SUMMARY_HEAD = "ragrasp grasp: "
 
 
-def output_paths(out: str | os.PathLike) -> dict[str, Path]:
-    """grasps file (OUT, .parquet or .npz), ``<stem>_sheet.png``, ``<stem>_summary.txt``, ``<stem>_dgb/``."""
+def output_paths(out: str | os.PathLike, sheet: bool = True, dgb: bool = True) -> dict[str, Path]:
+    """grasps file (OUT, .parquet or .npz), ``<stem>_sheet.png``, ``<stem>_summary.txt``, ``<stem>_dgb/``
+    (without the sheet / DGB folder when they are not asked for)."""
     out = Path(out)
     if out.suffix not in (".parquet", ".npz"):
         raise InputError(f"-o {out}: expected a .parquet or .npz file name")
     stem = out.with_suffix("")
-    return {"grasps": out, "sheet": Path(f"{stem}_sheet.png"), "summary": Path(f"{stem}_summary.txt"),
-            "dgb": Path(f"{stem}_dgb")}  # fmt: skip
+    paths = {"grasps": out, "sheet": Path(f"{stem}_sheet.png"), "summary": Path(f"{stem}_summary.txt"),
+             "dgb": Path(f"{stem}_dgb")}  # fmt: skip
+    if not sheet:
+        paths.pop("sheet")
+    if not dgb:
+        paths.pop("dgb")
+    return paths
+
+
+def written_by_grasp(what: str, path: Path) -> bool:
+    """Does ``path`` (an existing output of kind ``what``) carry the mark of an earlier `ragrasp grasp`?"""
+    try:
+        if what == "dgb":
+            return path.is_dir() and (path / DGB_MARKER).is_file()
+        if not path.is_file():
+            return False
+        if what == "grasps" and path.suffix == ".parquet":
+            import pyarrow.parquet as pq
+
+            return META_KEY.encode() in (pq.read_schema(path).metadata or {})
+        if what == "grasps":
+            with np.load(path, allow_pickle=False) as z:
+                return "meta" in z.files and json.loads(str(z["meta"])).get("writer") == "ragrasp grasp"
+        if what == "sheet":
+            from PIL import Image
+
+            with Image.open(path) as im:
+                return im.format == "PNG" and META_KEY in getattr(im, "text", {})
+        if what == "summary":
+            with open(path, "rb") as fh:
+                return fh.read(len(SUMMARY_HEAD)).decode("utf-8", "replace") == SUMMARY_HEAD
+    except Exception:  # noqa: BLE001 - anything unreadable is not ours
+        return False
+    return False
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+    except OSError:
+        return False
+
+
+def check_outputs(out: str | os.PathLike, inputs: Iterable[str | os.PathLike] = (), *, sheet: bool = True,
+                  dgb: bool = True, inside_forbidden: Iterable[str | os.PathLike] = ()) -> dict[str, Path]:  # fmt: skip
+    """The output paths for ``-o OUT`` after every no-data-loss check (module docstring); raises InputError.
+
+    ``inputs``: files the command reads (never replaced, never inside the replaced ``_dgb`` folder);
+    ``inside_forbidden``: folders no output may go into (the run)."""
+    paths = output_paths(out, sheet, dgb)
+    out = paths["grasps"]
+    ins = [Path(p) for p in inputs if p is not None]
+    for what, path in paths.items():
+        flag = f"-o {out}" + ("" if what == "grasps" else f": the {what} output {path}")
+        for parent in path.parents:
+            if parent.exists():
+                if not parent.is_dir():
+                    raise InputError(f"{flag}: {parent} is a file, not a folder")
+                if not os.access(parent, os.W_OK | os.X_OK):
+                    raise InputError(f"{flag}: the folder {parent} is not writable")
+                break
+        for src in ins:
+            if _same(path, src):
+                raise InputError(f"{flag}: is the input {src}; it would be overwritten (choose another -o)")
+            if what == "dgb" and path.resolve() in src.resolve().parents:
+                raise InputError(f"{flag}: holds the input {src}; the folder is replaced on every run (choose another -o)")
+        for run_dir in inside_forbidden:
+            if Path(run_dir).resolve() in path.resolve().parents:
+                raise InputError(f"{flag}: is inside the run {run_dir}; write outputs outside the run folder")
+        if path.exists() or path.is_symlink():
+            if what != "dgb" and path.is_dir():
+                raise InputError(f"{flag}: is a directory; expected a file name")
+            if what == "dgb" and not path.is_dir():
+                raise InputError(f"{flag}: exists and is a file; the DexGraspBench output is a folder "
+                                 "(choose another -o, or pass --no-dgb)")  # fmt: skip
+            if not written_by_grasp(what, path):
+                kind = "folder" if what == "dgb" else "file"
+                mark = f" (no {DGB_MARKER} marker)" if what == "dgb" else ""
+                raise InputError(f"{flag}: an existing {kind} not written by ragrasp grasp{mark}; it would be "
+                                 "replaced (choose another -o, or move it away)")  # fmt: skip
+    return paths
 
 
 def _columns(res: GraspResult) -> dict[str, np.ndarray]:
@@ -56,8 +152,17 @@ def _meta(res: GraspResult) -> dict[str, str]:
         "plan": {str(k): v for k, v in res.plan.items()}, "frame_offset": np.asarray(res.obj.offset).tolist(),
         "frame_rotation": np.asarray(res.obj.rotation).tolist(), "units": res.obj.units,
         "table_z_object_frame": res.table_z_obj, "n_candidates": res.n_candidates,
-        "from_retrieval": {str(k): v for k, v in res.from_retrieval.items()},
+        "from_retrieval": {str(k): v for k, v in res.from_retrieval.items()}, "writer": "ragrasp grasp",
+        "stage3": _settings(res), "input_bodies": res.obj.n_bodies, "input_watertight": res.obj.watertight,
     })}  # fmt: skip
+
+
+def _settings(res: GraspResult) -> dict:
+    r = res.request
+    if r is None:
+        return {}
+    return {"n_retr": r.n_retr, "fill": r.fill, "jitter": r.jitter, "candidates_per_grasp": r.candidates_per_grasp,
+            "source": r.settings_source, "seed": r.seed, "tau": r.tau}  # fmt: skip
 
 
 def _write_grasps(res: GraspResult, path: Path) -> None:
@@ -83,11 +188,14 @@ def _write_dgb(res: GraspResult, folder: Path) -> None:
                         "squeeze": res.squeeze[i : i + 1], "log_prob": res.log_prob[i : i + 1]})
               for i, t in enumerate(res.type_id)]  # fmt: skip
     shard = samples_shard(res.asset.scene_id, groups, "grasp", {"mode": "gai"})
-    tmp = folder.with_name(folder.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    export_shard_dgb(shard, tmp, obj_path=str(res.obj.path))
-    shutil.rmtree(folder, ignore_errors=True)
-    tmp.rename(folder)
+
+    def build(tmp: Path) -> None:
+        tmp.mkdir()
+        export_shard_dgb(shard, tmp, obj_path=str(res.obj.path))
+        (tmp / DGB_MARKER).write_text(f"written by ragrasp grasp for {res.obj.path}; the whole folder is replaced "
+                                      "by the next run with this -o\n")  # fmt: skip
+
+    publish_dir(folder, build, overwrite=True, is_complete=lambda: False)
 
 
 def contact_sheet(res: GraspResult, path: Path, n: int = 10, size: int = 220, cols: int = 5) -> Path:
@@ -123,8 +231,12 @@ def contact_sheet(res: GraspResult, path: Path, n: int = 10, size: int = 220, co
             if verdict is not None:
                 label += " ok" if verdict[i] else " FAIL"
             draw.text((x + 3, y + 3), label, fill="black")
+    from PIL.PngImagePlugin import PngInfo
+
+    info = PngInfo()
+    info.add_text(META_KEY, json.dumps({"input": str(res.obj.path), "run": str(res.run.run_dir)}))
     with atomic_path(path) as tmp:
-        sheet.save(tmp, format="PNG")
+        sheet.save(tmp, format="PNG", pnginfo=info)
     return path
 
 
@@ -137,6 +249,14 @@ def summary_text(res: GraspResult, paths: dict[str, Path] | None = None) -> str:
              f"types: {res.type_source} -> " + ", ".join(f"{t} {type_name(t)} x{k}" for t, k in sorted(res.plan.items())),
              f"candidates: {res.n_candidates} ranked, " + ", ".join(f"type {t}: {k} from D^succ"
                                                                      for t, k in sorted(res.from_retrieval.items()))]  # fmt: skip
+    r = res.request
+    if r is not None:
+        lines.append(f"sampling: {r.n_retr} retrieved latents per type, fill {r.fill}"
+                     + (f" (sigma {r.jitter:g})" if r.fill == "jitter" else "")
+                     + f", {r.candidates_per_grasp} candidates per grasp, seed {r.seed}; settings from {r.settings_source}")
+    if o.kind == "mesh" and (o.n_bodies > 1 or not o.watertight):
+        lines.append(f"mesh: {o.n_bodies} bod{'y' if o.n_bodies == 1 else 'ies'}, "
+                     f"{'closed' if o.watertight else 'open surface'}; view rendered from it as it is")
     if res.table_z_obj is not None:
         lines.append(f"tabletop at z = {res.table_z_obj:+.4f} m (object frame): {res.n_table_dropped} candidates dropped")
     lines += [f"note: {n}" for n in res.notes]
@@ -160,13 +280,11 @@ def summary_text(res: GraspResult, paths: dict[str, Path] | None = None) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(res: GraspResult, out: str | os.PathLike, sheet: bool = True, dgb: bool = True) -> dict[str, Path]:
-    """Write everything for ``-o OUT``; returns {what: path}."""
-    paths = output_paths(out)
-    if not sheet:
-        paths.pop("sheet")
-    if not dgb:
-        paths.pop("dgb")
+def write_outputs(res: GraspResult, out: str | os.PathLike, sheet: bool = True, dgb: bool = True,
+                  inputs: Iterable[str | os.PathLike] = (), inside_forbidden: Iterable[str | os.PathLike] = ()) -> dict[str, Path]:  # fmt: skip
+    """Write everything for ``-o OUT``; returns {what: path}. The output checks run again first (the
+    files may have changed since the command started); the object file is always one of the inputs."""
+    paths = check_outputs(out, [res.obj.path, *inputs], sheet=sheet, dgb=dgb, inside_forbidden=inside_forbidden)
     paths["grasps"].parent.mkdir(parents=True, exist_ok=True)
     _write_grasps(res, paths["grasps"])
     if "dgb" in paths:

@@ -19,10 +19,12 @@ import numpy as np
 import torch
 
 from ragrasp.dataset.schema import type_name
-from ragrasp.inference.inputs import InputError, UserObject
+from ragrasp.inference.errors import InputError
+from ragrasp.inference.inputs import UserObject
+from ragrasp.inference.request import GraspRequest, check_run_types
 from ragrasp.inference.runs import TrainedRun
 
-__all__ = ["GraspRequest", "GraspResult", "LoadedRun", "grasp_object", "load_trained", "type_plan"]
+__all__ = ["GraspResult", "LoadedRun", "check_table", "grasp_object", "load_trained", "type_plan"]
 
 
 @dataclass
@@ -40,29 +42,42 @@ class LoadedRun:
     seconds: float = 0.0
 
 
-def load_trained(run: TrainedRun) -> LoadedRun:
-    """Load everything `grasp_object` needs from a run (once per process)."""
-    import pyarrow.parquet as pq
+def _load(what: str, path, fn):
+    """``fn()``, any failure of a run file one InputError naming it (a corrupt checkpoint, a half-copied
+    index: torch / pickle / numpy / pyarrow raise many types, none of them the user's to read)."""
+    try:
+        return fn()
+    except InputError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - see above
+        msg = " ".join(str(exc).split())[:200]
+        raise InputError(f"{path}: unreadable {what} ({type(exc).__name__}: {msg}); expected the file the pipeline "
+                         "writes (re-run it for this run, or pass another --run)") from None  # fmt: skip
 
+
+def load_trained(run: TrainedRun) -> LoadedRun:
+    """Load everything `grasp_object` needs from a run (once per process); an unreadable file of the run
+    is an InputError naming it."""
     from ragrasp.gai.retrieve import GraspBank
+    from ragrasp.inference.runs import run_types
     from ragrasp.models.sampling import resolve_model
     from ragrasp.retrieval.index import RetrievalIndex
 
     t0 = time.perf_counter()
-    net, n_points, tag = resolve_model(run.checkpoint)
+    types = run_types(run)
+    net, n_points, tag = _load("+Comp checkpoint", run.checkpoint, lambda: resolve_model(run.checkpoint))
     if getattr(net, "completion", None) is None:
         raise InputError(f"{run.checkpoint}: the model has no completion network attached; expected the +Comp model")
-    index = RetrievalIndex.load(run.index_dir)
-    types = tuple(sorted({int(t) for t in pq.read_table(run.ledger, columns=["type_id"]).column("type_id").to_pylist()}))
+    index = _load("retrieval index", run.index_dir, lambda: RetrievalIndex.load(run.index_dir))
     das = None
     if run.das_checkpoint is not None:
         from ragrasp.das import load_selector
 
-        das = load_selector(run.das_checkpoint)
+        das = _load("DAS checkpoint", run.das_checkpoint, lambda: load_selector(run.das_checkpoint))
+    bank = _load("D^succ store", run.dsucc_root, lambda: GraspBank(run.dsucc_root, index))
     _warm_up()
-    net.exact_copy()  # build the float64 copy now, not inside the per-object timing
-    return LoadedRun(run, net, tag, n_points, index, GraspBank(run.dsucc_root, index), types, das,
-                     time.perf_counter() - t0)  # fmt: skip
+    _load("+Comp checkpoint", run.checkpoint, net.exact_copy)  # the float64 copy now, not in the per-object timing
+    return LoadedRun(run, net, tag, n_points, index, bank, types, das, time.perf_counter() - t0)
 
 
 def _warm_up() -> None:
@@ -72,25 +87,6 @@ def _warm_up() -> None:
 
     torch.broadcast_shapes((1, 2), (2,))
     joint_limits()
-
-
-@dataclass(frozen=True)
-class GraspRequest:
-    """What to compute. ``type_id``: one type for every grasp; ``types``: "all" or a list (grasps split
-    evenly); neither: DAS when the run has a selector, else all the run's types."""
-
-    k: int = 10
-    type_id: int | None = None
-    types: str | Sequence[int] | None = None
-    candidates_per_grasp: int = 10  # Base's budget: 100 candidates for 10 kept
-    n_retr: int = 10  # Stage III's defaults (`ragrasp.gai.config.Stage3Config`, chosen on a validation split)
-    fill: str = "jitter"  # budget beyond the retrieved latents: jittered retrieved latents or random ones
-    jitter: float = 0.25
-    tau: float = 0.5
-    seed: int = 0
-    table_z: float | str | None = None  # tabletop height in the input frame [m] ("bottom": object's lowest point)
-    verify: bool = False
-    n_view_points: int = 4096
 
 
 @dataclass
@@ -117,6 +113,7 @@ class GraspResult:
     asset: object | None = None  # ObjectAsset used for rendering / verification
     timings: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    request: GraspRequest | None = None
 
     def __len__(self) -> int:
         return len(self.log_prob)
@@ -146,27 +143,39 @@ def view_asset(obj: UserObject, points: np.ndarray | None = None):
 
 
 def physics_asset(obj: UserObject, storage_root):
-    """The mesh with convex collision parts (CoACD, cached, as the object library does) for MuJoCo."""
+    """The mesh's parts made convex (already-convex parts kept, the rest CoACD, cached, or their hull: the
+    object library's `collision_parts`) for MuJoCo; several bodies and open surfaces included."""
     from pathlib import Path
 
     from ragrasp.objects.asset import ConvexPart, ObjectAsset
     from ragrasp.objects.decompose import collision_parts
     from ragrasp.objects.normalize import RawPart
 
-    parts, status = collision_parts((RawPart(obj.mesh.vertices, obj.mesh.faces),),
-                                    cache_dir=Path(storage_root) / "cache" / "decomposition")  # fmt: skip
+    raw = obj.parts or (RawPart(obj.mesh.vertices, obj.mesh.faces),)
+    parts, status = collision_parts(raw, cache_dir=Path(storage_root) / "cache" / "decomposition")
     lo, hi = obj.mesh.bounds
     return ObjectAsset(_object_id(obj.name), "user", 0.5 * float(np.linalg.norm(hi - lo)),
                        tuple(ConvexPart(p.vertices, p.faces) for p in parts), 0.1,
                        {"kind": "mesh", "path": str(obj.path), "status": status})  # fmt: skip
 
 
+def check_table(obj: UserObject, table_z: float | str | None) -> None:
+    """Refuse a tabletop at or above the object's top (input frame, after --up) before any work: no hand
+    pose could clear it. ("bottom" is the object's lowest point, always below its top.)"""
+    if table_z is None or table_z == "bottom":
+        return
+    pts = obj.mesh.vertices if obj.mesh is not None else obj.points
+    top = float(np.max(pts[:, 2])) + float(obj.offset[2])
+    if float(table_z) >= top:
+        raise InputError(f"--table {table_z:g}: at or above the object's top (z = {top:.4f} m in the input frame, "
+                         "after --up); expected a tabletop below the object")  # fmt: skip
+
+
 def type_plan(loaded: LoadedRun, req: GraspRequest, feature: np.ndarray, scene_id: str) -> tuple[dict[int, int], str]:
     """({type id: grasps}, how it was chosen)."""
     known = loaded.types
+    check_run_types(req, loaded.run.name, known)
     if req.type_id is not None:
-        if int(req.type_id) not in known:
-            raise InputError(f"--type {req.type_id}: the run {loaded.run.name} has D^succ for types {list(known)} only")
         return {int(req.type_id): req.k}, f"--type {req.type_id}"
     if req.types is None and loaded.das is not None:
         from ragrasp.das import SuccessTable, retrieved_inputs, select_types
@@ -179,11 +188,12 @@ def type_plan(loaded: LoadedRun, req: GraspRequest, feature: np.ndarray, scene_i
     if req.types is None or req.types == "all":
         chosen, how = list(known), ("all run types (no DAS selector in this run)" if req.types is None
                                     else "--types all")  # fmt: skip
+        if len(chosen) > req.k:
+            how += f" (the first {req.k} of {len(chosen)}: -k {req.k})"
     else:
         chosen = [int(t) for t in req.types]
-        bad = [t for t in chosen if t not in known]
-        if bad:
-            raise InputError(f"--types {bad}: the run {loaded.run.name} has D^succ for types {list(known)} only")
+        if len(set(chosen)) != len(chosen) or len(chosen) > req.k:
+            raise InputError(f"--types {chosen} with -k {req.k}: expected distinct types, at most k of them")
         how = "--types " + ",".join(map(str, chosen))
     chosen = chosen[: req.k]
     base, extra = divmod(req.k, len(chosen))
@@ -242,6 +252,7 @@ def grasp_object(loaded: LoadedRun, obj: UserObject, req: GraspRequest, storage_
         raise InputError(f"-k {req.k}: expected at least 1 grasp")
     if req.verify and obj.mesh is None:
         raise InputError(f"{obj.path}: --verify needs the object's mesh (a captured cloud has no ground-truth shape)")
+    check_table(obj, req.table_z)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     notes: list[str] = []
@@ -297,6 +308,12 @@ def grasp_object(loaded: LoadedRun, obj: UserObject, req: GraspRequest, storage_
                          (" the tabletop filter" if scene is not None else " (non-finite likelihoods)"))  # fmt: skip
         groups.append((t, {key: v[rows] for key, v in arrays.items()}))
     timings["sampling"] = time.perf_counter() - t2
+    if scene is None and not any(len(g["log_prob"]) for _, g in groups):
+        raise InputError(f"{obj.path}: the model gave no grasp with a finite likelihood ({n_cand} candidates)")
+    if scene is not None and not any(len(g["log_prob"]) for _, g in groups):
+        where = "bottom" if req.table_z == "bottom" else f"{float(req.table_z):g}"
+        raise InputError(f"no grasp clears the table at z={where} ({table_obj:+.4f} m in the object frame): all "
+                         f"{dropped} of {n_cand} candidates reach below it; lower --table or omit it")  # fmt: skip
     cat = lambda key: np.concatenate([g[key] for _, g in groups])  # noqa: E731
     lp = cat("log_prob")
     order = np.argsort(-lp, kind="stable")
@@ -304,6 +321,7 @@ def grasp_object(loaded: LoadedRun, obj: UserObject, req: GraspRequest, storage_
                       cat("grasp")[order], cat("squeeze")[order],
                       np.concatenate([np.full(len(g["log_prob"]), t) for t, g in groups])[order], lp[order],
                       from_retr, n_cand, table_obj, dropped, notes=notes)  # fmt: skip
+    res.request = req
     res.asset = view_asset(obj, completed)
     if req.verify and len(res):
         res.verdicts, res.asset = verify(res, storage_root)

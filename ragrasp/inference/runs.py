@@ -13,12 +13,14 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from ragrasp.inference.inputs import InputError
+from ragrasp.inference.errors import InputError
 
-__all__ = ["TrainedRun", "find_runs", "resolve_run"]
+__all__ = ["Stage3Settings", "TrainedRun", "find_runs", "resolve_run", "run_types", "stage3_settings"]
 
 COMP_CKPT = Path("models") / "nflow_comp" / "checkpoint.pt"
 DAS_CKPT = Path("das") / "das" / "checkpoint.pt"
+#: Stage III's GAI samples store (`flows.gai.stage3_stage`): its shards record the settings they were sampled with.
+STAGE3_SAMPLES = Path("gai") / "samples_gai"
 
 
 @dataclass(frozen=True)
@@ -47,13 +49,16 @@ class TrainedRun:
         return [f"{k} ({p})" for k, p in need.items() if not p.exists()]
 
     def capability(self) -> tuple:
-        rows = 0
+        rows, readable = 0, True
         if self.ledger.exists():
             import pyarrow.parquet as pq
 
-            rows = pq.ParquetFile(self.ledger).metadata.num_rows
+            try:
+                rows = pq.ParquetFile(self.ledger).metadata.num_rows
+            except Exception:  # noqa: BLE001 - an unreadable ledger ranks last; `run_types` names the problem
+                readable = False
         mtime = self.checkpoint.stat().st_mtime if self.checkpoint.exists() else 0.0
-        return (len(self.missing()) == 0, self.das_checkpoint is not None, rows, mtime)
+        return (len(self.missing()) == 0 and readable, self.das_checkpoint is not None, rows, mtime)
 
 
 def comp_checkpoint(run_dir: Path) -> Path:
@@ -101,3 +106,59 @@ def resolve_run(run: str | os.PathLike | None, storage_root: str | os.PathLike) 
     if missing:
         raise InputError(f"--run {path}: not a trained GAI run; missing " + ", ".join(missing))
     return found
+
+
+def run_types(run: TrainedRun) -> tuple[int, ...]:
+    """The grasp types the run has Stage I attempts (and so D^succ) for, from its ledger (cheap)."""
+    import pyarrow.parquet as pq
+
+    try:
+        col = pq.read_table(run.ledger, columns=["type_id"]).column("type_id").to_pylist()
+    except Exception as exc:  # noqa: BLE001 - pyarrow raises ArrowInvalid / OSError / KeyError for bad files
+        raise InputError(f"{run.ledger}: unreadable Stage I ledger ({type(exc).__name__}: {exc}); expected the "
+                         "Parquet file Stage I writes (re-run the pipeline for this run)") from None  # fmt: skip
+    types = tuple(sorted({int(t) for t in col}))
+    if not types:
+        raise InputError(f"{run.ledger}: the Stage I ledger has no rows; expected D^succ for at least one type")
+    return types
+
+
+@dataclass(frozen=True)
+class Stage3Settings:
+    """How Stage III sampled in this run, so `ragrasp grasp` samples the same way: retrieved latents per
+    type (``n_retr``), how the rest of the budget is filled (``fill``, ``jitter``), candidates per kept
+    grasp; ``source`` says where they were read."""
+
+    n_retr: int
+    fill: str
+    jitter: float
+    candidates_per_grasp: int
+    source: str
+
+
+def stage3_settings(run: TrainedRun) -> Stage3Settings:
+    """The run's own Stage III settings, read from its GAI samples store (``gai/samples_gai``; every shard
+    records ``n_retr``, ``fill``, ``jitter``, ``n_candidates`` and ``keep``: `ragrasp.gai.sampler`). A run
+    without Stage III samples gets `Stage3Config`'s defaults, and ``source`` says so."""
+    from ragrasp.dataset.store import list_shards, open_shard, shard_dir
+    from ragrasp.errors import StoreError
+    from ragrasp.gai.config import Stage3Config
+
+    root = run.run_dir / STAGE3_SAMPLES
+    sids = list_shards(root)
+    if not sids:
+        d = Stage3Config()
+        return Stage3Settings(d.n_retr, d.fill, d.jitter, 10, f"Stage III defaults ({root} has no GAI samples)")
+    try:
+        attrs = open_shard(shard_dir(root, sids[0]))[1]["extra"]  # the sampler's attrs (`samples_shard`)
+        n_cand, keep = int(attrs["n_candidates"]), int(attrs["keep"])
+        fill = str(attrs["fill"])
+        settings = Stage3Settings(int(attrs["n_retr"]), fill, float(attrs.get("jitter", 0.0)),
+                                  max(1, n_cand // max(keep, 1)), f"{root} ({len(sids)} scenes)")  # fmt: skip
+    except (StoreError, KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{shard_dir(root, sids[0])}: unreadable Stage III settings ({type(exc).__name__}: {exc}); "
+                         "expected a GAI samples shard with n_retr / fill / n_candidates / keep") from None  # fmt: skip
+    if fill not in ("random", "jitter") or settings.n_retr < 0 or settings.jitter < 0:
+        raise InputError(f"{shard_dir(root, sids[0])}: Stage III settings n_retr {settings.n_retr}, fill {fill!r}, "
+                         f"jitter {settings.jitter}; expected n_retr >= 0, fill random|jitter, jitter >= 0")  # fmt: skip
+    return settings
