@@ -22,18 +22,22 @@ from pathlib import Path
 
 __all__ = ["CheckedArgs", "add_parser", "check_args", "join_dash_values", "run"]
 
-#: Options whose values may start with '-' (``--up -z``): argparse would read such a value as an option.
-DASH_VALUE_OPTIONS = ("--up",)
+#: Options of `ragrasp grasp` whose values may start with '-' (``--up -z``, ``--table -inf``).
+DASH_VALUE_OPTIONS = ("--up", "--table", "--tau", "--seed", "--size", "-k", "--type", "--types", "--units")
 
 
 def join_dash_values(argv: list[str]) -> list[str]:
-    """``['--up', '-z']`` -> ``['--up=-z']`` so the documented spelling parses (argparse takes any word
-    starting with '-' that is not a negative number for an option); everything else is unchanged."""
+    """For `ragrasp grasp ...`: ``['--up', '-z']`` -> ``['--up=-z']`` (argparse takes any word that starts
+    with one '-' and is not a negative number for an option, so the documented ``--up -z`` and
+    ``--table -inf`` would not parse, or not reach the value checks); other commands are unchanged."""
+    if not argv or argv[0] != "grasp":
+        return list(argv)
     out, i = [], 0
     while i < len(argv):
         a = argv[i]
-        if a in DASH_VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") and len(argv[i + 1]) == 2:
-            out.append(f"{a}={argv[i + 1]}")
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if a in DASH_VALUE_OPTIONS and nxt.startswith("-") and not nxt.startswith("--") and len(nxt) > 1:
+            out.append(f"{a}={nxt}")
             i += 2
             continue
         out.append(a)
@@ -103,11 +107,12 @@ def check_args(args) -> CheckedArgs:
     if args.camera is not None and Path(args.camera).is_file():
         inputs.append(Path(args.camera))
     paths = check_outputs(args.out, inputs, sheet=not args.no_sheet, dgb=not args.no_dgb)
+    storage = _storage(args.storage)
     if args.run is not None and not Path(args.run).exists():
         from ragrasp.inference.errors import InputError
 
         raise InputError(f"--run {args.run}: no such run directory or checkpoint")
-    return CheckedArgs(kind, req, paths, tuple(inputs), _storage(args.storage))
+    return CheckedArgs(kind, req, paths, tuple(inputs), storage)
 
 
 def run(args) -> int:

@@ -110,21 +110,23 @@ def _check_text_end(path: Path, body: bytes) -> None:
 
 
 def _check_stl(path: Path) -> None:
+    """Binary STL: 84-byte header (its 80-byte comment may start with "solid", too) + 50 bytes per
+    triangle as counted in the header; ASCII STL (text that starts with "solid"): closed by "endsolid"."""
     size = path.stat().st_size
     with open(path, "rb") as fh:
-        head = fh.read(84)
-        if len(head) < 84 and not head.lstrip().startswith(b"solid"):
-            raise _truncated(path, f"{size} bytes, shorter than the 84-byte binary STL header")
-        n = struct.unpack("<I", head[80:84])[0] if len(head) == 84 else -1
-        if n >= 0 and size == 84 + 50 * n and n > 0:
-            return  # a complete binary STL (its header may start with "solid", too)
-        if head.lstrip().startswith(b"solid"):  # ASCII STL: must close with "endsolid"
-            fh.seek(max(0, size - 1024))
-            tail = fh.read()
-            if b"endsolid" not in tail:
-                raise _truncated(path, "ASCII STL without its closing 'endsolid' line")
-            return
-    if n >= 0 and size < 84 + 50 * n:
+        head = fh.read(1024)
+        fh.seek(max(0, size - 1024))
+        tail = fh.read()
+    n = struct.unpack("<I", head[80:84])[0] if len(head) >= 84 else None
+    if n is not None and size == 84 + 50 * n:
+        return
+    if head.lstrip().startswith(b"solid") and b"\0" not in head and b"facet" in head:
+        if b"endsolid" not in tail:
+            raise _truncated(path, "ASCII STL without its closing 'endsolid' line")
+        return
+    if n is None:
+        raise _truncated(path, f"{size} bytes, shorter than the 84-byte binary STL header")
+    if size < 84 + 50 * n:
         raise _truncated(path, f"the binary STL header promises {n} triangles ({84 + 50 * n} bytes), the file has "
                                f"{size} bytes")  # fmt: skip
 

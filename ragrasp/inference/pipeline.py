@@ -166,7 +166,7 @@ def check_table(obj: UserObject, table_z: float | str | None) -> None:
         return
     pts = obj.mesh.vertices if obj.mesh is not None else obj.points
     top = float(np.max(pts[:, 2])) + float(obj.offset[2])
-    if float(table_z) >= top:
+    if float(table_z) >= top - 1e-6:  # at the top within a micrometre is at the top
         raise InputError(f"--table {table_z:g}: at or above the object's top (z = {top:.4f} m in the input frame, "
                          "after --up); expected a tabletop below the object")  # fmt: skip
 
