@@ -117,13 +117,12 @@ def check_args(args) -> CheckedArgs:
 
 def run(args) -> int:
     """Check, read the input, find the run, compute, write; errors raise InputError (one line, nothing written)."""
-    from ragrasp.inference.inputs import load_user_object
+    c = check_args(args)
+    from ragrasp.inference.inputs import check_table, load_user_object
     from ragrasp.inference.outputs import check_outputs, summary_text, write_outputs
-    from ragrasp.inference.pipeline import check_table
     from ragrasp.inference.request import check_run_types
     from ragrasp.inference.runs import resolve_run, run_types, stage3_settings
 
-    c = check_args(args)
     obj = load_user_object(args.input, args.units, args.up, args.camera, args.size)
     check_table(obj, c.request.table_z)
     run_ = resolve_run(args.run, c.storage)

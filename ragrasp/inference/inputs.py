@@ -30,14 +30,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from ragrasp.errors import ObjectError
 from ragrasp.inference.errors import InputError
 from ragrasp.inference.filecheck import check_complete, read_ply_header
 
 __all__ = ["CLOUD_SUFFIXES", "FLAT_RATIO", "LINE_RATIO", "MESH_SUFFIXES", "MIN_POINTS", "SIZE_RANGE", "UNITS",
-           "UserObject", "check_object_args", "input_kind", "load_cloud", "load_mesh", "load_user_object",
+           "UserObject", "check_object_args", "check_table", "input_kind", "load_cloud", "load_mesh", "load_user_object",
            "parse_camera", "parse_up"]  # fmt: skip
 
 MESH_SUFFIXES = (".obj", ".stl", ".glb", ".gltf", ".off")
@@ -65,7 +64,7 @@ class UserObject:
     path: Path
     kind: str  # "mesh" | "cloud"
     points: np.ndarray | None
-    mesh: trimesh.Trimesh | None
+    mesh: "trimesh.Trimesh | None"
     #: input frame -> ours: p_ours = rotation @ (units * p_input) - offset  (offset in our axes)
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -85,19 +84,20 @@ class UserObject:
         return 0.5 * float(np.linalg.norm(hi - lo))
 
 
+#: --up axis -> the rotation taking it to +z (a quarter / half turn about x or y; numbers, no library needed).
+_UP = {"z": np.eye(3), "-z": np.diag([1.0, -1.0, -1.0]),
+       "x": np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]]), "-x": np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]]),
+       "y": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]), "-y": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])}  # fmt: skip
+
+
 def parse_up(up: str | None) -> np.ndarray:
     """Rotation taking the named input axis ('x', '-y', 'z', ...) to +z (identity for None / 'z')."""
     if up is None:
         return np.eye(3)
-    key = str(up).strip().lower()
-    axes = {"x": 0, "y": 1, "z": 2}
-    sign = -1.0 if key.startswith("-") else 1.0
-    if key.lstrip("+-") not in axes or key.count("-") + key.count("+") > 1:
+    key = str(up).strip().lower().removeprefix("+")
+    if key not in _UP:
         raise InputError(f"--up {up!r}: expected one of x, y, z, -x, -y, -z")
-    v = np.zeros(3)
-    v[axes[key.lstrip("+-")]] = sign
-    rot, _ = trimesh.geometry.align_vectors(v, [0.0, 0.0, 1.0], return_angle=True)
-    return np.asarray(rot)[:3, :3]
+    return _UP[key].copy()
 
 
 def parse_camera(camera: str | None) -> np.ndarray | None:
@@ -205,6 +205,8 @@ def _read_cloud(path: Path) -> np.ndarray:
         elif suffix == ".pcd":
             arr = _read_pcd(path)
         else:  # .ply point cloud
+            import trimesh
+
             geom = trimesh.load(path, process=False)
             arr = np.asarray(getattr(geom, "vertices", np.zeros((0, 3))))
     except InputError:
@@ -335,6 +337,8 @@ def load_mesh(path: str | Path, units: str | None = None, up: str | None = None,
     """A mesh in our frame (units or --size, +z up, origin at its AABB centre). Several bodies and open
     surfaces are kept as they are (the view is rendered from them); only unreadable, non-finite or
     flat meshes are refused."""
+    import trimesh
+
     path = Path(path)
     check_object_args(path, units, up, None, size)
     check_complete(path)
@@ -367,6 +371,18 @@ def load_mesh(path: str | Path, units: str | None = None, up: str | None = None,
 
     ours = tuple(RawPart((p.vertices * scale) @ rot.T - offset, p.faces) for p in parts)
     return UserObject(path, "mesh", None, out, rot, offset, scale, ours, bodies, watertight)
+
+
+def check_table(obj: UserObject, table_z: float | str | None) -> None:
+    """Refuse a tabletop at or above the object's top (input frame, after --up) before any work: no hand
+    pose could clear it. ("bottom" is the object's lowest point, always below its top.)"""
+    if table_z is None or table_z == "bottom":
+        return
+    pts = obj.mesh.vertices if obj.mesh is not None else obj.points
+    top = float(np.max(pts[:, 2])) + float(obj.offset[2])
+    if float(table_z) >= top - 1e-6:  # at the top within a micrometre is at the top
+        raise InputError(f"--table {table_z:g}: at or above the object's top (z = {top:.4f} m in the input frame, "
+                         "after --up); expected a tabletop below the object")  # fmt: skip
 
 
 def load_user_object(path: str | Path, units: str | None = None, up: str | None = None, camera: str | None = None,

@@ -25,14 +25,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pyarrow as pa
 
-from ragrasp.atomic import atomic_path, publish_dir, write_parquet, write_text
-from ragrasp.dataset.schema import type_name
-from ragrasp.hand.constants import POSE_DIM
 from ragrasp.inference.errors import InputError
 
-if TYPE_CHECKING:  # the pipeline imports torch; output checks run before it is needed
+# Writers import pyarrow / the dataset schema / MuJoCo when they run: `check_outputs` runs before any
+# work and must answer fast (ragrasp.dataset's package import alone takes seconds).
+if TYPE_CHECKING:  # the pipeline imports torch
     from ragrasp.inference.pipeline import GraspResult
 
 __all__ = ["DGB_MARKER", "check_outputs", "contact_sheet", "output_paths", "summary_text", "write_outputs",
@@ -134,6 +132,8 @@ def check_outputs(out: str | os.PathLike, inputs: Iterable[str | os.PathLike] = 
 
 
 def _columns(res: GraspResult) -> dict[str, np.ndarray]:
+    from ragrasp.dataset.schema import type_name
+
     n = len(res)
     cols = {"record_id": np.asarray(res.record_ids), "object_id": np.full(n, res.asset.object_id),
             "scale": np.full(n, res.asset.scale), "rank": np.arange(n), "type_id": res.type_id.astype(np.int64),
@@ -166,6 +166,11 @@ def _settings(res: GraspResult) -> dict:
 
 
 def _write_grasps(res: GraspResult, path: Path) -> None:
+    import pyarrow as pa
+
+    from ragrasp.atomic import atomic_path, write_parquet
+    from ragrasp.hand.constants import POSE_DIM
+
     cols = _columns(res)
     if path.suffix == ".parquet":
         table = pa.table({k: v for k, v in cols.items() if k not in ("pregrasp", "grasp", "squeeze")})
@@ -181,6 +186,7 @@ def _write_grasps(res: GraspResult, path: Path) -> None:
 
 def _write_dgb(res: GraspResult, folder: Path) -> None:
     """DexGraspBench per-grasp files via the project's exporter (shard built in memory)."""
+    from ragrasp.atomic import publish_dir
     from ragrasp.dataset.exporters import export_shard_dgb
     from ragrasp.models.sampling import samples_shard
 
@@ -205,6 +211,8 @@ def contact_sheet(res: GraspResult, path: Path, n: int = 10, size: int = 220, co
     import mujoco
     from PIL import Image, ImageDraw
 
+    from ragrasp.atomic import atomic_path
+    from ragrasp.dataset.schema import type_name
     from ragrasp.sim.protocol import EvalProtocol
     from ragrasp.sim.scene import GraspScene
 
@@ -242,6 +250,8 @@ def contact_sheet(res: GraspResult, path: Path, n: int = 10, size: int = 220, co
 
 def summary_text(res: GraspResult, paths: dict[str, Path] | None = None) -> str:
     """One screen: input, run, types chosen and why, the top grasps with likelihood (and verdict)."""
+    from ragrasp.dataset.schema import type_name
+
     o = res.obj
     lines = [f"ragrasp grasp: {o.path} ({o.kind}, half-diagonal {o.half_diagonal * 100:.1f} cm, "
              f"origin at {np.round(o.offset, 4).tolist()} m in the input frame)",
@@ -284,6 +294,8 @@ def write_outputs(res: GraspResult, out: str | os.PathLike, sheet: bool = True, 
                   inputs: Iterable[str | os.PathLike] = (), inside_forbidden: Iterable[str | os.PathLike] = ()) -> dict[str, Path]:  # fmt: skip
     """Write everything for ``-o OUT``; returns {what: path}. The output checks run again first (the
     files may have changed since the command started); the object file is always one of the inputs."""
+    from ragrasp.atomic import write_text
+
     paths = check_outputs(out, [res.obj.path, *inputs], sheet=sheet, dgb=dgb, inside_forbidden=inside_forbidden)
     paths["grasps"].parent.mkdir(parents=True, exist_ok=True)
     _write_grasps(res, paths["grasps"])

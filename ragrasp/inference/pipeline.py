@@ -20,11 +20,11 @@ import torch
 
 from ragrasp.dataset.schema import type_name
 from ragrasp.inference.errors import InputError
-from ragrasp.inference.inputs import UserObject
+from ragrasp.inference.inputs import UserObject, check_table
 from ragrasp.inference.request import GraspRequest, check_run_types
 from ragrasp.inference.runs import TrainedRun
 
-__all__ = ["GraspResult", "LoadedRun", "check_table", "grasp_object", "load_trained", "type_plan"]
+__all__ = ["GraspResult", "LoadedRun", "grasp_object", "load_trained", "type_plan"]
 
 
 @dataclass
@@ -157,18 +157,6 @@ def physics_asset(obj: UserObject, storage_root):
     return ObjectAsset(_object_id(obj.name), "user", 0.5 * float(np.linalg.norm(hi - lo)),
                        tuple(ConvexPart(p.vertices, p.faces) for p in parts), 0.1,
                        {"kind": "mesh", "path": str(obj.path), "status": status})  # fmt: skip
-
-
-def check_table(obj: UserObject, table_z: float | str | None) -> None:
-    """Refuse a tabletop at or above the object's top (input frame, after --up) before any work: no hand
-    pose could clear it. ("bottom" is the object's lowest point, always below its top.)"""
-    if table_z is None or table_z == "bottom":
-        return
-    pts = obj.mesh.vertices if obj.mesh is not None else obj.points
-    top = float(np.max(pts[:, 2])) + float(obj.offset[2])
-    if float(table_z) >= top - 1e-6:  # at the top within a micrometre is at the top
-        raise InputError(f"--table {table_z:g}: at or above the object's top (z = {top:.4f} m in the input frame, "
-                         "after --up); expected a tabletop below the object")  # fmt: skip
 
 
 def type_plan(loaded: LoadedRun, req: GraspRequest, feature: np.ndarray, scene_id: str) -> tuple[dict[int, int], str]:

@@ -13,7 +13,6 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from ragrasp.dataset.schema import TYPE_NAMES
 from ragrasp.inference.errors import InputError
 
 __all__ = ["MAX_K", "GraspRequest", "check_request", "check_run_types", "parse_k", "parse_seed", "parse_table", "parse_tau",
@@ -90,7 +89,14 @@ def parse_tau(value) -> float:
     return t
 
 
+def _type_ids() -> dict[int, str]:
+    from ragrasp.dataset.schema import TYPE_NAMES  # lazily: the ragrasp.dataset package import is slow
+
+    return TYPE_NAMES
+
+
 def parse_type(value) -> int:
+    TYPE_NAMES = _type_ids()
     t = _int(value, "--type", f"a grasp type id ({min(TYPE_NAMES)}-{max(TYPE_NAMES)})")
     if t not in TYPE_NAMES:
         raise InputError(f"--type {value!r}: expected a grasp type id {min(TYPE_NAMES)}-{max(TYPE_NAMES)}")
@@ -101,6 +107,7 @@ def parse_types(value) -> str | tuple[int, ...]:
     """'all' or distinct type ids ('1,2,5', or a list of ints)."""
     if isinstance(value, str) and value.strip().lower() == "all":
         return "all"
+    TYPE_NAMES = _type_ids()
     items = [v.strip() for v in value.split(",")] if isinstance(value, str) else list(value)
     if not items or any(v == "" for v in items):
         raise InputError(f"--types {value!r}: expected 'all' or comma-separated grasp type ids, e.g. 1,2,5 "
