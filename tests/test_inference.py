@@ -13,7 +13,7 @@ import trimesh
 from ragrasp.cli import main as cli_main
 from ragrasp.inference.errors import InputError
 from ragrasp.inference.inputs import load_user_object
-from ragrasp.inference.outputs import write_outputs
+from ragrasp.inference.outputs import check_outputs, write_outputs
 from ragrasp.inference.pipeline import grasp_object, load_trained
 from ragrasp.inference.request import GraspRequest
 from ragrasp.inference.runs import find_runs, resolve_run
@@ -68,6 +68,7 @@ def test_mesh_end_to_end_with_das_retrieval_and_outputs(storage, mesh_file, tmp_
     assert len(list((paths["dgb"] / "graspdata").rglob("*.npy"))) == 6
     assert paths["sheet"].read_bytes()[:4] == b"\x89PNG"
     assert "DAS" in paths["summary"].read_text()
+    assert check_outputs(tmp_path / "out" / "g.parquet", [mesh_file]) == paths  # all four marked as ours: a re-run may replace them
 
 
 def test_explicit_types_table_filter_and_cloud_input(storage, tmp_path):
@@ -143,3 +144,4 @@ def test_cli_writes_grasps_for_a_mesh(storage, mesh_file, tmp_path, capsys):
     with np.load(out) as z:
         assert z["squeeze"].shape == (4, 29) and sorted(set(z["type_id"].tolist())) == [1, 2]
     assert not (tmp_path / "cli" / "g_sheet.png").exists() and (tmp_path / "cli" / "g_dgb").is_dir()
+    assert check_outputs(out, [mesh_file], sheet=False)["grasps"] == out  # the .npz is recognised as ours too

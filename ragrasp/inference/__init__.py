@@ -13,6 +13,25 @@ The public steps, in the order the command runs them (a service calls the same f
 5. write: `write_outputs` (Parquet/NPZ, DexGraspBench folder, PNG sheet, summary), `summary_text`.
 
 Modules: `errors` (`InputError`: every failure, one line, exit 2, nothing written), `inputs`
-(+ `filecheck`: truncated files), `request`, `runs`, `pipeline`, `outputs`, `cli`. The package imports
-nothing itself, so `ragrasp --help` and `ragrasp.inference.cli` stay light (torch loads in `pipeline`).
+(+ `filecheck`: truncated files), `request`, `runs`, `pipeline`, `outputs`, `cli`. The names above are
+importable from the package; each loads its module on first use (PEP 562), so `ragrasp --help` and
+the argument checks of `ragrasp.inference.cli` never import torch (only `pipeline` does).
 """
+
+from importlib import import_module
+
+_WHERE = {
+    "InputError": "errors", "UserObject": "inputs", "check_object_args": "inputs", "check_table": "inputs",
+    "input_kind": "inputs", "load_user_object": "inputs", "GraspRequest": "request", "check_request": "request",
+    "check_run_types": "request", "Stage3Settings": "runs", "TrainedRun": "runs", "find_runs": "runs",
+    "resolve_run": "runs", "run_types": "runs", "stage3_settings": "runs", "check_outputs": "outputs",
+    "summary_text": "outputs", "write_outputs": "outputs", "GraspResult": "pipeline", "LoadedRun": "pipeline",
+    "grasp_object": "pipeline", "load_trained": "pipeline",
+}  # fmt: skip
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(import_module(f"ragrasp.inference.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'ragrasp.inference' has no attribute {name!r}")
