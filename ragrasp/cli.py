@@ -5,7 +5,8 @@
     ragrasp grasps   --profile tiny -o g.parquet    the built-in heuristic grasp set
     ragrasp evaluate g.parquet --profile tiny       physics test + metrics -> results Parquet
     ragrasp render   g.parquet --index 0 -o a.png   PNG of a grasp (hand + object)
-    ragrasp import dgb SRC --root R [--revalidate N] DexGraspBench / Dexonomy / BODex files -> store
+    ragrasp import dgb SRC --root R [--profile P --revalidate N|all]  peer files -> store (+ verdicts)
+    ragrasp evaluate ROOT --profile P                judge a store's unjudged grasps, verdicts -> its shards
     ragrasp export --root R -o OUT                  store -> DexGraspBench layout
     ragrasp grasp mesh.obj -o g.parquet             grasps for your own object (ragrasp.inference)
     ragrasp pipeline --profile tiny [--runner dask --dask-address ADDR]   python -m flows.full_pipeline
@@ -71,6 +72,8 @@ def cmd_grasps(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
+    if _is_dataset_root(Path(args.grasps)):
+        return _evaluate_store(args)
     from ragrasp.atomic import write_parquet
     from ragrasp.objects.library import build_object_set
     from ragrasp.sim.evaluator import evaluate_grasp_set
@@ -90,6 +93,28 @@ def cmd_evaluate(args) -> int:
     write_parquet(results, out)
     print(metrics_markdown(f"evaluation of {args.grasps}", aggregate(results), per_scene(results)))
     print(evaluate_summary(results, time.perf_counter() - start, out))
+    return 0
+
+
+def _is_dataset_root(path: Path) -> bool:
+    """A grasp store (``shards/`` or a manifest) rather than a grasp file / folder."""
+    return path.is_dir() and ((path / "shards").is_dir() or (path / "manifest.parquet").is_file())
+
+
+def _evaluate_store(args) -> int:
+    """`evaluate ROOT`: judge the store's unjudged grasps, verdicts written back into its shards."""
+    from ragrasp.dataset.verdicts import evaluate_store_objects
+
+    prof = _profile(args)
+    out = _results_path(Path(args.grasps), Path(args.out)) if args.out else None
+    report = evaluate_store_objects(args.grasps, prof.objects, prof.evaluation.protocol, n=args.sample,
+                                    seed=args.seed, workers=args.workers or prof.evaluation.workers)  # fmt: skip
+    results = report.results()
+    if out is not None and results is not None:
+        from ragrasp.atomic import write_parquet
+
+        write_parquet(results, out)
+    print(report.line() + (f"; per-grasp results -> {out}" if out is not None and results is not None else ""))
     return 0
 
 
@@ -149,17 +174,24 @@ def cmd_render(args) -> int:
 
 
 def cmd_import(args) -> int:
-    from ragrasp.dataset.importers import import_dataset, revalidate
+    from ragrasp.dataset.importers import import_dataset
 
-    report = import_dataset(args.format, args.src, args.root, clip=args.clip, overwrite=args.overwrite)
+    if args.revalidate and args.profile is None:
+        raise RagraspError("--revalidate needs --profile: the profile whose objects (mesh folder and scales) the "
+                           "grasps belong to; nothing written")  # fmt: skip
+    prof = _profile(args) if args.profile is not None else None
+    report = import_dataset(args.format, args.src, args.root, clip=args.clip, overwrite=args.overwrite,
+                            type_id=args.type, objects=prof.objects if prof else None)  # fmt: skip
     print(report.summary())
     for rej in report.rejected[:10]:
         print(f"  rejected: {rej.file}: {rej.reason}" + (f" ({rej.key})" if rej.key else ""))
     if args.revalidate:
-        from ragrasp.objects.library import build_object_set
+        from ragrasp.dataset.verdicts import evaluate_store_objects
 
-        objects = build_object_set(_profile(args).objects)
-        revalidate(report, objects.get, n=args.revalidate, seed=args.seed)
+        n = None if args.revalidate == "all" else int(args.revalidate)
+        verdicts = evaluate_store_objects(args.root, prof.objects, prof.evaluation.protocol, n=n, seed=args.seed,
+                                          scene_ids=report.shards, workers=prof.evaluation.workers)  # fmt: skip
+        print(verdicts.line())
     return 0
 
 
@@ -169,6 +201,14 @@ def cmd_export(args) -> int:
     written = export_dgb(args.root, args.out, only_valid=args.only_valid)
     print(f"{sum(len(v) for v in written.values())} grasps from {len(written)} shards -> {args.out} (DexGraspBench layout)")
     return 0
+
+
+def _count_or_all(text: str) -> int | str:
+    if text == "all":
+        return text
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"expected a number of grasps or 'all', got {text!r}")
+    return int(text)
 
 
 def pipeline_argv(args) -> list[str]:
@@ -208,10 +248,12 @@ def build_parser() -> argparse.ArgumentParser:
     add("objects", cmd_objects, "build the object set and its Parquet manifest").add_argument("--out", "-o")
     add("views", cmd_views, "render partial point clouds").add_argument("--out", "-o", help="point-cloud root")
     add("grasps", cmd_grasps, "write the built-in heuristic grasp set").add_argument("--out", "-o", required=True)
-    p = add("evaluate", cmd_evaluate, "evaluate a grasp file/folder in MuJoCo")
-    p.add_argument("grasps")
+    p = add("evaluate", cmd_evaluate, "evaluate a grasp file/folder, or a dataset root (verdicts written back), in MuJoCo")
+    p.add_argument("grasps", help="grasp file/folder, or a dataset root (shards/): its unjudged grasps are evaluated once")
     p.add_argument("--out", "-o")
     p.add_argument("--workers", type=int)
+    p.add_argument("--sample", type=int, help="dataset root only: evaluate a seeded sample of N unjudged grasps")
+    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar (it is also off when stderr is not a terminal)")
     p = add("render", cmd_render, "render a grasp to PNG")
     p.add_argument("grasps")
@@ -226,8 +268,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--root", required=True, help="dataset root (holds shards/ and the manifests)")
     p.add_argument("--clip", action="store_true", help="clip joints to our limits instead of rejecting")
     p.add_argument("--overwrite", action="store_true")
-    p.add_argument("--revalidate", type=int, default=0, help="re-test N sampled grasps in our evaluator")
+    p.add_argument("--revalidate", type=_count_or_all, default=0, metavar="N|all",
+                   help="evaluate N sampled (or all) imported grasps in our evaluator, verdicts written back; needs --profile")
+    p.add_argument("--type", type=int, help="grasp type id (1-33) for grasps whose files carry no type label")
     p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(profile=None)
     p = add("export", cmd_export, "export a dataset root to the DexGraspBench layout")
     p.add_argument("--root", required=True)
     p.add_argument("--out", "-o", required=True)

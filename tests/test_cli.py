@@ -39,6 +39,6 @@ def test_cli_export_then_import_round_trip(tmp_path, capsys):
     write_shard(tmp_path / "a", make_shard("mug_1", 0.08, poses, poses, poses, 1, source="synth"))
     assert main(["export", "--root", str(tmp_path / "a"), "-o", str(tmp_path / "dgb")]) == 0
     assert main(["import", "dgb", str(tmp_path / "dgb"), "--root", str(tmp_path / "b")]) == 0
-    assert "3 grasps converted" in capsys.readouterr().out
+    assert "3 grasps read: 3 new, 0 already present" in capsys.readouterr().out
     back = read_shard(tmp_path / "b", "mug_1/scale080")
     np.testing.assert_allclose(back.grasp, poses, atol=1e-12)

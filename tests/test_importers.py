@@ -172,7 +172,7 @@ def test_bad_files_lose_no_other_data(tmp_path):
     assert report.n_files == 3 + len(expected) and report.converted == 3
     assert {Path(r.file).name: r.reason for r in report.rejected} == expected
     assert report.reasons() == {"bad_shape": 1, "bad_value": 1, "missing_key": 1, "non_finite": 1, "unreadable": 2}
-    assert "3 grasps converted, 6 rejected" in report.summary()
+    assert "3 grasps read: 3 new, 0 already present, 6 rejected" in report.summary()
     assert len(read_shard(tmp_path / "store", "mug_1/scale080")) == 3
     with pytest.raises(GraspRecordError):
         import_dgb(tmp_path / "src", tmp_path / "strict", strict=True)
@@ -230,13 +230,13 @@ def test_dexonomy_batched_files(tmp_path):
     assert (report.converted, report.rejected) == (9, [])
     assert list_shards(tmp_path / "store") == ["mug_1/scale080", "mug_1/scale120"]
     data = read_shard(tmp_path / "store", "mug_1/scale080")
-    # records follow the sorted file paths: '14_Tripod/...' sorts before '1_Large_Diameter/...'
-    assert data.type_id.tolist() == [14] * 3 + [1] * 4 and (data.source_success == 1).all()
-    np.testing.assert_allclose(data.grasp, from_dgb_pose(np.concatenate([b["grasp_qpos"], a["grasp_qpos"]])),
+    # records follow the file paths in natural order: '1_Large_Diameter/...' before '14_Tripod/...'
+    assert data.type_id.tolist() == [1] * 4 + [14] * 3 and (data.source_success == 1).all()
+    np.testing.assert_allclose(data.grasp, from_dgb_pose(np.concatenate([a["grasp_qpos"], b["grasp_qpos"]])),
                                atol=1e-12, rtol=0)  # fmt: skip
-    np.testing.assert_allclose(data.pregrasp[3:], from_dgb_pose(a["pregrasp_qpos"][:, -1]), atol=1e-12, rtol=0)
-    np.testing.assert_allclose(data.squeeze[:3], from_dgb_pose(b["squeeze_qpos"]), atol=1e-12, rtol=0)
-    assert data.record_id[3] == "1_Large_Diameter/mug_1/0.npy#0"
+    np.testing.assert_allclose(data.pregrasp[:4], from_dgb_pose(a["pregrasp_qpos"][:, -1]), atol=1e-12, rtol=0)
+    np.testing.assert_allclose(data.squeeze[4:], from_dgb_pose(b["squeeze_qpos"]), atol=1e-12, rtol=0)
+    assert data.record_id[0] == "1_Large_Diameter/mug_1/0.npy#0"
     big = read_shard(tmp_path / "store", "mug_1/scale120")
     assert big.scale == pytest.approx(0.12) and len(big) == 2
     np.testing.assert_allclose(big.grasp, from_dgb_pose(c["grasp_qpos"]), atol=1e-12, rtol=0)

@@ -6,7 +6,11 @@ the store keeps hands in the object frame), ``pregrasp_qpos`` / ``grasp_qpos`` /
 (29,) with the root moved back 0.034 m below the palm and the flipped-axis joints negated
 (`to_dgb_pose`), joints in the same (MJCF) order. Extra keys DGB ignores: ``tmpl_name`` ('1_Large_Diameter') for typed grasps,
 ``succ_flag`` when our evaluator ran, ``ragrasp_record_id``. `import_dgb` reads all of these
-back, so an export -> import round trip is exact (to float rounding, 1e-15).
+back (and reads ``<i>.npy`` in numeric order), so an export -> import round trip keeps every record id,
+its order in the shard and its pose (to float rounding, 1e-15).
+
+``only_valid``: our evaluator's successes (or, where it did not run, the source's own success
+flag); a store with no valid grasp at all is refused (StoreError) rather than exported as nothing.
 
 XXX follows DGB's tag (scale in cm, 'scale006' = 0.06 m); scales that are not whole centimetres
 get a 'p' decimal ('scale8p5' = 0.085 m), the exact value always being the dict's obj_scale.
@@ -24,7 +28,9 @@ from ragrasp.atomic import atomic_path
 from ragrasp.errors import StoreError
 from ragrasp.hand.pose import to_dgb_pose
 from ragrasp.dataset.schema import UNTYPED, type_folder
-from ragrasp.dataset.store import ShardData, list_shards, read_shard, read_shard_dir
+from ragrasp.dataset.shard import ShardData
+from ragrasp.dataset.store import list_shards, read_shard
+from ragrasp.dataset.zarr_io import read_shard_dir
 
 _IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
 
@@ -98,12 +104,22 @@ def export_dgb(
     """Export every complete shard under the dataset `root` (or `scene_ids`) to DGB's layout.
 
     A `root` that does not exist, is not a directory or holds no complete shard raises StoreError
-    (before anything is written): an empty export would look like a dataset with no grasps."""
+    (before anything is written): an empty export would look like a dataset with no grasps. So does
+    `only_valid` on a store without one valid grasp (nothing evaluated, no source success flags)."""
     root = Path(root)
     if not root.is_dir():
         raise StoreError(f"{root}: no dataset root to export ({'not a directory' if root.exists() else 'does not exist'})")
     sids = list_shards(root) if scene_ids is None else scene_ids
     if not sids:
         raise StoreError(f"{root}: no complete grasp shard under {root / 'shards'} to export")
-    return {sid: export_shard_dgb(read_shard(root, sid), out, obj_path=obj_path, only_valid=only_valid)
-            for sid in sids}  # fmt: skip
+    shards = [read_shard(root, sid) for sid in sids]
+    if only_valid and not any(s.valid_mask().any() for s in shards):
+        n = sum(len(s) for s in shards)
+        n_eval = sum(int(s.evaluated.sum()) + int((s.rejected.stage == "evaluator").sum()) for s in shards)
+        if n_eval:
+            raise StoreError(f"{root}: --only-valid: no valid grasp to export (all {n_eval} grasps our evaluator judged "
+                             f"failed, none of the {n} stored grasps has a source success flag); nothing written")
+        raise StoreError(f"{root}: --only-valid: the store is not validated (none of its {n} grasps was evaluated, "
+                         f"none has a source success flag); validate it first with 'ragrasp evaluate {root} "
+                         "--profile P' (or 'ragrasp import ... --revalidate N'); nothing written")
+    return {s.scene_id: export_shard_dgb(s, out, obj_path=obj_path, only_valid=only_valid) for s in shards}

@@ -22,6 +22,11 @@ ragrasp.hand.constants):
 - Wrist: DGB / Dexonomy roots sit 0.034 m below the palm (`from_dgb_pose`); BODex URDF roots are
   mapped to DGB's MJCF root first. Hands are stored in the object frame (``obj_pose`` composed out).
 - Object ids come from ``obj_path`` / ``scene_path`` (the object folder's basename, sanitised).
+  With ``objects=`` (a profile's object set) every (object id, scale) must be one of its scenes
+  (`ragrasp.dataset.object_match`): checked after reading, before anything is written.
+- Record ids: the file's ``ragrasp_record_id`` (our exporter writes it) else ``<file>#<index>`` /
+  the file path; files are read in natural order ('2.npy' before '10.npy'), so an export -> import
+  round trip keeps every grasp's id and its place in the shard.
 
 Bad input: a missing, empty (no matching file) or all-corrupt source raises `ImportSourceError`
 naming the files and nothing is written; otherwise malformed files and records are rejected one
@@ -35,6 +40,7 @@ files from a source you trust.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,11 +56,14 @@ from ragrasp.dataset.formats.bodex import read_bodex_file  # noqa: F401 - re-exp
 from ragrasp.dataset.formats.dexonomy import read_dexonomy_file  # noqa: F401 - re-exported
 from ragrasp.dataset.formats.dgb import read_dgb_file  # noqa: F401 - re-exported
 from ragrasp.dataset.manifest import build_manifest
+from ragrasp.dataset.object_match import check_scenes
 from ragrasp.dataset.schema import UNTYPED
-from ragrasp.dataset.store import ShardData, make_shard, read_shard, write_shard
+from ragrasp.dataset.shard import ShardData, make_shard
+from ragrasp.dataset.store import read_shard, write_shard
 from ragrasp.errors import GraspRecordError, ImportSourceError, RecordFormatError
 from ragrasp.hand.constants import JOINT_NAMES, POSE_DIM
 from ragrasp.objects.asset import scene_id as make_scene_id
+from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.revalidate import Revalidation, revalidate_grasps
 
 FORMATS = tuple(FORMAT_TABLE)
@@ -81,7 +90,9 @@ class ImportReport:
     src: Path
     root: Path
     n_files: int = 0
-    converted: int = 0
+    converted: int = 0  # grasps read from the files (new + already present)
+    new: int = 0  # grasps in shards written now
+    present: int = 0  # grasps of shards that were already complete (left alone, nothing written)
     rejected: list[RejectedRecord] = field(default_factory=list)
     clipped: int = 0  # records clipped onto the joint limits (clip=True), stored as not yet validated
     written: list[str] = field(default_factory=list)  # scene ids written now
@@ -104,9 +115,9 @@ class ImportReport:
     def summary(self, max_files: int = 10) -> str:
         """One paragraph: counts, rejection reasons, and the corrupt files by name."""
         clipped = f", {self.clipped} clipped onto the joint limits (not yet validated)" if self.clipped else ""
-        text = (f"import:{self.format} {self.src}: {self.n_files} files, {self.converted} grasps converted{clipped}, "
-                f"{len(self.rejected)} rejected {self.reasons()}; shards written {len(self.written)}, "
-                f"already complete {len(self.skipped)} under {self.root}")  # fmt: skip
+        text = (f"import:{self.format} {self.src}: {self.n_files} files, {self.converted} grasps read: {self.new} new, "
+                f"{self.present} already present{clipped}, {len(self.rejected)} rejected {self.reasons()}; shards "
+                f"written {len(self.written)}, already complete {len(self.skipped)} under {self.root}")  # fmt: skip
         bad = self.corrupt_files()
         if bad:
             names = ", ".join(bad[:max_files]) + (f" ... and {len(bad) - max_files} more" if len(bad) > max_files else "")
@@ -164,6 +175,11 @@ def _limits(cf: ConvertedFile, clip: bool, tol: float) -> tuple[list[str | None]
     return out, clipped
 
 
+def _natural_key(path: Path) -> list:
+    """'a/2.npy' before 'a/10.npy': digit runs compare as numbers (DGB numbers its files 0..N-1)."""
+    return [(0, int(t), "") if t.isdigit() else (1, 0, t) for t in re.split(r"(\d+)", path.as_posix())]
+
+
 def _files(src: Path, pattern: str) -> list[Path]:
     if src.is_file():
         return [src]
@@ -171,13 +187,18 @@ def _files(src: Path, pattern: str) -> list[Path]:
         raise ImportSourceError(f"{src}: import source does not exist")
     if not src.is_dir():
         raise ImportSourceError(f"{src}: import source is neither a file nor a directory")
-    return sorted(p for p in src.rglob(pattern) if p.is_file() and not any(s.startswith(".") for s in p.parts))
+    return sorted((p for p in src.rglob(pattern) if p.is_file() and not any(s.startswith(".") for s in p.parts)),
+                  key=_natural_key)  # fmt: skip
 
 
 def ingest(fmt: str, src: str | os.PathLike, root: str | os.PathLike, *, type_id: int | None = None,
            base_scale: float | None = None, clip: bool = False, limit_tol: float = LIMIT_TOL,
-           overwrite: bool = False, strict: bool = False, update_manifest: bool = True) -> ImportReport:  # fmt: skip
-    """Import every `fmt` file under `src` into the store at `root` (module docstring)."""
+           overwrite: bool = False, strict: bool = False, update_manifest: bool = True,
+           objects: ObjectSetConfig | None = None) -> ImportReport:  # fmt: skip
+    """Import every `fmt` file under `src` into the store at `root` (module docstring).
+
+    `objects`: the object set the grasps must belong to (ImportSourceError naming the unmatched
+    object ids and expected mesh files, before anything is written); None skips the check."""
     spec = format_for(fmt)
     src, root = Path(src), Path(root)
     files = _files(src, spec.pattern)
@@ -217,10 +238,17 @@ def ingest(fmt: str, src: str | os.PathLike, root: str | os.PathLike, *, type_id
             f"{src}: none of the {len(files)} {fmt} files gave a usable grasp; nothing written. "
             f"Rejections {report.reasons()}" + (f"; corrupt files: {', '.join(bad[:10])}" if bad else "")
             + (f"; first: {report.rejected[0].detail}" if report.rejected else ""))  # fmt: skip
+    if objects is not None:
+        check_scenes([(s.object_id, s.scale) for s in scenes.values()], objects, src)
     for sid, scene in sorted(scenes.items()):
         data = _scene_shard(fmt, src, scene)
         report.converted += len(data)
-        (report.written if write_shard(root, data, overwrite=overwrite) else report.skipped).append(sid)
+        if write_shard(root, data, overwrite=overwrite):
+            report.written.append(sid)
+            report.new += len(data)
+        else:
+            report.skipped.append(sid)
+            report.present += len(data)
     if update_manifest:
         build_manifest(root)
     return report

@@ -2,7 +2,8 @@
 
 One pickled dict per grasp: pregrasp/grasp/squeeze_qpos (29,) in DGB's MJCF root frame and joint
 order, obj_scale, obj_pose (7) and obj_path; optional succ_flag (the source's verdict) and
-tmpl_name (a Dexonomy type folder, which our exporter writes).
+tmpl_name (a Dexonomy type folder, which our exporter writes); ragrasp_record_id (the store's record id,
+which our exporter writes so that an export -> import round trip keeps every grasp's identity).
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ PATTERN = "*.npy"
 
 def read_dgb_file(path: str | os.PathLike, record_id: str | None = None, type_id: int = UNTYPED) -> ConvertedFile:
     """One DexGraspBench record (pickled dict with pregrasp/grasp/squeeze_qpos (29,), obj_scale,
-    obj_pose (7), obj_path; optional succ_flag, tmpl_name). 22-joint `*_qpos` with a separate
+    obj_pose (7), obj_path; optional succ_flag, tmpl_name, ragrasp_record_id). The record id is the
+    file's ``ragrasp_record_id`` when it has one, else `record_id` (the path under the source). 22-joint `*_qpos` with a separate
     `*_pose` (7) (older DGB converter output) are accepted too. Raises RecordFormatError."""
     path = Path(path)
     data = load_dict(path)
@@ -51,10 +53,11 @@ def read_dgb_file(path: str | os.PathLike, record_id: str | None = None, type_id
         raise RecordFormatError(path, "obj_path", "bad_value", str(exc)) from None
     obj_pose = obj_pose_of(data, path)
     tid = parse_type(text_of(data["tmpl_name"])) if "tmpl_name" in data else None
+    rid = text_of(data["ragrasp_record_id"]) if "ragrasp_record_id" in data else ""
     flag = data.get("succ_flag")
     success = -1 if flag is None else int(bool(np.asarray(flag).reshape(-1)[0]))
     conv = {k: dgb_to_ours(v[None], obj_pose) for k, v in poses.items()}
-    return ConvertedFile(str(path), [record_id or path.name], [object_id], scale_arr[:1].copy(), conv["pregrasp"],
+    return ConvertedFile(str(path), [rid or record_id or path.name], [object_id], scale_arr[:1].copy(), conv["pregrasp"],
                          conv["grasp"], conv["squeeze"], tid if tid is not None else type_id,
                          np.array([success], np.int8), obj_path)  # fmt: skip
 
