@@ -1,7 +1,8 @@
 """Flow `full-pipeline`: every stage that exists so far, for one profile.
 
 objects -> partial point clouds -> built-in grasp set -> evaluation -> Stage 0 (typed grasp
-synthesis -> dataset store -> manifest) -> training (completion on the training split, nflow +
+synthesis, or with ``dataset.source: import`` the peer files imported and judged by our evaluator ->
+dataset store -> manifest) -> training (completion on the training split, nflow +
 diffusion on raw views, the +Comp nflow on completed clouds; held-out Table 3) -> Stage I (D^succ,
 attempt ledger, retrieval index) -> Stage III (GAI sampling, the Table-4 ablation, Fig. 5) -> Stage II
 (DAS and the baseline selectors, type-conditioned GAI evaluation: Table 2, Fig. 6) -> report.
@@ -26,7 +27,7 @@ from flows.learning import COMP_METHOD, learning_stage
 from flows.perception import chunks, submit_views
 from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
-from flows.stage0 import synthesis_stage
+from flows.stage0 import builds_dataset, dataset_stage
 from ragrasp.config import load_profile
 from tasks.bound import stage_tasks
 from ragrasp.reports.timings import StageClock
@@ -62,11 +63,11 @@ def full_pipeline_run(profile: str = "tiny") -> dict:
                                       f"{prof.name} builtin grasps")  # fmt: skip
         print(f"evaluation: {results}\n" + "\n".join(f"  {k}: {v}" for k, v in agg.items()))
     summary = {"builtin": agg}
-    if prof.synthesis.enabled:
+    if builds_dataset(prof):
         with clock.stage("stage 0"):
-            summary["stage0"] = synthesis_stage(prof, scene_ids)
-        print(f"stage 0: {summary['stage0']} -> {prof.dataset_root}")
-    if prof.synthesis.enabled and prof.learning.enabled:
+            summary["stage0"] = dataset_stage(prof, scene_ids)
+        print(f"stage 0 ({prof.dataset.source}): {summary['stage0']} -> {prof.dataset_root}")
+    if builds_dataset(prof) and prof.learning.enabled:
         with clock.stage("training + table 3"):
             trained = learning_stage(prof, views)
         summary["table3"] = str(trained.table3) if trained else None

@@ -1,6 +1,11 @@
-"""Flow `stage0-synthesize`: typed training grasps for a profile's objects -> the dataset store.
+"""Flow `stage0-synthesize`: the profile's training dataset -> the dataset store.
+
+``dataset.source: synthesize`` (default): typed grasps synthesized for the profile's objects.
+``dataset.source: import``: the peer files imported and every grasp judged once by our evaluator
+(one cached task per shard, like Stage 0), so the store holds what a Stage 0 store holds.
 
     python -m flows.stage0 --profile demo
+    python -m flows.stage0 --profile tiny_import
     prefect deployment run stage0-synthesize/stage0-synthesize -p profile=demo
 """
 
@@ -14,7 +19,29 @@ from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from tasks.bound import stage_tasks
+from tasks.dataset_import import import_task, report_validation
 from tasks.synthesis import manifest, report_yield
+
+
+def builds_dataset(prof: Profile) -> bool:
+    """Whether the run makes a training dataset: an import source, or Stage 0 enabled."""
+    return prof.dataset.source == "import" or prof.synthesis.enabled
+
+
+def dataset_stage(prof: Profile, scene_ids: list[str]) -> dict:
+    """The profile's dataset source: Stage 0 synthesis, or import + validation."""
+    return import_stage(prof) if prof.dataset.source == "import" else synthesis_stage(prof, scene_ids)
+
+
+def import_stage(prof: Profile) -> dict:
+    """Import the peer files, then one validate task per imported shard over the task runner, manifest."""
+    sids = import_task(prof.dataset, prof.objects, prof.dataset_root)
+    task = stage_tasks(prof.root).validate_scene
+    futures = [task.submit(objects_cfg=prof.objects, scene_id=sid, protocol=prof.evaluation.protocol,
+                           dataset_root=prof.dataset_root) for sid in sids]  # fmt: skip
+    verdicts = gather(futures, f"{prof.name} import validation", unit="scenes")
+    manifest(prof.dataset_root)
+    return report_validation(verdicts, f"{prof.name} import")
 
 
 def synthesis_stage(prof: Profile, scene_ids: list[str]) -> dict:
@@ -32,8 +59,8 @@ def synthesis_stage(prof: Profile, scene_ids: list[str]) -> dict:
 def stage0_run(profile: str) -> dict:
     prof = load_profile(profile)
     _, scene_ids = stage_tasks(prof.root).build_objects(prof.objects, prof.run_dir / "objects_manifest.parquet")
-    summary = synthesis_stage(prof, scene_ids)
-    print(f"stage 0: {summary} -> {prof.dataset_root}")
+    summary = dataset_stage(prof, scene_ids)
+    print(f"stage 0 ({prof.dataset.source}): {summary} -> {prof.dataset_root}")
     return summary
 
 
@@ -44,7 +71,7 @@ def stage0_synthesize(profile: str = "tiny", runner: str | None = None, dask_add
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description="Stage 0: synthesize typed training grasps")
+    ap = argparse.ArgumentParser(description="Stage 0: synthesize (or import + validate) the training grasps")
     ap.add_argument("--profile", default="tiny")
     add_runner_args(ap)
     a = ap.parse_args()

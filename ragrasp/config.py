@@ -67,6 +67,40 @@ class SynthesisStageConfig(BaseModel):
     synthesizer: SynthesisConfig = Field(default_factory=SynthesisConfig)
 
 
+class DatasetConfig(BaseModel):
+    """Where the training dataset comes from (every later stage reads it from `Profile.dataset_root`).
+
+    ``source: synthesize`` (default): Stage 0 synthesizes typed grasps for the profile's objects.
+    ``source: import``: the peer files under ``path`` (``format``: dgb | dexonomy | bodex, read by
+    `ragrasp.dataset.formats`) are imported into the run's store and every grasp is evaluated once by
+    our evaluator (`ragrasp.dataset.verdicts`), replacing Stage 0. Each grasp's object id (its
+    obj_path / scene_path basename) must be a mesh ``<objects.mesh_dir>/<object_id>.<ext>`` and its
+    scale one of ``objects.scales`` (`ragrasp.dataset.object_match`). ``type``: the grasp type id
+    (1-33) of grasps whose files carry no type label (DGB without ``tmpl_name``, BODex; not allowed for
+    Dexonomy, whose folders name the type), else they stay untyped (0). ``clip``: clip joints onto our limits instead of
+    rejecting them (such grasps are judged by our evaluator like every other)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    source: Literal["synthesize", "import"] = "synthesize"
+    format: Literal["dgb", "dexonomy", "bodex"] | None = None
+    path: Path | None = None
+    type: int | None = Field(None, ge=1, le=33)
+    clip: bool = False
+
+    @model_validator(mode="after")
+    def _import_needs_format_and_path(self) -> "DatasetConfig":
+        if self.source == "import" and (self.format is None or self.path is None):
+            raise ValueError("dataset.source 'import' needs dataset.format (dgb, dexonomy or bodex) and dataset.path "
+                             "(the folder of peer files)")  # fmt: skip
+        if self.type is not None and self.format == "dexonomy":
+            raise ValueError("dataset.type is for dgb / bodex files; Dexonomy files carry their type in their "
+                             "'<id>_<Type>' folders")  # fmt: skip
+        if self.source == "synthesize" and (self.format is not None or self.path is not None):
+            raise ValueError("dataset.format / dataset.path are for source 'import'; source is 'synthesize'")
+        return self
+
+
 class LearningConfig(BaseModel):
     """The learning core: which models, which training preset, how they are sampled and judged."""
 
@@ -109,6 +143,7 @@ class Profile(Versioned, BaseModel):
     builtin_grasps: BuiltinGraspConfig = Field(default_factory=BuiltinGraspConfig)
     evaluation: EvaluationConfig = Field(default_factory=EvaluationConfig)
     synthesis: SynthesisStageConfig = Field(default_factory=SynthesisStageConfig)
+    dataset: DatasetConfig = Field(default_factory=DatasetConfig)
     learning: LearningConfig = Field(default_factory=LearningConfig)
     completion: CompletionStageConfig = Field(default_factory=CompletionStageConfig)
     stage1: Stage1Config = Field(default_factory=Stage1Config)
@@ -142,8 +177,10 @@ class Profile(Versioned, BaseModel):
         return {**data, "objects": objects}
 
     def hash_payload(self) -> dict:
-        """Every setting except `execution` (where tasks run never changes what they compute)."""
-        return self.model_dump(mode="json", exclude={"execution"})
+        """Every setting except `execution` (where tasks run never changes what they compute); the
+        default `dataset` section is left out, so profiles from before it keep their hash."""
+        exclude = {"execution"} | ({"dataset"} if self.dataset == DatasetConfig() else set())
+        return self.model_dump(mode="json", exclude=exclude)
 
     @property
     def root(self) -> Path:
@@ -156,7 +193,9 @@ class Profile(Versioned, BaseModel):
 
     @property
     def dataset_root(self) -> Path:
-        """The profile's own grasp dataset (shards/ + manifests): profiles never share shards."""
+        """The profile's own grasp dataset (shards/ + manifests): profiles never share shards. Stage 0
+        writes it (``dataset.source: synthesize``) or the import + validation does (``import``: the
+        peer files stay where they are, read-only); every later stage reads it from here."""
         return self.run_dir / "dataset"
 
     @property

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from tasks.common import _policy, with_storage
+from tasks.dataset_import import validate_scene
 from tasks.das import operating_points_task, train_selector_task, type_plans_task
 from tasks.evaluation import evaluate_chunk, merge_results
 from tasks.gai import (collect_scene_task, evaluate_samples_task, gai_sample_task, index_task, random_sample_task,
@@ -59,6 +60,7 @@ class StageTasks:
     evaluate_chunk = _Bound(evaluate_chunk)
     merge_results = _Bound(merge_results)
     synthesize = _Bound(synthesize)
+    validate_scene = _Bound(validate_scene)
     train = _Bound(train)
     evaluate_model = _Bound(evaluate)
     train_completion = _Bound(train_completion_task)

@@ -194,8 +194,12 @@ def _files(src: Path, pattern: str) -> list[Path]:
 def ingest(fmt: str, src: str | os.PathLike, root: str | os.PathLike, *, type_id: int | None = None,
            base_scale: float | None = None, clip: bool = False, limit_tol: float = LIMIT_TOL,
            overwrite: bool = False, strict: bool = False, update_manifest: bool = True,
-           objects: ObjectSetConfig | None = None) -> ImportReport:  # fmt: skip
+           objects: ObjectSetConfig | None = None, replace_changed: bool = False) -> ImportReport:  # fmt: skip
     """Import every `fmt` file under `src` into the store at `root` (module docstring).
+
+    `replace_changed`: a complete shard whose record ids (grasps + rejections) differ from what the
+    source gives now is replaced (the source changed); one with the same ids is left alone, with
+    the verdicts our evaluator wrote into it.
 
     `objects`: the object set the grasps must belong to (ImportSourceError naming the unmatched
     object ids and expected mesh files, before anything is written); None skips the check."""
@@ -243,7 +247,7 @@ def ingest(fmt: str, src: str | os.PathLike, root: str | os.PathLike, *, type_id
     for sid, scene in sorted(scenes.items()):
         data = _scene_shard(fmt, src, scene)
         report.converted += len(data)
-        if write_shard(root, data, overwrite=overwrite):
+        if write_shard(root, data, overwrite=overwrite or (replace_changed and _changed(root, data))):
             report.written.append(sid)
             report.new += len(data)
         else:
@@ -252,6 +256,17 @@ def ingest(fmt: str, src: str | os.PathLike, root: str | os.PathLike, *, type_id
     if update_manifest:
         build_manifest(root)
     return report
+
+
+def _changed(root: Path, data: ShardData) -> bool:
+    """A complete shard of `data`'s scene holds other records than `data` (False when there is none)."""
+    from ragrasp.dataset.store import is_complete
+
+    if not is_complete(root, data.scene_id):
+        return False
+    old = read_shard(root, data.scene_id)
+    ids = lambda d: sorted([*d.record_id.tolist(), *d.rejected.record_id.tolist()])  # noqa: E731
+    return ids(old) != ids(data)
 
 
 def _scene_shard(fmt: str, src: Path, scene: _Scene) -> ShardData:

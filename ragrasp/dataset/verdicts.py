@@ -160,12 +160,14 @@ def _sample(counts: list[int], n: int | None, seed: int) -> list[np.ndarray]:
 
 def evaluate_store(root: str | os.PathLike, lookup, protocol=None, *, n: int | None = None, seed: int = 0,
                    scene_ids: Iterable[str] | None = None, workers: int = 1,
-                   on_shard: Callable[[ShardVerdicts], None] | None = None) -> StoreEvaluation:  # fmt: skip
+                   on_shard: Callable[[ShardVerdicts], None] | None = None,
+                   update_manifest: bool = True) -> StoreEvaluation:  # fmt: skip
     """Judge the pending grasps of every complete shard under `root` (or `scene_ids`) and write the
     verdicts back; `n`: a seeded sample of `n` pending grasps over the whole store instead of all.
 
     `lookup(object_id, scale)` gives the object (e.g. `ObjectSet.get`); an unknown object fails
-    before any simulation. Raises StoreError for a root without complete shards."""
+    before any simulation. Raises StoreError for a root without complete shards. `update_manifest`
+    False leaves the manifest to the caller (a fan-out of one call per shard builds it once, after)."""
     root = Path(root)
     sids = list_shards(root) if scene_ids is None else list(scene_ids)
     if not sids:
@@ -192,7 +194,8 @@ def evaluate_store(root: str | os.PathLike, lookup, protocol=None, *, n: int | N
     finally:
         if executor is not None:
             executor.shutdown()
-    build_manifest(root)
+    if update_manifest:
+        build_manifest(root)
     return report
 
 
