@@ -13,6 +13,10 @@ Modules, one job each:
 - `fingerprint`: a content hash of the valid grasps (the training cache key's data part).
 - `torch_dataset`: `GraspDataset` (torch; imported lazily).
 - `importers` / `exporters` / `formats`: DexGraspBench, Dexonomy and BODex files in and out.
+- `object_match`: which profile object (mesh file) and scale a peer grasp belongs to, checked before writing.
+- `verdicts`: our evaluator's verdicts on stored grasps, written back the way Stage 0 shards hold them.
+- `source`: a profile's ``dataset: {source: import}`` (import + per-shard validation, replacing Stage 0).
+- `make_fixture`: the offline peer-format fixture of the `tiny_import` profile (meshes + DGB files).
 """
 
 from ragrasp.dataset.exporters import export_dgb, export_shard_dgb
