@@ -137,3 +137,35 @@ def test_unlabelled_dgb_grasps_get_the_declared_type(tmp_path):
     assert (read_shard(tmp_path / "b", "mug_1/scale080").type_id == 11).all()
     assert list_shards(tmp_path / "b") == ["mug_1/scale080"]
     assert split_scenes(tmp_path / "b", 0.0, 0)[0] == ["mug_1/scale080"]
+
+
+def test_make_fixture_writes_meshes_and_dgb_files_a_tiny_import_profile_reads(tmp_path, capsys):
+    from ragrasp.dataset.make_fixture import main as make_fixture_main
+
+    prof_yaml = tmp_path / "src.yaml"
+    prof_yaml.write_text(f"name: fixture_src\nstorage_root: {tmp_path / 'storage'}\nobjects:\n  n_objects: 2\n"
+                         "  kinds: [box, sphere]\n  scales: [0.06]\n")  # fmt: skip
+    src = load_profile(prof_yaml)
+    rng = np.random.default_rng(4)
+    poses = random_poses(rng, 12)
+    rid = [f"box_000/scale060/t2/a{i}" for i in range(12)]
+    write_shard(src.dataset_root, make_shard("box_000", 0.06, poses, poses, poses, 2, source="synth", record_id=rid,
+                                             source_success=1))  # fmt: skip
+    out = tmp_path / "fixture"
+    assert make_fixture_main(["--profile", str(prof_yaml), "--out", str(out)]) == 0
+    assert sorted(p.name for p in (out / "meshes").iterdir()) == ["peer_box_000.obj", "peer_sphere_001.obj"]
+    assert len(list((out / "dgb").rglob("*.npy"))) == 12
+    assert make_fixture_main(["--profile", str(prof_yaml), "--out", str(out)]) == 0
+    assert "fixture already made" in capsys.readouterr().out
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "mine.txt").write_text("x")
+    assert make_fixture_main(["--profile", str(prof_yaml), "--out", str(tmp_path / "busy")]) == 2
+    assert (tmp_path / "busy" / "mine.txt").read_text() == "x"
+
+    imp = load_profile("tiny_import", {"objects": {"mesh_dir": str(out / "meshes"), "scales": [0.06]},
+                                       "dataset": {"path": str(out / "dgb")}, "storage_root": str(tmp_path / "s2")})
+    report = import_source(imp.dataset, imp.objects, imp.dataset_root)
+    assert report.shards == ["peer_box_000/scale060"] and report.new == 12
+    shard = read_shard(imp.dataset_root, "peer_box_000/scale060")
+    assert shard.record_id.tolist() == rid and (shard.type_id == 2).all()
+    np.testing.assert_allclose(shard.grasp, poses, atol=1e-12, rtol=0)
