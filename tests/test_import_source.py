@@ -169,3 +169,20 @@ def test_make_fixture_writes_meshes_and_dgb_files_a_tiny_import_profile_reads(tm
     shard = read_shard(imp.dataset_root, "peer_box_000/scale060")
     assert shard.record_id.tolist() == rid and (shard.type_id == 2).all()
     np.testing.assert_allclose(shard.grasp, poses, atol=1e-12, rtol=0)
+
+
+def test_bodex_source_gets_the_declared_type_and_its_scene_path_object(tmp_path):
+    from tests.test_importers import dgb_poses, save, to_bodex
+
+    rng = np.random.default_rng(9)
+    robot = to_bodex(dgb_poses(rng, 12).reshape(4, 3, 29))[None]
+    save(tmp_path / "src" / "mug_1" / "floating" / "scale008_grasp.npy",
+         {"robot_pose": robot, "scene_path": "scene_cfg/mug_1/floating/scale008.npy", "obj_scale": [0.08]})  # fmt: skip
+    (tmp_path / "meshes").mkdir()
+    box_asset().surface_mesh.export(tmp_path / "meshes" / "mug_1.obj")
+    objects = ObjectSetConfig(source="mesh_folder", mesh_dir=tmp_path / "meshes", scales=(0.08,))
+    ds = DatasetConfig(source="import", format="bodex", path=tmp_path / "src", type=1)
+    report = import_source(ds, objects, tmp_path / "dataset")
+    shard = read_shard(tmp_path / "dataset", "mug_1/scale080")
+    assert report.new == 4 and (shard.type_id == 1).all() and (shard.source == "import:bodex").all()
+    assert shard.record_id.tolist() == [f"mug_1/floating/scale008_grasp.npy#{i}" for i in range(4)]
