@@ -4,25 +4,39 @@ Runs `synthesize_scene` on the demo object set (54 procedural objects x 4 scales
 by default) over 2 spawn worker processes, one scene per task, and prints
 - a per-type yield table: attempts, attempts that passed each stage, validated;
 - the most common rejection reasons per stage;
+- the funnel (`ragrasp.synthesis.funnel`): per type and stage, the share of wall time and of the
+  type's attempts rejected there, as a Markdown table;
 - the label-overlap table (validated grasps of type t whose loaded contacts satisfy type u's rule);
 - throughput (validated grasps per wall-clock second, scenes per minute).
+
+Paired baseline (default; ``--no-baseline`` skips it): the same scenes are first run on the code
+path before issue #23 (``SynthesisConfig(blas_threads=None)``: the process's default BLAS threads)
+in a fresh pool of the same size, then on the current one; ``baseline_validated_per_s``,
+``speedup`` and ``identical_to_baseline`` (every scene's validated grasps, types and rejection rows
+equal bit for bit) come from that one run, so shared-machine noise hits both sides alike.
 The last line printed is one JSON object with the keys scenes, scenes_with_grasp_fraction,
-types_with_100, validated, validated_per_s and per_type (type id -> validated count).
+types_with_100, validated, validated_per_s, per_type (type id -> validated count),
+stage_seconds_share, stage_rejection_share, funnel (per type), and with the baseline
+baseline_validated_per_s, baseline_wall_s, wall_s, speedup, identical_to_baseline.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import multiprocessing as mp
-import os
 import sys
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 
+import numpy as np
+
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.objects.library import build_object_set
+from ragrasp.synthesis.config import SynthesisConfig
+from ragrasp.synthesis.funnel import funnel, funnel_markdown
 from ragrasp.synthesis.synthesizer import STAGES, synthesize_scene
 from ragrasp.synthesis.templates import DEFAULT_TYPES, TYPE_NAMES
 from ragrasp.synthesis.yield_report import SceneYield, overlap_counts, overlap_markdown
@@ -31,17 +45,30 @@ _OBJECTS = None
 
 
 def _init_worker(n_objects: int, seed: int, scales: tuple[float, ...]) -> None:
+    # (no thread settings here: numpy, and with it OpenBLAS, is loaded before an initializer runs;
+    # `SynthesisConfig.blas_threads` is what limits BLAS, per scene)
     global _OBJECTS
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     _OBJECTS = build_object_set(ObjectSetConfig(n_objects=n_objects, seed=seed, scales=scales))
 
 
+def _digest(res) -> str:
+    """Hash of a scene's outcome: validated poses, types, variants and every rejection row."""
+    h = hashlib.sha1()
+    for a in (res.grasps.pregrasp, res.grasps.grasp, res.grasps.squeeze, res.type_ids):
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(json.dumps([res.variants.tolist(), res.rejections.to_pylist()]).encode())
+    return h.hexdigest()
+
+
 def _run_scene(args: tuple) -> dict:
-    sid, types, n_inits, seed = args
+    sid, types, n_inits, seed, baseline = args
     asset = _OBJECTS.by_scene_id(sid)
+    cfg = SynthesisConfig(blas_threads=None) if baseline else SynthesisConfig()
     t0 = time.perf_counter()
-    res = synthesize_scene(asset, types=types, n_inits=n_inits, seed=seed)
+    res = synthesize_scene(asset, types=types, n_inits=n_inits, seed=seed, config=cfg)
     return {
+        "digest": _digest(res),
+        "type_seconds": {int(t): v for t, v in res.type_seconds.items()},
         "scene_id": sid,
         "seconds": time.perf_counter() - t0,
         "validated": [int(t) for t in res.type_ids],
@@ -70,6 +97,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--limit", type=int, default=None, help="only the first N scenes (spread over kinds)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--no-baseline", action="store_true", help="skip the paired run of the pre-#23 code path")
     args = ap.parse_args(argv)
 
     scales = tuple(args.scales)
@@ -79,18 +107,31 @@ def main(argv: list[str] | None = None) -> dict:
         # a spread subset: every k-th scene, so kinds and scales are all represented
         step = len(sids) / args.limit
         sids = [sids[int(i * step)] for i in range(args.limit)]
-    tasks = [(sid, tuple(args.types), args.n_inits, args.seed) for sid in sids]
-    print(f"synthesis bench: {len(tasks)} scenes, types {args.types}, {args.n_inits} attempts per type, "
+    print(f"synthesis bench: {len(sids)} scenes, types {args.types}, {args.n_inits} attempts per type, "
           f"{args.workers} workers", flush=True)  # fmt: skip
+    init = (args.n_objects, args.object_seed, scales)
+    base = None
+    if not args.no_baseline:
+        base_results, base_wall = _run_phase("baseline (pre-#23 path)", sids, args, init, baseline=True)
+        base = {"wall_s": base_wall, "validated": sum(len(r["validated"]) for r in base_results),
+                "digests": [r["digest"] for r in base_results]}  # fmt: skip
+    results, wall = _run_phase("current path", sids, args, init, baseline=False)
+    return _report(results, args.types, wall, base)
+
+
+def _run_phase(label: str, sids: list[str], args, init: tuple, baseline: bool) -> tuple[list[dict], float]:
+    """Every scene on a fresh pool of `args.workers` processes; (per-scene results in order, wall s)."""
+    tasks = [(sid, tuple(args.types), args.n_inits, args.seed, baseline) for sid in sids]
+    print(f"{label}:", flush=True)
     t0 = time.perf_counter()
     results = []
     if args.workers <= 1:
-        _init_worker(args.n_objects, args.object_seed, scales)
+        _init_worker(*init)
         it = map(_run_scene, tasks)
         pool = None
     else:
         pool = ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
-                                   initargs=(args.n_objects, args.object_seed, scales))  # fmt: skip
+                                   initargs=init)  # fmt: skip
         it = pool.map(_run_scene, tasks)
     for k, r in enumerate(it, 1):
         results.append(r)
@@ -99,11 +140,10 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"  [{k}/{len(tasks)}] {time.perf_counter() - t0:.0f} s, {n_val} validated", flush=True)
     if pool is not None:
         pool.shutdown()
-    wall = time.perf_counter() - t0
-    return _report(results, args.types, wall)
+    return results, time.perf_counter() - t0
 
 
-def _report(results: list[dict], types: list[int], wall: float) -> dict:
+def _report(results: list[dict], types: list[int], wall: float, base: dict | None = None) -> dict:
     per_type = Counter(t for r in results for t in r["validated"])
     attempts = Counter()
     passed = {t: Counter() for t in types}
@@ -135,6 +175,8 @@ def _report(results: list[dict], types: list[int], wall: float) -> dict:
         stage_s.update(r["stage_seconds"])
     cpu = sum(r["seconds"] for r in results)
     print("\nCPU seconds per stage: " + ", ".join(f"{s} {stage_s[s]:.0f}" for s in cols) + f" (total {cpu:.0f})")
+    fun = funnel(results, types, cols)
+    print("\nfunnel (time % / rejected %)\n" + "\n".join(funnel_markdown(fun, cols, TYPE_NAMES)))
     yields = [SceneYield(r["scene_id"], r["attempts"], r["passed"], dict(Counter(r["validated"])), {},
                          overlap_counts(r["validated"], r.get("also_satisfies", [])))  # fmt: skip
               for r in results]
@@ -151,7 +193,19 @@ def _report(results: list[dict], types: list[int], wall: float) -> dict:
         "validated": n_val,
         "validated_per_s": round(n_val / wall, 3) if wall > 0 else 0.0,
         "per_type": {str(t): per_type[t] for t in types},
+        "stage_seconds_share": fun["stage_seconds_share"],
+        "stage_rejection_share": fun["stage_rejection_share"],
+        "funnel": {str(t): row for t, row in fun["per_type"].items()},
+        "wall_s": round(wall, 2),
     }
+    if base is not None:
+        summary["baseline_wall_s"] = round(base["wall_s"], 2)
+        summary["baseline_validated_per_s"] = round(base["validated"] / base["wall_s"], 3) if base["wall_s"] > 0 else 0.0
+        summary["speedup"] = round(base["wall_s"] / wall, 3) if wall > 0 else 0.0
+        summary["identical_to_baseline"] = base["digests"] == [r["digest"] for r in results]
+        print(f"baseline (pre-#23 path): {base['validated']} validated in {base['wall_s']:.0f} s = "
+              f"{summary['baseline_validated_per_s']} /s; current {wall:.0f} s (speedup {summary['speedup']}x); "
+              f"identical outputs: {summary['identical_to_baseline']}")  # fmt: skip
     print(f"throughput: {n_val} validated in {wall:.0f} s wall = {summary['validated_per_s']} /s; "
           f"{60 * len(results) / wall:.1f} scenes/min")  # fmt: skip
     print(json.dumps(summary), flush=True)

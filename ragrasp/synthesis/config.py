@@ -37,3 +37,10 @@ class SynthesisConfig:
     qp_tol: float = 0.02
     squeeze_force: float = 20.0  # QP force scale: ~20 N total (see squeeze.py on kp = 5 and the 1 mm gap)
     label_force: float = 0.1  # [N] a contact carries load above this normal force at the squeezed state
+    # BLAS threads while one scene is synthesized; None leaves the process default (the path before
+    # issue #23). Why 1: the fit's (N x 4) @ (4 x ~500) plane products are small, so OpenBLAS's
+    # default of one thread per core only adds synchronisation, and under a 2-process pool on 2
+    # cores it oversubscribes them (measured: python -m ragrasp.bench.synthesis). The results are
+    # bit-identical either way (BLAS splits these products over rows and columns, never over the
+    # sum; tests/test_synthesis_engine.py).
+    blas_threads: int | None = 1

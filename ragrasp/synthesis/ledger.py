@@ -13,7 +13,7 @@ Imports only numpy/pyarrow: stages and Stage I may depend on it, never the other
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -34,7 +34,11 @@ class Rejection:
 
 
 class Ledger:
-    """Per grasp type: attempts and passes per stage; per stage: wall time; per failure: one row.
+    """Per grasp type: attempts and passes per stage; per stage (and per type and stage): wall time;
+    per failure: one row.
+
+    Per-type times say where a type's attempts spend the scene's time (the benchmark's funnel); a
+    stage that serves every type at once (the batched evaluator) is shared out with `share`.
 
     `stages` fixes the stage names (and their order in `passed` / `seconds`); recording an
     unknown stage or type is a programming error and raises `KeyError` naming the known ones.
@@ -46,12 +50,14 @@ class Ledger:
         self.attempts: dict[int, int] = {}
         self.passed: dict[int, dict[str, int]] = {}
         self.seconds: dict[str, float] = dict.fromkeys(self.stages, 0.0)
+        self.type_seconds: dict[int, dict[str, float]] = {}
         self.rows: list[tuple] = []
 
     def open_type(self, type_id: int, attempts: int) -> None:
         """Start counting `attempts` attempts of one grasp type (every stage at 0 passes)."""
         self.attempts[type_id] = attempts
         self.passed[type_id] = dict.fromkeys(self.stages, 0)
+        self.type_seconds[type_id] = dict.fromkeys(self.stages, 0.0)
 
     def _check(self, type_id: int, stage: str) -> None:
         if stage not in self.seconds:
@@ -78,15 +84,32 @@ class Ledger:
         return True
 
     @contextmanager
-    def timed(self, stage: str) -> Iterator[None]:
-        """Add the wall time of the `with` body to `stage`."""
-        if stage not in self.seconds:
+    def timed(self, stage: str, type_id: int | None = None) -> Iterator[None]:
+        """Add the wall time of the `with` body to `stage` (and to `type_id`'s share of it)."""
+        if type_id is not None:
+            self._check(type_id, stage)
+        elif stage not in self.seconds:
             raise KeyError(f"ledger {self.scene_id}: unknown stage {stage!r}; stages: {list(self.stages)}")
         t0 = time.perf_counter()
         try:
             yield
         finally:
-            self.seconds[stage] += time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            self.seconds[stage] += dt
+            if type_id is not None:
+                self.type_seconds[type_id][stage] += dt
+
+    def share(self, stage: str, weights: Mapping[int, float]) -> None:
+        """Split `stage`'s not yet attributed wall time over types in proportion to `weights` (e.g.
+        the evaluator's simulation steps per type); zero weights attribute nothing."""
+        total = sum(weights.values())
+        if total <= 0:
+            return
+        for t in weights:
+            self._check(t, stage)
+        open_s = self.seconds[stage] - sum(ts[stage] for ts in self.type_seconds.values())
+        for t, w in weights.items():
+            self.type_seconds[t][stage] += open_s * w / total
 
     def rejection_table(self) -> pa.Table:
         """Every rejected attempt as a table with `REJECTION_COLUMNS`, in recording order."""

@@ -70,6 +70,8 @@ class SynthesisResult:
     evaluated_metrics: pa.Table | None = None  # the full evaluator table (successes and failures)
     also_satisfies: list[tuple[int, ...]] = field(default_factory=list)  # per validated grasp: every type
     #   whose label rule its loaded contacts satisfy (its own type included)
+    type_seconds: dict[int, dict[str, float]] = field(default_factory=dict)  # type -> stage -> wall time
+    #   (the batched evaluator's time shared out by each type's simulation steps)
 
     def __len__(self) -> int:
         return len(self.type_ids)
@@ -89,12 +91,22 @@ def synthesize_scene(
     types = tuple(dict.fromkeys(int(t) for t in types))
     for tid in types:
         templates_for(tid)  # unknown types fail before any work, naming the authored ones
+    if cfg.blas_threads is None:
+        return _synthesize(asset, types, n_inits, seed, protocol, cfg)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=cfg.blas_threads, user_api="blas"):
+        return _synthesize(asset, types, n_inits, seed, protocol, cfg)
+
+
+def _synthesize(asset: ObjectAsset, types: tuple[int, ...], n_inits: int, seed: int, protocol: EvalProtocol,
+                cfg: SynthesisConfig) -> SynthesisResult:  # fmt: skip
     ctx = SynthesisContext.build(asset, cfg, protocol, seed)
     ledger = Ledger(asset.scene_id, STAGES)
     survivors: list[Candidate] = []
     for tid in types:
         ledger.open_type(tid, n_inits)
-        with ledger.timed("fit"):
+        with ledger.timed("fit", tid):
             cands, reason = fit_candidates(tid, n_inits, ctx)
         ledger.passes(tid, "fit", len(cands))
         for k in range(len(cands), n_inits):
@@ -102,13 +114,22 @@ def synthesize_scene(
         for c in cands:
             survivors.extend(_run_stages(c, ctx, ledger))
     with ledger.timed("evaluator"):
-        return _result(asset, ctx, ledger, survivors)
+        result = _result(asset, ctx, ledger, survivors)
+    if result.evaluated_metrics is not None:
+        # the batched evaluator's time, shared out by each type's simulation steps
+        steps = result.evaluated_metrics.column("steps").to_pylist()
+        weights: dict[int, float] = {}
+        for t, n in zip(result.evaluated_types.tolist(), steps):
+            weights[int(t)] = weights.get(int(t), 0.0) + float(n)
+        ledger.share("evaluator", weights)
+    result.seconds, result.type_seconds = dict(ledger.seconds), {t: dict(v) for t, v in ledger.type_seconds.items()}
+    return result
 
 
 def _run_stages(c: Candidate, ctx: SynthesisContext, ledger: Ledger) -> list[Candidate]:
     """Walk one candidate through `CANDIDATE_STAGES`; [] once a stage rejects it."""
     for name, stage in CANDIDATE_STAGES:
-        with ledger.timed(name):
+        with ledger.timed(name, c.type_id):
             out = stage(c, ctx)
         if not ledger.record(c.type_id, c.attempt, name, out):
             return []
