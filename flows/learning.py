@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from prefect import flow
+from prefect.futures import as_completed
 
 from flows.perception import submit_views
 from flows.progress import gather
@@ -85,10 +86,18 @@ def learning_stage(prof: Profile, views: Sequence) -> LearningRun | None:
         modes[COMP_METHOD] = "completion"
     spec = SampleSpec(scene_ids=tuple(held_out), types=tuple(types), pointcloud_root=prof.pointcloud_root,
                       n=cfg.n_candidates, keep=cfg.keep)  # fmt: skip
-    evals = {m: t.evaluate_model.submit(f, spec=spec, mode=modes[m], objects_cfg=prof.objects,
-                                        protocol=prof.evaluation.protocol, out_dir=out / m.replace("+", "_") / "eval",
-                                        data_key=data_key)  # fmt: skip
-             for m, f in ckpts.items()}
+    # Each model's held-out evaluation is submitted the moment its training finishes. Submitted up
+    # front, every evaluation would hold one of the task runner's future-resolving threads (as many
+    # as it has workers) while it waits for its checkpoint, so a ready evaluation could queue behind
+    # one still waiting for the long +Comp training, and a core sat idle (issue #23, item 5).
+    method_of = {id(f): m for m, f in ckpts.items()}
+    evals = {}
+    for f in as_completed(list(ckpts.values())):
+        m = method_of[id(f)]
+        evals[m] = t.evaluate_model.submit(f, spec=spec, mode=modes[m], objects_cfg=prof.objects,
+                                           protocol=prof.evaluation.protocol, out_dir=out / m.replace("+", "_") / "eval",
+                                           data_key=data_key)  # fmt: skip
+    evals = {m: evals[m] for m in ckpts}  # the methods' order, not their finishing order
     done = {m: f.result() for m, f in evals.items()}
     run.checkpoints = {m: f.result() for m, f in ckpts.items()}
     run.results = {m: r[1] for m, r in done.items()}

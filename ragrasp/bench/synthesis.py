@@ -80,6 +80,57 @@ def _run_scene(args: tuple) -> dict:
     }
 
 
+def _run_scene_on_worker(task: tuple, init: tuple) -> dict:
+    """A Dask task: `_run_scene` with the object set built once per worker process."""
+    global _OBJECTS, _OBJECTS_INIT
+    if _OBJECTS is None or _OBJECTS_INIT != init:
+        _init_worker(*init)
+        _OBJECTS_INIT = init
+    return _run_scene(task)
+
+
+_OBJECTS_INIT = None
+
+
+def _dask_phase(address: str, sids: list[str], args, init: tuple) -> tuple[list[dict], float]:
+    from distributed import Client
+
+    tasks = [(sid, tuple(args.types), args.n_inits, args.seed, False) for sid in sids]
+    with Client(address) as client:
+        n = len(client.scheduler_info(n_workers=-1)["workers"])
+        print(f"dask {address}: {n} worker processes", flush=True)
+        t0 = time.perf_counter()
+        futures = client.map(_run_scene_on_worker, tasks, init=init, pure=False)
+        results = client.gather(futures)
+        return results, time.perf_counter() - t0
+
+
+def _dask(sids: list[str], args, init: tuple) -> dict:
+    """Scenes on a distributed cluster: the given one, or loopback clusters of each --dask-workers
+    size started here (scheduler + workers as processes); outputs compared bit for bit across sizes."""
+    if args.dask_address:
+        results, wall = _dask_phase(args.dask_address, sids, args, init)
+        return _report(results, args.types, wall)
+    from ragrasp.bench.dask_cluster import loopback_cluster
+
+    runs = {}
+    for n in args.dask_workers:
+        with loopback_cluster(n) as address:
+            runs[n] = _dask_phase(address, sids, args, init)
+        print(f"  {n} workers: {runs[n][1]:.1f} s", flush=True)
+    first, last = args.dask_workers[0], args.dask_workers[-1]
+    results, wall = runs[last]
+    summary = _report(results, args.types, wall)
+    summary["dask_wall_s"] = {str(n): round(w, 2) for n, (_, w) in runs.items()}
+    summary["dask_scaling"] = round(runs[first][1] / wall, 3) if wall > 0 else 0.0
+    digests = {n: [r["digest"] for r in res] for n, (res, _) in runs.items()}
+    summary["dask_identical"] = all(d == digests[first] for d in digests.values())
+    print(f"dask scaling {first} -> {last} workers: {summary['dask_scaling']}x; identical outputs: "
+          f"{summary['dask_identical']}")  # fmt: skip
+    print(json.dumps({k: summary[k] for k in ("dask_wall_s", "dask_scaling", "dask_identical", "validated")}), flush=True)
+    return summary
+
+
 def _short(reason: str) -> str:
     """Group reasons with numbers in them (keep the words)."""
     words = [w for w in reason.replace("(", " ").replace(")", " ").replace(",", " ").split()
@@ -98,6 +149,12 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--limit", type=int, default=None, help="only the first N scenes (spread over kinds)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-baseline", action="store_true", help="skip the paired run of the pre-#23 code path")
+    ap.add_argument("--runner", choices=("process", "dask"), default="process",
+                    help="dask: run the scenes on a distributed cluster (see --dask-address / --dask-workers)")
+    ap.add_argument("--dask-address", default=None, help="an existing scheduler (tcp://host:8786); without it the "
+                    "bench starts a loopback scheduler + worker processes for each --dask-workers count")
+    ap.add_argument("--dask-workers", type=int, nargs="+", default=[1, 2],
+                    help="worker-process counts of the loopback clusters (scaling = wall of the first / the last)")
     args = ap.parse_args(argv)
 
     scales = tuple(args.scales)
@@ -110,6 +167,8 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"synthesis bench: {len(sids)} scenes, types {args.types}, {args.n_inits} attempts per type, "
           f"{args.workers} workers", flush=True)  # fmt: skip
     init = (args.n_objects, args.object_seed, scales)
+    if args.runner == "dask" or args.dask_address:
+        return _dask(sids, args, init)
     base = None
     if not args.no_baseline:
         base_results, base_wall = _run_phase("baseline (pre-#23 path)", sids, args, init, baseline=True)

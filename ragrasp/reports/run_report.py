@@ -19,7 +19,7 @@ import pyarrow.parquet as pq
 from ragrasp.atomic import atomic_path, write_parquet, write_text
 from ragrasp.dataset.schema import type_name
 from ragrasp.gai.origin import RETRIEVAL_ROWS, origin_markdown, origin_table
-from ragrasp.reports.timings import from_empty_minutes, read_timings
+from ragrasp.reports.timings import from_empty_minutes, read_timings, utilisation
 
 __all__ = ["write_run_report"]
 
@@ -75,6 +75,22 @@ def _timing_section(run_dir: Path) -> list[str]:
         cells = [f"{r['stages_s'][s] / 60:.1f}" if s in r["stages_s"] else "–" for s in stages]
         mark = "" if r.get("complete", True) else " *interrupted*"
         lines.append(f"| {r['started']}{mark} | `{r['commit']}` | " + " | ".join(cells) + f" | {r['total_s'] / 60:.1f} |")
+    return lines + [""] + _utilisation_lines(runs, stages)
+
+
+def _utilisation_lines(runs: list[dict], stages: list[str]) -> list[str]:
+    """Core utilisation per stage (CPU seconds of the run's process tree / (wall x cores)); runs
+    recorded before it was measured are left out."""
+    rows = [(r, utilisation(r)) for r in runs]
+    rows = [(r, u) for r, u in rows if u]
+    if not rows:
+        return []
+    lines = ["Core utilisation per stage: CPU seconds of the run's process tree / (wall seconds x cores); "
+             "1.00 = every core busy the whole stage.", "",
+             "| started (UTC) | cores | " + " | ".join(stages) + " |", "|" + "---|" * (len(stages) + 2)]  # fmt: skip
+    for r, u in rows:
+        cells = [f"{u[s]:.2f}" if s in u else "–" for s in stages]
+        lines.append(f"| {r['started']} | {r['cores']} | " + " | ".join(cells) + " |")
     return lines + [""]
 
 

@@ -5,6 +5,13 @@ each run's record (with its start time and code commit) lets the report show the
 to later cached ones instead of overwriting it. A run's record is written after *every* stage
 (``complete: false`` until `StageClock.save`), so a run that dies keeps the stages it finished and
 the cost of an interrupted from-empty run is not lost when its resumed rerun is the one that ends.
+
+Core utilisation (issue #23): each stage also records the CPU seconds its run's process tree spent
+(`tree_cpu_seconds`: this process, its live descendants -- the task runner's pool workers and their
+evaluation pools -- and every descendant already reaped), and the record keeps the usable core
+count, so `utilisation` = CPU seconds / (wall seconds x cores) says how much of the machine a stage
+kept busy (1.0: every core all the time; 0.5 on 2 cores: one core idle on average). Work on a remote
+Dask cluster is not in this process tree, so there the figure covers the local side only.
 """
 
 from __future__ import annotations
@@ -19,7 +26,8 @@ from pathlib import Path
 
 from ragrasp.atomic import write_text
 
-__all__ = ["StageClock", "from_empty_minutes", "git_commit", "read_timings"]
+__all__ = ["StageClock", "from_empty_minutes", "git_commit", "read_timings", "tree_cpu_seconds", "usable_cores",
+           "utilisation"]
 
 FILE = "timings.json"
 
@@ -53,6 +61,41 @@ def from_empty_minutes(runs: list[dict]) -> float:
     return float("nan")
 
 
+def usable_cores() -> int:
+    """Cores this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - macOS / Windows
+        return os.cpu_count() or 1
+
+
+def tree_cpu_seconds() -> float:
+    """User + system CPU seconds of this process and all its descendants so far.
+
+    Live processes count their own times; a reaped descendant's times are in its parent's
+    ``children_*`` fields (the kernel adds them when it is waited for), so nothing counts twice.
+    A process that ends between listing and reading is skipped (its time reappears, reaped, later)."""
+    import psutil
+
+    me = psutil.Process()
+    total = 0.0
+    for proc in [me, *me.children(recursive=True)]:
+        try:
+            t = proc.cpu_times()
+        except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
+            continue
+        total += t.user + t.system + t.children_user + t.children_system
+    return total
+
+
+def utilisation(record: dict) -> dict[str, float]:
+    """Per stage of one timings record: CPU seconds / (wall seconds x cores); {} for old records."""
+    cpu, cores = record.get("stages_cpu_s", {}), record.get("cores")
+    if not cores:
+        return {}
+    return {s: round(cpu[s] / (w * cores), 3) for s, w in record["stages_s"].items() if s in cpu and w > 0}
+
+
 class StageClock:
     """Times named stages of one run; `save` appends this run to the run directory's history."""
 
@@ -61,20 +104,24 @@ class StageClock:
         self.started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         self.commit = git_commit()
         self.stages: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}  # CPU seconds of the process tree per stage
+        self.cores = usable_cores()
         self.run_id = uuid.uuid4().hex[:12]  # this run's record, rewritten after each stage
         self._t0 = time.perf_counter()
 
     @contextmanager
     def stage(self, name: str):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), tree_cpu_seconds()
         try:
             yield
         finally:
             self.stages[name] = round(time.perf_counter() - t0, 2)
+            self.cpu[name] = round(tree_cpu_seconds() - c0, 2)
             self._write(complete=False)
 
     def record(self, complete: bool = True) -> dict:
         return {"profile": self.profile, "started": self.started, "commit": self.commit, "stages_s": dict(self.stages),
+                "stages_cpu_s": dict(self.cpu), "cores": self.cores,
                 "total_s": round(time.perf_counter() - self._t0, 2), "complete": complete, "run_id": self.run_id}  # fmt: skip
 
     def save(self) -> Path:
