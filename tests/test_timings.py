@@ -34,35 +34,34 @@ def test_an_interrupted_run_keeps_its_finished_stages_and_counts_towards_from_em
     assert from_empty_minutes(read_timings(tmp_path)) == 2.0
 
 
-def _burn(cpu_s: float) -> None:
-    import time
 
-    t0 = time.process_time()
-    while time.process_time() - t0 < cpu_s:
-        pass
+def _burner(cpu_s: float):
+    """A bare interpreter burning `cpu_s` CPU seconds (no imports, so it starts fast on a busy box)."""
+    import subprocess
+    import sys
+
+    code = f"import time\nt = time.process_time()\nwhile time.process_time() - t < {cpu_s}: pass"
+    return subprocess.Popen([sys.executable, "-c", code])
 
 
 def test_stage_records_count_the_cpu_of_reaped_and_live_worker_processes(tmp_path):
-    import multiprocessing as mp
     import time
+
+    import psutil
 
     from ragrasp.reports.timings import utilisation
 
-    ctx = mp.get_context("spawn")
     clock = StageClock(tmp_path, "p")
     with clock.stage("two workers"):
-        procs = [ctx.Process(target=_burn, args=(0.6,)) for _ in range(2)]
+        procs = [_burner(0.6) for _ in range(2)]
         for p in procs:
-            p.start()
-        for p in procs:
-            p.join()  # reaped: their time is in this process's children_* fields
-    live = ctx.Process(target=_burn, args=(30.0,))
+            p.wait()  # reaped: their time is in this process's children_* fields
     with clock.stage("live worker"):
-        live.start()  # still running when the stage ends
-        while clock_cpu_of(live) < 0.3:
+        live = _burner(60.0)  # still running when the stage ends
+        while sum(psutil.Process(live.pid).cpu_times()[:2]) < 0.3:
             time.sleep(0.05)
     live.terminate()
-    live.join()
+    live.wait()
     rec = read_timings(tmp_path)[-1]
     assert rec["cores"] >= 1
     assert rec["stages_cpu_s"]["two workers"] >= 1.2  # 2 x 0.6 s burnt in the children
@@ -72,10 +71,3 @@ def test_stage_records_count_the_cpu_of_reaped_and_live_worker_processes(tmp_pat
     section = "\n".join(_timing_section(tmp_path))
     assert "Core utilisation per stage" in section and f"| {rec['cores']} | {u['two workers']:.2f} |" in section
     assert utilisation({"stages_s": {"a": 1.0}, "total_s": 1.0}) == {}  # records from before the field
-
-
-def clock_cpu_of(proc) -> float:
-    import psutil
-
-    t = psutil.Process(proc.pid).cpu_times()
-    return t.user + t.system

@@ -17,7 +17,9 @@ equal bit for bit) come from that one run, so shared-machine noise hits both sid
 The last line printed is one JSON object with the keys scenes, scenes_with_grasp_fraction,
 types_with_100, validated, validated_per_s, per_type (type id -> validated count),
 stage_seconds_share, stage_rejection_share, funnel (per type), and with the baseline
-baseline_validated_per_s, baseline_wall_s, wall_s, speedup, identical_to_baseline.
+baseline_validated_per_s, baseline_wall_s, baseline_cpu_s, wall_s, cpu_s (process CPU time summed over
+scenes: every thread, so BLAS spin-waiting counts), speedup, identical_to_baseline; with
+``--runner dask`` and no address, dask_wall_s per worker count, dask_scaling and dask_identical.
 """
 
 from __future__ import annotations
@@ -64,9 +66,10 @@ def _run_scene(args: tuple) -> dict:
     sid, types, n_inits, seed, baseline = args
     asset = _OBJECTS.by_scene_id(sid)
     cfg = SynthesisConfig(blas_threads=None) if baseline else SynthesisConfig()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = synthesize_scene(asset, types=types, n_inits=n_inits, seed=seed, config=cfg)
     return {
+        "cpu_s": time.process_time() - c0,  # every thread of the worker: BLAS spin-waits show here
         "digest": _digest(res),
         "type_seconds": {int(t): v for t, v in res.type_seconds.items()},
         "scene_id": sid,
@@ -173,7 +176,7 @@ def main(argv: list[str] | None = None) -> dict:
     if not args.no_baseline:
         base_results, base_wall = _run_phase("baseline (pre-#23 path)", sids, args, init, baseline=True)
         base = {"wall_s": base_wall, "validated": sum(len(r["validated"]) for r in base_results),
-                "digests": [r["digest"] for r in base_results]}  # fmt: skip
+                "digests": [r["digest"] for r in base_results], "cpu_s": sum(r["cpu_s"] for r in base_results)}  # fmt: skip
     results, wall = _run_phase("current path", sids, args, init, baseline=False)
     return _report(results, args.types, wall, base)
 
@@ -256,14 +259,17 @@ def _report(results: list[dict], types: list[int], wall: float, base: dict | Non
         "stage_rejection_share": fun["stage_rejection_share"],
         "funnel": {str(t): row for t, row in fun["per_type"].items()},
         "wall_s": round(wall, 2),
+        "cpu_s": round(sum(r["cpu_s"] for r in results), 2),
     }
     if base is not None:
         summary["baseline_wall_s"] = round(base["wall_s"], 2)
         summary["baseline_validated_per_s"] = round(base["validated"] / base["wall_s"], 3) if base["wall_s"] > 0 else 0.0
         summary["speedup"] = round(base["wall_s"] / wall, 3) if wall > 0 else 0.0
+        summary["baseline_cpu_s"] = round(base["cpu_s"], 2)
         summary["identical_to_baseline"] = base["digests"] == [r["digest"] for r in results]
         print(f"baseline (pre-#23 path): {base['validated']} validated in {base['wall_s']:.0f} s = "
-              f"{summary['baseline_validated_per_s']} /s; current {wall:.0f} s (speedup {summary['speedup']}x); "
+              f"{summary['baseline_validated_per_s']} /s, {base['cpu_s']:.0f} CPU s; current {wall:.0f} s, "
+              f"{summary['cpu_s']:.0f} CPU s (speedup {summary['speedup']}x); "
               f"identical outputs: {summary['identical_to_baseline']}")  # fmt: skip
     print(f"throughput: {n_val} validated in {wall:.0f} s wall = {summary['validated_per_s']} /s; "
           f"{60 * len(results) / wall:.1f} scenes/min")  # fmt: skip
