@@ -111,3 +111,14 @@ def test_funnel_counts_each_rejection_at_its_first_failing_stage():
     assert md[2].startswith("| type | attempts | validated | fit | refine | evaluator |")
     assert "| 1 Large_Diameter | 8 | 1 | 36.4 / 62 | 9.1 / 12 | 9.1 / 12 |" in md
     assert md[-1].startswith("| all | 12 | 3 | 50.0 / 50 |")
+
+
+def test_bench_subset_spreads_over_kinds_even_when_a_stride_would_alias():
+    from ragrasp.bench.synthesis import spread_subset
+
+    kinds = ("box", "cylinder", "rounded_box")
+    ids = [f"{kinds[i % 3]}_{i:03d}/scale{s}" for i in range(18) for s in ("060", "100")]
+    pick = spread_subset(ids, 6)
+    assert {p.split("_0")[0] for p in pick} == set(kinds)  # every 6th scene would be boxes only
+    assert {p.split("/")[1] for p in pick} == {"scale060", "scale100"}
+    assert len(set(pick)) == 6 and spread_subset(ids, 100) == sorted(ids, key=ids.index)[:0] + spread_subset(ids, 100)

@@ -164,9 +164,7 @@ def main(argv: list[str] | None = None) -> dict:
     objects = build_object_set(ObjectSetConfig(n_objects=args.n_objects, seed=args.object_seed, scales=scales))
     sids = objects.scene_ids
     if args.limit is not None and args.limit < len(sids):
-        # a spread subset: every k-th scene, so kinds and scales are all represented
-        step = len(sids) / args.limit
-        sids = [sids[int(i * step)] for i in range(args.limit)]
+        sids = spread_subset(sids, args.limit)
     print(f"synthesis bench: {len(sids)} scenes, types {args.types}, {args.n_inits} attempts per type, "
           f"{args.workers} workers", flush=True)  # fmt: skip
     init = (args.n_objects, args.object_seed, scales)
@@ -179,6 +177,20 @@ def main(argv: list[str] | None = None) -> dict:
                 "digests": [r["digest"] for r in base_results], "cpu_s": sum(r["cpu_s"] for r in base_results)}  # fmt: skip
     results, wall = _run_phase("current path", sids, args, init, baseline=False)
     return _report(results, args.types, wall, base)
+
+
+def spread_subset(scene_ids: list[str], n: int) -> list[str]:
+    """`n` scenes taken round-robin over object kinds (the object id without its number), each kind's
+    scenes in order, so every kind (and, over rounds, every scale) is represented. Why not every k-th
+    scene: the library deals kinds cyclically, so a stride that is a multiple of the kind count picks
+    one kind only (every 18th of 54 objects x 2 scales is a box)."""
+    kinds: dict[str, list[str]] = {}
+    for sid in scene_ids:
+        kinds.setdefault(sid.split("/")[0].rsplit("_", 1)[0], []).append(sid)
+    out: list[str] = []
+    for j in range(max(map(len, kinds.values()), default=0)):
+        out += [v[j] for v in kinds.values() if j < len(v)]
+    return out[:n]
 
 
 def _run_phase(label: str, sids: list[str], args, init: tuple, baseline: bool) -> tuple[list[dict], float]:
