@@ -121,4 +121,4 @@ def test_bench_subset_spreads_over_kinds_even_when_a_stride_would_alias():
     pick = spread_subset(ids, 6)
     assert {p.split("_0")[0] for p in pick} == set(kinds)  # every 6th scene would be boxes only
     assert {p.split("/")[1] for p in pick} == {"scale060", "scale100"}
-    assert len(set(pick)) == 6 and spread_subset(ids, 100) == sorted(ids, key=ids.index)[:0] + spread_subset(ids, 100)
+    assert len(set(pick)) == 6 and sorted(spread_subset(ids, 100)) == sorted(ids)  # all of them, each once
