@@ -40,7 +40,9 @@ class SynthesisConfig:
     # BLAS threads while one scene is synthesized; None leaves the process default (the path before
     # issue #23). Why 1: the fit's (N x 4) @ (4 x ~500) plane products are small, so OpenBLAS's
     # default of one thread per core only adds synchronisation, and under a 2-process pool on 2
-    # cores it oversubscribes them (measured: python -m ragrasp.bench.synthesis). The results are
+    # cores it oversubscribes them (measured Dec 21 on the shared 2-core box, in one process, default
+    # and one thread alternating 3x, the fit of types 1/6/8/26 on the two rounded-box scenes: 179 s
+    # wall / 38 CPU s with OpenBLAS's 2 threads, 84 s / 15 CPU s with 1). The results are
     # bit-identical either way (BLAS splits these products over rows and columns, never over the
     # sum; tests/test_synthesis_engine.py).
     blas_threads: int | None = 1
