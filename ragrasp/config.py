@@ -115,6 +115,9 @@ class Profile(Versioned, BaseModel):
     stage2: Stage2Config = Field(default_factory=Stage2Config)
     stage3: Stage3Config = Field(default_factory=Stage3Config)
     execution: ExecutionConfig = Field(default_factory=ExecutionConfig)
+    # The test object set (`python -m ragrasp.bench.test` only): never trained on, retrieved from,
+    # validated or chosen on; its ids must not meet the run's (checked below).
+    test_objects: ObjectSetConfig | None = None
 
     @field_validator("name")
     @classmethod
@@ -141,9 +144,32 @@ class Profile(Versioned, BaseModel):
             objects = {"decomposition_cache": root / "cache" / "decomposition", **objects}
         return {**data, "objects": objects}
 
+    @model_validator(mode="before")
+    @classmethod
+    def _test_cache_under_storage_root(cls, data):
+        """The test set's CoACD cache goes where the run's goes (the storage root), like `objects`'."""
+        if not isinstance(data, dict) or not isinstance(data.get("test_objects"), dict):
+            return data
+        root = Path(data.get("storage_root", "storage"))
+        root = root if root.is_absolute() else PROJECT_ROOT / root
+        return {**data, "test_objects": {"decomposition_cache": root / "cache" / "decomposition", **data["test_objects"]}}
+
+    @model_validator(mode="after")
+    def _test_set_disjoint(self) -> "Profile":
+        """A test object that is also a run object would be trained on (and would share its views in
+        the point-cloud store, keyed by scene id): refuse any shared id, naming some of them."""
+        if self.test_objects is None:
+            return self
+        from ragrasp.objects.ids import test_set_overlap
+
+        problem = test_set_overlap(self.objects, self.test_objects, files_too=False)
+        if problem:
+            raise ValueError(problem)
+        return self
+
     def hash_payload(self) -> dict:
         """Every setting except `execution` (where tasks run never changes what they compute)."""
-        return self.model_dump(mode="json", exclude={"execution"})
+        return self.model_dump(mode="json", exclude={"execution"} | ({"test_objects"} if self.test_objects is None else set()))
 
     @property
     def root(self) -> Path:

@@ -214,8 +214,9 @@ def _fingerprint_inputs(inputs: dict[str, Any], reads: tuple[str, ...]) -> dict[
         paths = value if isinstance(value, (list, tuple)) else [value]
         out[name] = [content_fingerprint(Path(p)) if p is not None else None for p in paths]
     for name, value in inputs.items():
-        if isinstance(value, ObjectSetConfig) and value.mesh_dir is not None:
-            out[f"{name}.mesh_dir"] = content_fingerprint(Path(value.mesh_dir))
+        if isinstance(value, ObjectSetConfig):
+            for k, mesh_dir in enumerate(value.mesh_dirs()):  # one per mesh-folder source (first keeps its key)
+                out[f"{name}.mesh_dir" + (f"{k}" if k else "")] = content_fingerprint(Path(mesh_dir))
     return out
 
 

@@ -6,6 +6,7 @@ ignored silently and the run would use a default the user did not ask for.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any, Literal
 
@@ -39,30 +40,105 @@ class CoacdParams(BaseModel):
     seed: int = 0
 
 
+SourceName = Literal["procedural", "mesh_folder", "pybullet_random_urdfs", "pybullet_data_meshes"]
+
+#: The per-source keys: what one entry of ``objects.sources`` may set (the rest is shared by all sources).
+SOURCE_KEYS = ("source", "n_objects", "seed", "kinds", "mesh_dir", "files", "limit", "id_prefix")
+
+_ID_PREFIX = re.compile(r"[A-Za-z0-9_.-]{0,32}")
+
+
+class ObjectSource(BaseModel):
+    """One object source: which objects, under which ids (the shared scales / mass / decomposition
+    are the object set's).
+
+    source: "procedural" (n_objects, seed, kinds), "mesh_folder" (mesh_dir, limit),
+        "pybullet_random_urdfs" (limit; needs the optional pybullet package) or "pybullet_data_meshes"
+        (``files``: mesh files named relative to the pybullet_data package, e.g. the household meshes
+        ``bunny.obj`` or ``objects/mug_col.obj``; also needs pybullet).
+    id_prefix: put in front of every id of this source, so that two sources that name objects alike
+        (a second procedural seed reuses 'box_000') stay apart; ids must be unique across sources.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    source: SourceName = "procedural"
+    n_objects: int = Field(18, ge=0)
+    seed: int = Field(0, ge=0)
+    kinds: tuple[str, ...] = _KINDS
+    mesh_dir: Path | None = None
+    files: tuple[str, ...] = ()
+    limit: int | None = Field(None, ge=0)
+    id_prefix: str = ""
+
+    @field_validator("kinds")
+    @classmethod
+    def _known_kinds(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        return _check_kinds(v)
+
+    @field_validator("id_prefix")
+    @classmethod
+    def _plain_prefix(cls, v: str) -> str:
+        if not _ID_PREFIX.fullmatch(v):
+            raise ValueError(f"id_prefix {v!r} may hold at most 32 letters, digits, '_', '.', '-' (it starts object ids)")
+        return v
+
+    @model_validator(mode="after")
+    def _needs_of_source(self) -> "ObjectSource":
+        if self.source == "mesh_folder" and self.mesh_dir is None:
+            raise ValueError("source='mesh_folder' needs mesh_dir")
+        if self.source == "pybullet_data_meshes" and not self.files:
+            raise ValueError("source='pybullet_data_meshes' needs files (mesh paths inside pybullet_data)")
+        if self.files and self.source != "pybullet_data_meshes":
+            raise ValueError(f"files is a key of source 'pybullet_data_meshes', not of {self.source!r}")
+        return self
+
+    def describe(self) -> str:
+        """A short name for messages: 'procedural seed 1 (prefix test_)'."""
+        what = {"procedural": f"procedural seed {self.seed}", "mesh_folder": f"mesh_folder {str(self.mesh_dir)!r}",
+                "pybullet_random_urdfs": "pybullet_random_urdfs",
+                "pybullet_data_meshes": f"pybullet_data_meshes {list(self.files)[:3]}"}[self.source]  # fmt: skip
+        return what + (f" (id_prefix {self.id_prefix!r})" if self.id_prefix else "")
+
+
+def _check_kinds(v: tuple[str, ...]) -> tuple[str, ...]:
+    if not v:
+        raise ValueError("kinds must not be empty")
+    unknown = [k for k in v if k not in _KINDS]
+    if unknown:
+        raise ValueError(f"unknown kind(s) {unknown}; valid kinds: {list(_KINDS)}")
+    return v
+
+
 class ObjectSetConfig(BaseModel):
     """Which objects, at which scales, with which mass.
 
-    source: "procedural" (n_objects, seed, kinds), "mesh_folder" (mesh_dir, limit) or
-        "pybullet_random_urdfs" (limit; needs the optional pybullet package).
+    One source is given by the per-source keys at the top level (``source``, ``n_objects``, ``seed``,
+    ``kinds``, ``mesh_dir``, ``files``, ``limit``, ``id_prefix``: see `ObjectSource`); several by
+    ``sources``, a list of `ObjectSource` entries (then the top-level per-source keys must not be
+    set). Ids must be unique across sources: a collision is a ConfigError naming both sources.
     scales: AABB half-diagonals [m]; the protocol's floating scales by default.
     mass: every object's mass [kg] (the protocol fixes 0.1 through density).
     decomposition: non-convex meshes: "auto" (CoACD if installed, else convex hull), "coacd", "hull".
     decomposition_cache: folder of cached CoACD results; a profile sets `<storage_root>/cache/
         decomposition` (everything a run writes stays under its storage root).
     exclude: object ids left out of the set (every scale), e.g. another run's held-out objects, so
-        that a validation run (`ragrasp.gai.validation_run`) never sees them; an id the source does
+        that a validation run (`ragrasp.gai.validation_run`) never sees them; an id the sources do
         not produce is an error, not a silent no-op.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    source: Literal["procedural", "mesh_folder", "pybullet_random_urdfs"] = "procedural"
+    source: SourceName = "procedural"
     n_objects: int = Field(18, ge=0)
     seed: int = Field(0, ge=0)
     kinds: tuple[str, ...] = _KINDS
     scales: tuple[float, ...] = (0.06, 0.08, 0.10, 0.12)
     mesh_dir: Path | None = None
+    files: tuple[str, ...] = ()
     limit: int | None = Field(None, ge=0)
+    id_prefix: str = ""
+    sources: tuple[ObjectSource, ...] = ()
     mass: float = Field(0.1, gt=0)
     decomposition: Literal["auto", "coacd", "hull"] = "auto"
     coacd: CoacdParams = CoacdParams()
@@ -70,23 +146,45 @@ class ObjectSetConfig(BaseModel):
     exclude: tuple[str, ...] = ()
 
     @model_serializer(mode="wrap")
-    def _omit_empty_exclude(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
-        """Leave ``exclude`` out of the dump while it is empty: the dump keys every cache, so object
-        sets that existed before the field keep their cache keys (and their finished runs)."""
+    def _omit_new_defaults(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        """Leave keys added after the first runs (``exclude``, ``files``, ``id_prefix``, ``sources``)
+        out of the dump while they are empty: the dump keys every cache, so object sets that existed
+        before them keep their cache keys (and their finished runs). With ``sources``, the unused
+        top-level per-source keys are left out too (they describe nothing)."""
         data = handler(self)
-        if not self.exclude:
-            data.pop("exclude", None)
+        for key in ("exclude", "files", "id_prefix", "sources"):
+            if not getattr(self, key):
+                data.pop(key, None)
+        if self.sources:
+            for key in SOURCE_KEYS:
+                data.pop(key, None)
+        return data
+
+    def source_list(self) -> tuple[ObjectSource, ...]:
+        """The sources in order: ``sources``, or the single source of the top-level keys."""
+        if self.sources:
+            return self.sources
+        return (ObjectSource(**{k: getattr(self, k) for k in SOURCE_KEYS}),)
+
+    def mesh_dirs(self) -> list[Path]:
+        """Every mesh folder the set reads (their content keys the caches)."""
+        return [s.mesh_dir for s in self.source_list() if s.mesh_dir is not None]
+
+    @model_validator(mode="before")
+    @classmethod
+    def _sources_or_top_level(cls, data: Any) -> Any:
+        """``sources`` replaces the top-level per-source keys: both at once is ambiguous."""
+        if isinstance(data, dict) and data.get("sources"):
+            both = [k for k in SOURCE_KEYS if k in data]
+            if both:
+                raise ValueError(f"objects: give the per-source keys {both} inside each entry of 'sources', not next "
+                                 "to it (the top-level form describes a single source)")  # fmt: skip
         return data
 
     @field_validator("kinds")
     @classmethod
     def _known_kinds(cls, v: tuple[str, ...]) -> tuple[str, ...]:
-        if not v:
-            raise ValueError("kinds must not be empty")
-        unknown = [k for k in v if k not in _KINDS]
-        if unknown:
-            raise ValueError(f"unknown kind(s) {unknown}; valid kinds: {list(_KINDS)}")
-        return v
+        return _check_kinds(v)
 
     @field_validator("scales")
     @classmethod
@@ -101,9 +199,14 @@ class ObjectSetConfig(BaseModel):
         return v
 
     @model_validator(mode="after")
-    def _mesh_dir_for_folder(self) -> "ObjectSetConfig":
-        if self.source == "mesh_folder" and self.mesh_dir is None:
-            raise ValueError("source='mesh_folder' needs mesh_dir")
+    def _valid_sources(self) -> "ObjectSetConfig":
+        """The single source is checked like an entry of ``sources``; ids must not collide (checked
+        here where that needs no file: procedural and random_urdfs ids; mesh files at build time)."""
+        if not self.sources:
+            self.source_list()  # raises the entry's own errors (mesh_dir / files)
+        from ragrasp.objects.ids import check_unique_ids
+
+        check_unique_ids(self.source_list(), files_too=False)
         return self
 
     @classmethod

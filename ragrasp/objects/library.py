@@ -9,20 +9,21 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import pyarrow as pa
 
 from ragrasp.errors import ConfigError, ObjectError, UnknownObjectError
 from ragrasp.objects.asset import ObjectAsset, scene_id
-from ragrasp.objects.config import ObjectSetConfig
+from ragrasp.objects.config import ObjectSetConfig, ObjectSource
 from ragrasp.objects.decompose import STATUS_COACD, STATUS_HULL, collision_parts
 from ragrasp.objects.manifest import asset_row, bad_row, manifest_table, read_manifest, write_manifest
 from ragrasp.objects.mesh_folder import mesh_folder_objects
 from ragrasp.objects.normalize import BadObject, RawObject, normalize_object
 from ragrasp.objects.procedural import procedural_objects
-from ragrasp.objects.pybullet_set import random_urdf_objects
+from ragrasp.objects.ids import check_unique_ids
+from ragrasp.objects.pybullet_set import pybullet_data_meshes, random_urdf_objects
 
 __all__ = ["ObjectSet", "build_object_set", "raw_objects", "read_manifest", "write_manifest"]
 
@@ -90,21 +91,36 @@ class ObjectSet:
         )
 
 
-def raw_objects(cfg: ObjectSetConfig) -> Iterable[RawObject | BadObject]:
-    """The configured source's raw objects (and bad entries), in a deterministic order, without
-    ``cfg.exclude`` (each excluded id must be one the source produces)."""
-    if cfg.source == "procedural":
-        objects = procedural_objects(cfg.n_objects, cfg.seed, cfg.kinds)
-    elif cfg.source == "mesh_folder":
-        objects = mesh_folder_objects(cfg.mesh_dir, cfg.limit)
+def _source_objects(src: ObjectSource) -> Iterable[RawObject | BadObject]:
+    if src.source == "procedural":
+        objects = procedural_objects(src.n_objects, src.seed, src.kinds)
+    elif src.source == "mesh_folder":
+        objects = mesh_folder_objects(src.mesh_dir, src.limit)
+    elif src.source == "pybullet_data_meshes":
+        objects = pybullet_data_meshes(src.files)
     else:
-        objects = random_urdf_objects(cfg.limit)
+        objects = random_urdf_objects(src.limit)
+    if not src.id_prefix:
+        return objects
+    return (replace(o, object_id=src.id_prefix + o.object_id) for o in objects)
+
+
+def raw_objects(cfg: ObjectSetConfig) -> Iterable[RawObject | BadObject]:
+    """Every source's raw objects (and bad entries), sources in order, each in its deterministic
+    order, ids prefixed (``id_prefix``) and unique across sources (ConfigError naming both sources
+    otherwise), without ``cfg.exclude`` (each excluded id must be one the sources produce)."""
+    sources = cfg.source_list()
+    if len(sources) == 1 and not cfg.exclude:
+        return _source_objects(sources[0])
+    check_unique_ids(sources)  # mesh folders too: their ids need the listing, so config load skips them
+    objects = [o for src in sources for o in _source_objects(src)]
     if not cfg.exclude:
         return objects
-    objects, exclude = list(objects), set(cfg.exclude)
+    exclude = set(cfg.exclude)
     unknown = sorted(exclude - {o.object_id for o in objects})
     if unknown:
-        raise ConfigError(f"objects.exclude: {unknown} are not objects of this {cfg.source} set "
+        what = cfg.source if len(sources) == 1 else f"{len(sources)}-source"
+        raise ConfigError(f"objects.exclude: {unknown} are not objects of this {what} set "
                           f"({len(objects)} objects, e.g. {[o.object_id for o in objects[:3]]})")  # fmt: skip
     return [o for o in objects if o.object_id not in exclude]
 
@@ -151,7 +167,7 @@ def build_object_set(cfg: ObjectSetConfig, cache_dir: str | Path | None = None) 
 
 def _no_usable_objects(cfg: ObjectSetConfig, bad: list[BadObject]) -> str:
     """A run over zero objects would "succeed" with empty results: say why there are none instead."""
-    where = f"mesh_dir {str(cfg.mesh_dir)!r}" if cfg.source == "mesh_folder" else f"source {cfg.source!r}"
+    where = ", ".join(s.describe() for s in cfg.source_list())
     if not bad:
         return f"object set ({where}) has no objects (n_objects / limit 0, or no mesh files)"
     shown = "; ".join(f"{b.object_id}: {b.reason}" for b in bad[:3])

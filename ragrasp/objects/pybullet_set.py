@@ -26,14 +26,17 @@ def pybullet_available() -> bool:
     return importlib.util.find_spec("pybullet_data") is not None
 
 
-def random_urdfs_dir() -> Path:
-    """pybullet_data/random_urdfs, or AssetNotFoundError with the install hint."""
+def pybullet_data_dir(source: str = SOURCE) -> Path:
+    """The installed pybullet_data package folder, or AssetNotFoundError with the install hint."""
     spec = importlib.util.find_spec("pybullet_data")
     if spec is None or not spec.submodule_search_locations:
-        raise AssetNotFoundError(
-            "source 'pybullet_random_urdfs' needs the optional pybullet package: pip install pybullet==3.2.7"
-        )
-    d = Path(next(iter(spec.submodule_search_locations))) / "random_urdfs"
+        raise AssetNotFoundError(f"source {source!r} needs the optional pybullet package: pip install pybullet==3.2.7")
+    return Path(next(iter(spec.submodule_search_locations)))
+
+
+def random_urdfs_dir() -> Path:
+    """pybullet_data/random_urdfs, or AssetNotFoundError with the install hint."""
+    d = pybullet_data_dir() / "random_urdfs"
     if not d.is_dir():
         raise AssetNotFoundError(f"pybullet is installed but {d} is missing")
     return d
@@ -73,3 +76,31 @@ def random_urdf_objects(limit: int | None = None, root: str | Path | None = None
         yield RawObject(
             object_id=oid, source=SOURCE, parts=parts, kind=KIND, path=str(path), meta={"urdf_scale": URDF_SCALE}
         )
+
+
+DATA_MESHES = "pybullet_data_meshes"
+
+
+def pybullet_data_meshes(files: tuple[str, ...] | list[str], root: str | Path | None = None) -> Iterator[RawObject | BadObject]:
+    """Named mesh files of pybullet_data (e.g. the household meshes 'bunny.obj', 'duck_vhacd.obj',
+    'objects/mug_col.obj', 'teddy2_VHACD_CHs.obj'), ids as a mesh folder names them ('objects__mug_col').
+
+    Why named files and not a folder: pybullet_data's top level mixes meshes with robots, planes and
+    terrain, so a profile picks the graspable ones by name. Units vary per file; normalisation
+    rescales every object to the profile's scales anyway."""
+    from ragrasp.objects.mesh_folder import _object_id, load_mesh_parts
+
+    root = Path(root) if root is not None else pybullet_data_dir(DATA_MESHES)
+    for name in files:
+        rel = Path(name)
+        path = root / rel
+        oid = _object_id(rel)
+        if rel.is_absolute() or ".." in rel.parts:
+            yield BadObject(oid, DATA_MESHES, f"{name}: not a path inside pybullet_data", "mesh", str(path))
+            continue
+        try:
+            parts = load_mesh_parts(path)
+        except ObjectError as e:
+            yield BadObject(oid, DATA_MESHES, str(e), "mesh", str(path))
+            continue
+        yield RawObject(object_id=oid, source=DATA_MESHES, parts=parts, kind="mesh", path=str(path))
