@@ -85,7 +85,7 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     results = {BASE: run.results["nflow"], BASE_COMP: run.results[COMP_METHOD]}
     results.update(zip(evals, gather(list(evals.values()), f"{prof.name} stage III evaluation", unit="methods")))
     fractions = {m: f.result()[1] for m, f in samples.items()}
-    table = table4_task(results, out, cfg, f"{prof.name} GAI ablation (paper Table 4)")
+    table = table4_task(results, out, cfg, f"{prof.name} GAI ablation (paper Table 4)", prof.learning.n_candidates)
     # Table 3 gains the GAI row next to the type-unconditioned baselines
     per_type = dict(run.per_type)
     per_type[f"{COMP_METHOD}+GAI"] = per_type_task(results[GAI], out / "gai_per_type.parquet", f"{COMP_METHOD}+GAI")

@@ -160,9 +160,9 @@ class Profile(Versioned, BaseModel):
         the point-cloud store, keyed by scene id): refuse any shared id, naming some of them."""
         if self.test_objects is None:
             return self
-        from ragrasp.objects.ids import test_set_overlap
+        from ragrasp.objects.ids import disjointness_problem
 
-        problem = test_set_overlap(self.objects, self.test_objects, files_too=False)
+        problem = disjointness_problem(self.objects, self.test_objects, files_too=False)
         if problem:
             raise ValueError(problem)
         return self

@@ -11,7 +11,7 @@ from prefect import task
 from prefect.artifacts import create_markdown_artifact, create_table_artifact
 
 from ragrasp.atomic import write_parquet
-from ragrasp.gai.ablation import write_ablation, write_fig5
+from ragrasp.gai.ablation import row_labels, write_ablation, write_fig5
 from ragrasp.gai.collect import collect_scene, ledger_table
 from ragrasp.gai.completion_stage import train_scene_completion
 from ragrasp.gai.conditioning import model_and_clouds, scene_features
@@ -114,9 +114,11 @@ def per_type_task(results_path: Path, out_path: Path, method: str) -> Path:
 
 
 @task(name="report-table4")
-def table4_task(result_paths: dict[str, Path], out_dir: Path, cfg: Stage3Config, title: str) -> dict:
+def table4_task(result_paths: dict[str, Path], out_dir: Path, cfg: Stage3Config, title: str,
+                n_candidates: int | None = None) -> dict:  # fmt: skip
+    """Table 4 with the GAI row named by its Stage III setting (`row_labels`)."""
     out = write_ablation({m: pq.read_table(p) for m, p in result_paths.items()}, out_dir, n_boot=cfg.bootstrap,
-                         seed=cfg.seed, title=title)  # fmt: skip
+                         seed=cfg.seed, title=title, labels=row_labels(cfg, n_candidates))  # fmt: skip
     create_markdown_artifact(key=_key(title) + "-table4", markdown=out["markdown"].read_text(), description=title)
     return {"summary": out["summary"].to_pylist(), "paired": out["paired"], "markdown": out["markdown"]}
 

@@ -4,9 +4,15 @@ Rows (same held-out scenes, types and candidate budget for every row):
 ``Base`` -- the nflow trained and sampled on raw partial views, random latents;
 ``Base+Comp`` -- the nflow trained and sampled on completed clouds, random latents;
 ``Base+Comp+Ret`` -- the +Comp model initialised from retrieved Stage 0 dataset grasps;
-``Base+Comp+Data+Ret`` -- the +Comp model initialised from retrieved D^succ grasps (RAGrasp's GAI).
-Intervals are 95 % bootstrap intervals over held-out objects (`ragrasp.sim.intervals`); the paired
-per-object GSR difference GAI - Base is reported with its own interval.
+``Base+Comp+Data+Ret`` -- the +Comp model initialised from retrieved D^succ grasps (RAGrasp's GAI), at
+the profile's Stage III setting; its tables name it for what it is, e.g. "GAI (3 retrieved + jittered
+fill, σ 0.25)" (`gai_label`), since that setting is ours, not the paper's;
+``Base+Comp+Data+Ret (paper)`` -- the paper's reading of GAI, every candidate a retrieved latent
+(100 retrieved, random fill; `PAPER_STAGE3`), a row of the test set (`ragrasp.bench.test`).
+The row keys (``method``) stay the same whatever the setting, so readers of ``table4.parquet`` keep
+working; the ``label`` column and the Markdown carry the names. Intervals are 95 % bootstrap
+intervals over held-out objects (`ragrasp.sim.intervals`); the paired per-object GSR difference
+GAI - Base is reported with its own interval.
 """
 
 from __future__ import annotations
@@ -19,22 +25,46 @@ import numpy as np
 import pyarrow as pa
 
 from ragrasp.atomic import atomic_path, write_parquet, write_text
+from ragrasp.gai.config import Stage3Config
 from ragrasp.models.evaluation import per_type_table, table3
 from ragrasp.sim.intervals import metric_intervals, paired_difference
 
-__all__ = ["ROWS", "ablation_summary", "ablation_markdown", "write_ablation", "write_fig5"]
+__all__ = ["PAPER_GAI", "PAPER_STAGE3", "ROWS", "ablation_summary", "ablation_markdown", "gai_label", "row_labels",
+           "write_ablation", "write_fig5"]  # fmt: skip
 
 BASE, BASE_COMP, GT_RET, GAI = "Base", "Base+Comp", "Base+Comp+Ret", "Base+Comp+Data+Ret"
+PAPER_GAI = "Base+Comp+Data+Ret (paper)"
 ROWS = (BASE, BASE_COMP, GT_RET, GAI)
 POOLED = ("gsr", "osr", "cdc_mm", "pd_mm", "spd_mm", "d")
 
+#: The paper's reading of Stage III: all 100 candidates start from retrieved latents (random fill
+#: only where a type has fewer successes than that).
+PAPER_STAGE3 = {"n_retr": 100, "fill": "random"}
 
-def ablation_summary(results: Mapping[str, pa.Table], *, n_boot: int = 1000, seed: int = 0) -> pa.Table:
-    """One row per method: pooled metrics with intervals, per-type GSRs (%) and their mean."""
+
+def gai_label(cfg: Stage3Config, n_candidates: int | None = None) -> str:
+    """'GAI (3 retrieved + jittered fill, σ 0.25)' / 'GAI (100 retrieved, random fill)': the setting
+    a GAI row was sampled with (``n_retr`` is capped at the candidate budget, as the sampler caps it)."""
+    n = cfg.n_retr if n_candidates is None else min(cfg.n_retr, n_candidates)
+    fill = f"jittered fill, σ {cfg.jitter:g}" if cfg.fill == "jitter" else "random fill"
+    return f"GAI ({n} retrieved + {fill})" if cfg.fill == "jitter" else f"GAI ({n} retrieved, {fill})"
+
+
+def row_labels(cfg: Stage3Config, n_candidates: int | None = None) -> dict[str, str]:
+    """Display names of the rows: the GAI rows named by their setting, the others by their key."""
+    paper = cfg.model_copy(update=PAPER_STAGE3)
+    return {BASE: BASE, BASE_COMP: BASE_COMP, GT_RET: f"{GT_RET} (Stage 0 dataset retrieval)",
+            GAI: gai_label(cfg, n_candidates), PAPER_GAI: gai_label(paper, n_candidates) + ", the paper's reading"}  # fmt: skip
+
+
+def ablation_summary(results: Mapping[str, pa.Table], *, n_boot: int = 1000, seed: int = 0,
+                     labels: Mapping[str, str] | None = None) -> pa.Table:  # fmt: skip
+    """One row per method: its display ``label``, pooled metrics with intervals, per-type GSRs (%)
+    and their mean."""
     wide = {r["method"]: r for r in table3({m: per_type_table(t, m) for m, t in results.items()}).to_pylist()}
     rows = []
     for method, t in results.items():
-        row = {"method": method, "n_grasps": t.num_rows,
+        row = {"method": method, "label": (labels or {}).get(method, method), "n_grasps": t.num_rows,
                "n_objects": len(set(t.column("object_id").to_pylist()))}  # fmt: skip
         row.update(metric_intervals(t, n_boot=n_boot, seed=seed))
         row.update({k: v for k, v in wide[method].items() if k != "method"})
@@ -50,15 +80,18 @@ def _fmt(x, lo=None, hi=None) -> str:
     return f"{x:.1f} [{lo:.1f}, {hi:.1f}]"
 
 
-def ablation_markdown(summary: pa.Table, paired: Mapping[str, float] | None, title: str) -> str:
+def ablation_markdown(summary: pa.Table, paired: Mapping[str, float] | None, title: str,
+                      objects: str = "held-out objects") -> str:  # fmt: skip
     rows = summary.to_pylist()
-    type_cols = [c for c in summary.column_names if c not in ("method", "n_grasps", "n_objects", "avg_success")
+    for r in rows:
+        r["method"] = r.get("label") or r["method"]
+    type_cols = [c for c in summary.column_names if c not in ("method", "label", "n_grasps", "n_objects", "avg_success")
                  and not any(c == p or c.startswith(p + "_") for p in POOLED)]  # fmt: skip
-    lines = [f"## {title}", "", "Per-type grasp success rate (%), held-out objects", "",
+    lines = [f"## {title}", "", f"Per-type grasp success rate (%), {objects}", "",
              "| Method | Avg. Success↑ | " + " | ".join(type_cols) + " |", "|" + "---|" * (2 + len(type_cols))]  # fmt: skip
     for r in rows:
         lines.append(f"| {r['method']} | {_fmt(r['avg_success'])} | " + " | ".join(_fmt(r[c]) for c in type_cols) + " |")
-    lines += ["", "Pooled over types, with 95 % bootstrap intervals over held-out objects", "",
+    lines += ["", f"Pooled over types, with 95 % bootstrap intervals over {objects}", "",
               "| Method | GSR↑ % | OSR↑ % | CDC↓ mm | PD↓ mm | SPD↓ mm | D↓ % | grasps | objects |",
               "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in rows:
@@ -71,13 +104,15 @@ def ablation_markdown(summary: pa.Table, paired: Mapping[str, float] | None, tit
 
 
 def write_ablation(results: Mapping[str, pa.Table], out_dir: str | os.PathLike, *, n_boot: int = 1000, seed: int = 0,
-                   title: str = "GAI ablation (paper Table 4)") -> dict:  # fmt: skip
-    """``table4.parquet`` / ``table4.md`` (+ ``table4_paired.parquet``) in ``out_dir``; returns the figures."""
+                   title: str = "GAI ablation (paper Table 4)", labels: Mapping[str, str] | None = None) -> dict:  # fmt: skip
+    """``table4.parquet`` / ``table4.md`` (+ ``table4_paired.parquet``) in ``out_dir``; returns the figures.
+    ``labels``: display names of the rows (`row_labels`)."""
     out_dir = Path(out_dir)
-    summary = ablation_summary(results, n_boot=n_boot, seed=seed)
+    summary = ablation_summary(results, n_boot=n_boot, seed=seed, labels=labels)
     paired = None
     if BASE in results and GAI in results:
-        paired = {"label": f"{GAI} − {BASE}", **paired_difference(results[GAI], results[BASE], n_boot=max(n_boot, 2000),
+        name = (labels or {}).get(GAI, GAI)
+        paired = {"label": f"{name} − {BASE}", **paired_difference(results[GAI], results[BASE], n_boot=max(n_boot, 2000),
                                                                   seed=seed)}  # fmt: skip
         write_parquet(pa.Table.from_pylist([paired]), out_dir / "table4_paired.parquet")
     write_parquet(summary, out_dir / "table4.parquet")

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from ragrasp.errors import ConfigError
 from ragrasp.objects.config import ObjectSetConfig, ObjectSource
 
-__all__ = ["check_unique_ids", "object_ids", "origins", "source_ids", "test_set_overlap"]
+__all__ = ["check_unique_ids", "object_ids", "origins", "source_ids", "disjointness_problem"]
 
 
 def source_ids(src: ObjectSource, *, files_too: bool = True) -> list[str] | None:
@@ -95,7 +95,7 @@ def origins(cfg: ObjectSetConfig) -> dict[tuple, str]:
     return out
 
 
-def test_set_overlap(run: ObjectSetConfig, test: ObjectSetConfig, *, files_too: bool = True) -> str | None:
+def disjointness_problem(run: ObjectSetConfig, test: ObjectSetConfig, *, files_too: bool = True) -> str | None:
     """Why ``test`` is not disjoint from ``run`` (shared ids, or the same source objects under other
     ids), or None. ``files_too`` false: mesh folders are left out (profile load; checked again with
     the listing before a test read)."""

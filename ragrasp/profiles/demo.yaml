@@ -48,13 +48,13 @@ stage3:
 stage2:
   selector: {max_iter: 1000, val_fraction: 0.0}
 # The test set, read only by `python -m ragrasp.bench.test --profile demo` (every read is a line of
-# docs/results/demo/test_ledger.jsonl): 18 objects of a fresh procedural seed under 'test_' ids, plus
+# docs/results/demo/test_ledger.jsonl): 18 objects of a fresh procedural seed under 'test_s1_' ids, plus
 # five real household meshes shipped in the pybullet wheel (bunny, duck, mug, teddy, soccer ball; the
 # run trains on procedural shapes only, so none of them is a training object). Needs pybullet (dev extra).
 test_objects:
   scales: [0.06, 0.10]
   sources:
-    - {source: procedural, n_objects: 18, seed: 1, id_prefix: test_}
+    - {source: procedural, n_objects: 18, seed: 1, id_prefix: test_s1_}
     - source: pybullet_data_meshes
       id_prefix: test_real_
       files: [bunny.obj, duck_vhacd.obj, objects/mug_col.obj, teddy2_VHACD_CHs.obj, soccerball.obj]

@@ -45,7 +45,7 @@ stage2:
 test_objects:
   scales: [0.06, 0.10]
   sources:
-    - {source: procedural, n_objects: 12, seed: 1, id_prefix: test_}
+    - {source: procedural, n_objects: 12, seed: 1, id_prefix: test_s1_}
     - source: pybullet_data_meshes
       id_prefix: test_real_
       files: [bunny.obj, duck_vhacd.obj, objects/mug_col.obj, teddy2_VHACD_CHs.obj, soccerball.obj]

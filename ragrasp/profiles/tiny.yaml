@@ -37,12 +37,13 @@ stage3:
 stage2:
   selector: {max_iter: 200, val_fraction: 0.0, ckpt_every: 100, val_every: 50}
 # The test set (python -m ragrasp.bench.test --profile tiny, nothing else reads it): a fresh procedural
-# seed under its own ids ('test_box_000', ...), none of which the run trains on, retrieves, validates or
+# seed under its own ids ('test_s1_box_000', ...; the seed is in the prefix because the point-cloud
+# store is keyed by scene id, so two test seeds must never share an id), none of which the run trains on, retrieves, validates or
 # chooses on (profile validation refuses a shared id).
 test_objects:
   source: procedural
   n_objects: 4
   seed: 1
   kinds: [box, cylinder, capsule, sphere]
-  id_prefix: test_
+  id_prefix: test_s1_
   scales: [0.06, 0.08]

@@ -1,0 +1,250 @@
+"""The test set, read once per call: `python -m ragrasp.bench.test --profile P [--ledger PATH]`.
+
+Why a separate test set: the in-run held-out split (`learning` split) is read by every development
+step -- Table 4, Table 2, the τ diagnostics, and formerly the Stage III tuning -- so its figures are
+development figures. The profile's ``test_objects`` (disjoint from the run's objects by id and by
+origin, refused at profile load otherwise) are read only here, on a *finished* run: its models,
+retrieval index, D^succ, selectors and validation-chosen τ, nothing trained or chosen anew.
+
+One call runs `python -m flows.testset` in a subprocess (ragrasp never imports Prefect; every step is
+cached, so a second call only re-reads the verdicts), then computes, over the test objects:
+
+* Table 4's rows: Base, Base+Comp, Base+Comp+Ret (Stage 0 dataset retrieval), GAI at the profile's
+  Stage III setting (named by it, e.g. "GAI (3 retrieved + jittered fill, σ 0.25)") and GAI at the
+  paper's reading (100 retrieved, random fill), each with a 95 % object-bootstrap interval;
+* paired per-object GSR differences with 95 % intervals: GAI − Base, GAI − +Comp, GAI − dataset
+  retrieval, GAI − paper GAI;
+* Table 2's selectors that use the run's data only: single-label, random, DAS at the "div" / "succ" τ
+  chosen on the validation split of the training objects (no oracle: it reads the test verdicts).
+
+Every call appends one line to the ledger (default ``docs/results/<profile>/test_ledger.jsonl`` in the
+repository): date, commit, profile and test-set hashes, the settings and the figures, so the number
+of reads of a test set is on record (``n_test_reads``). The last line printed is the figures' JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import fcntl
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from ragrasp.config import PROJECT_ROOT, Profile, load_profile
+from ragrasp.errors import ConfigError
+from ragrasp.validation import config_hash
+
+__all__ = ["append_ledger", "default_ledger", "figures", "ledger_lines", "main", "testset_hash"]
+
+#: (JSON prefix, row a, row b) of the paired per-object differences a − b.
+PAIRS = (("paired", "GAI", "Base"), ("gai_vs_comp", "GAI", "Base+Comp"), ("gai_vs_gt_ret", "GAI", "Base+Comp+Ret"),
+         ("gai_vs_paper", "GAI", "paper GAI"), ("paper_gai_vs_base", "paper GAI", "Base"))  # fmt: skip
+
+
+def default_ledger(prof: Profile) -> Path:
+    return PROJECT_ROOT / "docs" / "results" / prof.name / "test_ledger.jsonl"
+
+
+def _portable(cfg: dict) -> dict:
+    """An object-set dump without the machine's cache folder (the same test set on every checkout)."""
+    return {k: v for k, v in cfg.items() if k != "decomposition_cache"}
+
+
+def testset_hash(prof: Profile) -> str:
+    """Hash of what the test set *is* (its object-set config, cache folder left out)."""
+    return config_hash(_portable(prof.test_objects.model_dump(mode="json")))
+
+
+def profile_hash(prof: Profile) -> str:
+    """Hash of the profile's settings, checkout-independent (storage and cache folders left out)."""
+    data = prof.hash_payload()
+    data = {**data, "objects": _portable(data["objects"]), "test_objects": _portable(data["test_objects"])}
+    data.pop("storage_root", None)
+    return config_hash(data)
+
+
+def settings(prof: Profile, das_points: dict) -> dict:
+    """What the read measured with: the Stage III settings of both GAI rows, the budget, the τ."""
+    from ragrasp.gai.ablation import PAPER_STAGE3
+
+    s3 = prof.stage3.model_dump(mode="json")
+    keep = ("n_retr", "fill", "jitter", "seed")
+    return {"gai": {k: s3[k] for k in keep}, "paper_gai": {**{k: s3[k] for k in keep}, **PAPER_STAGE3},
+            "n_candidates": prof.learning.n_candidates, "keep": prof.learning.keep, "bootstrap": prof.stage3.bootstrap,
+            "das_points": das_points}  # fmt: skip
+
+
+def ledger_lines(path: Path) -> list[dict]:
+    """The ledger's entries; ConfigError naming the line if one is not a JSON object (never rewritten then)."""
+    if not path.exists():
+        return []
+    out = []
+    for k, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError as e:
+            raise ConfigError(f"--ledger {path}: line {k} is not JSON ({e.msg}); fix or move the file") from None
+        if not isinstance(entry, dict):
+            raise ConfigError(f"--ledger {path}: line {k} is not a JSON object")
+        out.append(entry)
+    return out
+
+
+def append_ledger(path: Path, entry: dict) -> int:
+    """Append ``entry`` as one line; the number of entries of its test set (``test_set_hash``) after it.
+
+    Read + rewrite to a temporary sibling + rename, under an exclusive lock on the ledger's folder:
+    a reader, a crash or a full disk never leaves a torn last line (an O_APPEND write can be cut
+    mid-line, and a ledger that no longer parses would lose every read on record), and two calls at
+    once cannot drop each other's line. The ledger is small (one line per read), so the rewrite is cheap."""
+    from ragrasp.atomic import write_text
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        old = path.read_text() if path.exists() else ""
+        entries = ledger_lines(path)
+        n = 1 + sum(e.get("test_set_hash") == entry["test_set_hash"] for e in entries)
+        entry = {**entry, "figures": {**entry["figures"], "n_test_reads": n}}
+        text = old + ("" if not old or old.endswith("\n") else "\n") + json.dumps(entry, sort_keys=True) + "\n"
+        write_text(text, path)
+    finally:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+    return n
+
+
+def _git_commit() -> tuple[str | None, bool | None]:
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PROJECT_ROOT, capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=PROJECT_ROOT,
+                               capture_output=True, text=True, check=True)  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return None, None
+    return head.stdout.strip(), bool(dirty.stdout.strip())
+
+
+def _f(x) -> float | None:
+    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
+
+
+def figures(prof: Profile, manifest: dict, out_dir: Path) -> dict:
+    """Table 4 and Table 2 on the test scenes (written to ``out_dir``) and the benchmark's figures."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from ragrasp.atomic import write_parquet, write_text
+    from ragrasp.das.tables import table2, table2_markdown
+    from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET, PAPER_GAI, ablation_markdown, ablation_summary, row_labels
+    from ragrasp.sim.intervals import paired_difference
+
+    n_boot, seed = prof.stage3.bootstrap, prof.stage3.seed
+    labels = row_labels(prof.stage3, prof.learning.n_candidates)
+    results = {m: pq.read_table(p) for m, p in manifest["rows"].items()}
+    summary = ablation_summary(results, n_boot=n_boot, seed=seed, labels=labels)
+    rows = {r["method"]: r for r in summary.to_pylist()}
+    short = {"GAI": GAI, "Base": BASE, "Base+Comp": BASE_COMP, "Base+Comp+Ret": GT_RET, "paper GAI": PAPER_GAI}
+    paired = {name: {"label": f"{labels[short[a]]} − {labels[short[b]]}",
+                     **paired_difference(results[short[a]], results[short[b]], n_boot=max(n_boot, 2000), seed=seed)}
+              for name, a, b in PAIRS}  # fmt: skip
+    write_parquet(summary, out_dir / "table4_test.parquet")
+    write_parquet(pa.Table.from_pylist([{"pair": k, **v} for k, v in paired.items()]), out_dir / "table4_test_paired.parquet")
+    md = ablation_markdown(summary, paired["paired"], f"{prof.name} GAI ablation on the test set (paper Table 4)",
+                           objects="test objects")  # fmt: skip
+    md += "\n" + "\n".join(f"- {v['label']}: {v['mean']:+.1f} points [{v['lo']:+.1f}, {v['hi']:+.1f}], "
+                           f"{v['n_objects']} objects" for v in paired.values()) + "\n"  # fmt: skip
+    selectors = {}
+    if manifest["selectors"]:
+        t2 = table2({m: pq.read_table(p) for m, p in manifest["selectors"].items()}, n_boot=n_boot, seed=seed)
+        write_parquet(t2, out_dir / "table2_test.parquet")
+        md += "\n" + table2_markdown(t2, f"{prof.name} type-conditioned selectors on the test set (Table 2)")
+        selectors = {r["method"]: {k: _f(r[k]) for k in ("gsr", "gsr_lo", "gsr_hi", "d", "types_per_object")}
+                     for r in t2.to_pylist()}  # fmt: skip
+    write_text(md, out_dir / "test_report.md")
+    gsr = {m: _f(rows[m]["gsr"]) for m in rows}
+    out = {"base_gsr": gsr[BASE], "base_comp_gsr": gsr[BASE_COMP], "gt_ret_gsr": gsr[GT_RET], "gai_gsr": gsr[GAI],
+           "paper_gai_gsr": gsr[PAPER_GAI],
+           "gain_rel": _f(gsr[GAI] / gsr[BASE]) if gsr[BASE] else None, "gai_label": labels[GAI],
+           "paper_gai_label": labels[PAPER_GAI]}  # fmt: skip
+    for m, key in ((BASE, "base"), (BASE_COMP, "base_comp"), (GT_RET, "gt_ret"), (GAI, "gai"), (PAPER_GAI, "paper_gai")):
+        out[f"{key}_gsr_ci"] = [_f(rows[m]["gsr_lo"]), _f(rows[m]["gsr_hi"])]
+    for name, v in paired.items():
+        out[f"{name}_diff"], out[f"{name}_ci_low"], out[f"{name}_ci_high"] = _f(v["mean"]), _f(v["lo"]), _f(v["hi"])
+    out["selectors"] = selectors
+    res = results[GAI]
+    out["n_test_objects"] = len(set(res.column("object_id").to_pylist()))
+    out["n_test_scenes"] = len(set(res.column("scene_id").to_pylist()))
+    return out
+
+
+def _check(prof: Profile, ledger: Path) -> None:
+    """Everything that can be refused before any work (exit 2, nothing written)."""
+    from ragrasp.objects.ids import disjointness_problem
+
+    if prof.test_objects is None:
+        raise ConfigError(f"profile {prof.name!r} defines no test_objects (a test object set disjoint from its "
+                          "objects; see ragrasp/profiles/tiny.yaml)")  # fmt: skip
+    problem = disjointness_problem(prof.objects, prof.test_objects)  # mesh folders included (needs their listing)
+    if problem:
+        raise ConfigError(f"profile {prof.name!r}: {problem}")
+    done = prof.run_dir / "gai" / "table4.parquet"
+    if not done.exists():
+        raise ConfigError(f"profile {prof.name!r}: no finished run ({done} is missing); the test set is read on a "
+                          f"finished run only: python -m flows.full_pipeline --profile {prof.name}")  # fmt: skip
+    ledger_lines(ledger)
+
+
+def run_test_flow(profile: str, manifest: Path) -> int:
+    """`python -m flows.testset --profile P --out manifest` in a subprocess (cached steps reused)."""
+    env = dict(os.environ)
+    env.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180")
+    proc = subprocess.run([sys.executable, "-m", "flows.testset", "--profile", profile, "--out", str(manifest)],
+                          cwd=PROJECT_ROOT, env=env)  # fmt: skip
+    if proc.returncode != 0:
+        print(f"bench.test: the test-set flow failed (exit {proc.returncode})", file=sys.stderr)
+    return proc.returncode
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", default="tiny")
+    ap.add_argument("--ledger", default=None, help="ledger to append to (default docs/results/<profile>/test_ledger.jsonl)")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    try:
+        prof = load_profile(a.profile)
+        ledger = Path(a.ledger) if a.ledger else default_ledger(prof)
+        _check(prof, ledger)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    out_dir = prof.run_dir / "test"
+    manifest = out_dir / "manifest.json"
+    if (rc := run_test_flow(a.profile, manifest)) != 0:
+        return rc
+    paths = json.loads(manifest.read_text())
+    figs = figures(prof, paths, out_dir)
+    figs["minutes"] = round((time.perf_counter() - t0) / 60.0, 2)
+    commit, dirty = _git_commit()
+    entry = {"date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), "commit": commit, "dirty": dirty,
+             "profile": prof.name, "profile_hash": profile_hash(prof), "test_set_hash": testset_hash(prof),
+             "settings": settings(prof, paths.get("das_points") or {}), "figures": figs}  # fmt: skip
+    figs["n_test_reads"] = append_ledger(ledger, entry)
+    print((out_dir / "test_report.md").read_text())
+    for k, v in figs.items():
+        print(f"{k:>22}: {v}")
+    print(f"ledger: {ledger} ({figs['n_test_reads']} reads of this test set)")
+    print(json.dumps(figs))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
