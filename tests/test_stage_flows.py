@@ -25,6 +25,8 @@ OVERRIDES = {
     "stage3": {"bootstrap": 20},
     "stage2": {"taus": [0.5, 1.0, 1.1], "selector": {"max_iter": 20, "val_fraction": 0.0, "hidden": 16, "head_hidden": 8,
                                                     "batch_size": 8, "ckpt_every": 10, "val_every": 10}},
+    "test_objects": {"source": "procedural", "n_objects": 2, "seed": 1, "kinds": ["box", "capsule"], "scales": [0.06],
+                     "id_prefix": "test_s1_"},
 }
 
 
@@ -172,6 +174,41 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert (prof.run_dir / "das" / "fig6.png").stat().st_size > 1000
     tau_md = (prof.run_dir / "das" / "tau_diagnostics.md").read_text()  # why the τ rows look as they do
     assert "largest logit" in tau_md and "At τ = 1.0" in tau_md
+
+    # the test set (ragrasp.bench.test): read on the finished run, every row and selector on the test scenes only, and
+    # no test object among the inputs of anything the run trained, retrieved from, validated or chose on
+    from flows.testset import testset_stage
+    from ragrasp.bench.test import append_ledger, figures
+    from ragrasp.gai.ablation import PAPER_GAI
+    from ragrasp.objects.ids import object_ids
+
+    test_ids = set(object_ids(prof.test_objects))
+
+    @flow(task_runner=ThreadPoolTaskRunner(max_workers=2))
+    def read_test_set():
+        return testset_stage(prof)
+
+    manifest = read_test_set()
+    assert set(manifest["rows"]) == {"Base", "Base+Comp", "Base+Comp+Ret", "Base+Comp+Data+Ret", PAPER_GAI}
+    assert set(manifest["selectors"]) >= {"single", "random"} and "oracle" not in manifest["selectors"]
+    for path in [*manifest["rows"].values(), *manifest["selectors"].values()]:
+        assert set(pq.read_table(path).column("object_id").to_pylist()) == test_ids, path
+    run_inputs = {
+        "Stage 0 dataset (training + held-out)": {parse_scene_id(s)[0] for s in list_shards(prof.dataset_root)},
+        "completion training": {parse_scene_id(s)[0] for s in comp},
+        "D^succ (GAI retrieval bank)": {parse_scene_id(s)[0] for s in list_shards(s1.succ_root)},
+        "retrieval index": set(RetrievalIndex.load(s1.index).object_ids),
+        "Stage I ledger (selector training, DAS validation split)": set(ledger.column("object_id").to_pylist()),
+        "the run's object set (validation runs, Stage III tuning)": set(object_ids(prof.objects)),
+    }
+    for what, ids in run_inputs.items():
+        assert ids and not ids & test_ids, what
+    figs = figures(prof, manifest, prof.run_dir / "test")
+    assert figs["n_test_objects"] == 2 and figs["paper_gai_gsr"] is not None
+    assert figs["paired_ci_low"] <= figs["paired_diff"] <= figs["paired_ci_high"]
+    assert {"gai_vs_comp_ci_low", "gai_vs_gt_ret_ci_low"} <= set(figs) and "single" in figs["selectors"]
+    entry = {"test_set_hash": "h", "figures": figs}
+    assert [append_ledger(prof.root / "ledger.jsonl", entry) for _ in range(2)] == [1, 2]
 
     # a resumed run is served from the cache: no Stage III / Fig. 5 / Stage II store is sampled or evaluated again
     # (evaluation used to write verdicts into the sample stores, which made every sampling record stale). Checked on

@@ -46,4 +46,4 @@ test_objects:
   seed: 1
   kinds: [box, cylinder, capsule, sphere]
   id_prefix: test_s1_
-  scales: [0.06, 0.08]
+  scales: [0.06]  # one scale: 4 scenes keep the CI read of the test set to minutes
