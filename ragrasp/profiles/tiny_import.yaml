@@ -40,3 +40,12 @@ stage3:
   bootstrap: 200
 stage2:
   selector: {max_iter: 200, val_fraction: 0.0, ckpt_every: 100, val_every: 50}
+# The test set: the same fresh procedural seed as tiny's (python -m ragrasp.bench.test --profile tiny_import;
+# nothing else reads it). Its shapes share neither id nor origin with the imported objects (tiny's seed 0).
+test_objects:
+  source: procedural
+  n_objects: 4
+  seed: 1
+  kinds: [box, cylinder, capsule, sphere]
+  id_prefix: test_s1_
+  scales: [0.06]
