@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import sys
 from pathlib import Path
 
 from prefect import flow
 
+from flows.api import ensure_api
 from flows.evaluate import evaluate_stage
 from flows.das import stage2_stage
 from flows.gai import stage1_stage, stage3_stage
@@ -27,7 +29,9 @@ from flows.perception import chunks, submit_views
 from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
 from flows.stage0 import synthesis_stage
+from ragrasp.cli import one_line
 from ragrasp.config import load_profile
+from ragrasp.errors import ConfigError
 from tasks.bound import stage_tasks
 from ragrasp.reports.timings import StageClock
 from tasks.reports import report_run
@@ -98,9 +102,23 @@ def full_pipeline(profile: str = "tiny", runner: str | None = None, dask_address
     return run_stage(full_pipeline_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
 
 
-if __name__ == "__main__":
+def main(argv: list[str] | None = None) -> int:
+    """`python -m flows.full_pipeline`: a bad profile fails with one line and exit 2 before Prefect starts;
+    then the API (`flows.api.ensure_api`: a temporary server with a start-up wait that survives a busy
+    machine, unless PREFECT_API_URL names one), then the flow."""
     ap = argparse.ArgumentParser(description="Run every ragrasp stage for one profile")
-    ap.add_argument("--profile", default="tiny", help="built-in profile name (tiny, demo, full) or a YAML path")
+    ap.add_argument("--profile", default="tiny", help="built-in profile name (tiny, gai, demo, full) or a path to a .yaml file")
     add_runner_args(ap)
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
+    try:
+        load_profile(a.profile)
+    except ConfigError as exc:
+        print(f"flows.full_pipeline: error: {one_line(exc)}", file=sys.stderr)
+        return 2
+    print(f"Prefect API: {ensure_api()}")
     full_pipeline(a.profile, a.runner, a.dask_address)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,5 +1,8 @@
 """The `ragrasp` command. Library calls only (no Prefect); `pipeline` runs the Prefect flow.
 
+Every heavy library is imported inside the sub-command that needs it, and arguments and `--profile`
+are checked before that, so `ragrasp --help` and argument errors cost a fraction of a second.
+
     ragrasp objects  --profile tiny                 build the object set, write its manifest
     ragrasp views    --profile tiny                 render partial point clouds into storage/
     ragrasp grasps   --profile tiny -o g.parquet    the built-in heuristic grasp set
@@ -8,6 +11,7 @@
     ragrasp import dgb SRC --root R [--revalidate N] DexGraspBench / Dexonomy / BODex files -> store
     ragrasp export --root R -o OUT                  store -> DexGraspBench layout
     ragrasp grasp mesh.obj -o g.parquet             grasps for your own object (ragrasp.inference)
+    ragrasp serve --run R --port 8765               the same over local HTTP, run loaded once (robot cells)
     ragrasp pipeline --profile tiny [--runner dask --dask-address ADDR]   python -m flows.full_pipeline
     ragrasp bench evaluator                         python -m ragrasp.bench.evaluator
 """
@@ -151,14 +155,15 @@ def cmd_render(args) -> int:
 def cmd_import(args) -> int:
     from ragrasp.dataset.importers import import_dataset, revalidate
 
+    prof = _profile(args) if args.revalidate else None  # a bad profile fails before anything is imported
     report = import_dataset(args.format, args.src, args.root, clip=args.clip, overwrite=args.overwrite)
     print(report.summary())
     for rej in report.rejected[:10]:
         print(f"  rejected: {rej.file}: {rej.reason}" + (f" ({rej.key})" if rej.key else ""))
-    if args.revalidate:
+    if prof is not None:
         from ragrasp.objects.library import build_object_set
 
-        objects = build_object_set(_profile(args).objects)
+        objects = build_object_set(prof.objects)
         revalidate(report, objects.get, n=args.revalidate, seed=args.seed)
     return 0
 
@@ -183,6 +188,7 @@ def pipeline_argv(args) -> list[str]:
 
 
 def cmd_pipeline(args) -> int:
+    _profile(args)  # a bad profile: one line and exit 2 here, not a traceback from the flow process
     return subprocess.call(pipeline_argv(args))
 
 
@@ -202,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_)
         p.set_defaults(fn=fn)
         if name not in ("bench",):
-            p.add_argument("--profile", default="tiny", help="profile name (tiny, demo, full) or YAML path")
+            p.add_argument("--profile", default="tiny", help="built-in profile name (tiny, gai, demo, full) or a path to a .yaml file")
         return p
 
     add("objects", cmd_objects, "build the object set and its Parquet manifest").add_argument("--out", "-o")
@@ -235,6 +241,9 @@ def build_parser() -> argparse.ArgumentParser:
     from ragrasp.inference.cli import add_parser as add_grasp_parser
 
     add_grasp_parser(sub)
+    from ragrasp.inference.serve import add_parser as add_serve_parser
+
+    add_serve_parser(sub)
     p = add("pipeline", cmd_pipeline, "run the Prefect full pipeline")
     p.add_argument("--runner", choices=("process", "dask"), help="override the profile's execution.runner")
     p.add_argument("--dask-address", metavar="ADDR", help="run the fan-outs on this Dask scheduler (tcp://host:8786)")
@@ -247,9 +256,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if getattr(args, "profile", None) is not None:  # a bad --profile fails here, before any heavy import
+            from ragrasp.profiles import find_profile
+
+            find_profile(args.profile)
         return args.fn(args)
     except RagraspError as exc:
-        print(f"ragrasp {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"ragrasp {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:  # a file where a folder is expected, permissions, a full disk: name the path
         where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
@@ -257,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
     """Errors print as one line (pydantic/config messages can span several)."""
     return " | ".join(line.strip() for line in str(exc).splitlines() if line.strip())
 

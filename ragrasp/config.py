@@ -1,6 +1,7 @@
 """Named run profiles (tiny / demo / full): one validated object per run.
 
-A profile is YAML (`ragrasp/profiles/<name>.yaml`, or any path) validated by `Profile`; unknown
+A profile is YAML (a built-in name, `ragrasp/profiles/<name>.yaml`, or an existing .yaml path; see
+`ragrasp.profiles.find_profile`) validated by `Profile`; unknown
 keys anywhere fail with a ConfigError that lists the allowed keys. Flows and the CLI take the same
 object, and its `version_hash()` goes into every cache key so a changed number recomputes.
 """
@@ -8,7 +9,6 @@ object, and its `version_hash()` goes into every cache key so a changed number r
 from __future__ import annotations
 
 import re
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
@@ -19,6 +19,7 @@ from ragrasp.errors import ConfigError
 from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage2Config, Stage3Config
 from ragrasp.models.train_settings import PresetName, TrainOverrides
 from ragrasp.objects.config import ObjectSetConfig
+from ragrasp.profiles import builtin_profiles, find_profile
 from ragrasp.sim.protocol import EvalProtocol
 from ragrasp.synthesis.config import SynthesisConfig
 from ragrasp.validation import Versioned, deep_merge, validate_config
@@ -65,6 +66,24 @@ class SynthesisStageConfig(BaseModel):
     n_inits: int = Field(8, ge=1)
     seed: int = 0
     synthesizer: SynthesisConfig = Field(default_factory=SynthesisConfig)
+
+    @field_validator("types")
+    @classmethod
+    def _templated_types(cls, v: tuple[int, ...] | None) -> tuple[int, ...] | None:
+        """Stage 0 can only synthesise a type it has a template for; an unknown id would otherwise
+        fail deep inside the first synthesis task (or, listed next to good ones, just yield nothing)."""
+        if v is None:
+            return v
+        from ragrasp.synthesis.templates import AUTHORED_TYPES
+
+        if not v:
+            raise ValueError(f"must not be empty (leave it out for every templated type {sorted(AUTHORED_TYPES)})")
+        bad = [t for t in v if t not in AUTHORED_TYPES]
+        if bad:
+            raise ValueError(f"no grasp template for type(s) {bad}; templated types: {sorted(AUTHORED_TYPES)}")
+        if len(set(v)) != len(v):
+            raise ValueError(f"type ids repeat: {list(v)}")
+        return v
 
 
 class LearningConfig(BaseModel):
@@ -164,22 +183,11 @@ class Profile(Versioned, BaseModel):
         return self.root / "pointclouds"
 
 
-def builtin_profiles() -> list[str]:
-    return sorted(p.name.removesuffix(".yaml") for p in resources.files("ragrasp.profiles").iterdir()
-                  if p.name.endswith(".yaml"))  # fmt: skip
-
-
 def load_profile(name_or_path: str | Path, overrides: dict | None = None) -> Profile:
-    """Load a built-in profile by name or a YAML file by path; `overrides` merge on top (nested)."""
-    path = Path(name_or_path)
-    if path.suffix in (".yaml", ".yml") and path.exists():
-        text, where = path.read_text(), str(path)
-    else:
-        res = resources.files("ragrasp.profiles") / f"{name_or_path}.yaml"
-        if not res.is_file():
-            raise ConfigError(f"unknown profile {str(name_or_path)!r}; built-in profiles: {builtin_profiles()} "
-                              "(or pass a path to a .yaml file)")  # fmt: skip
-        text, where = res.read_text(), f"profile '{name_or_path}'"
+    """Load a built-in profile by name or a YAML file by path (`ragrasp.profiles.find_profile` says
+    which); `overrides` merge on top (nested)."""
+    src = find_profile(name_or_path)
+    text, where = src.read_text(), src.label
     try:
         data = yaml.safe_load(text) or {}
     except yaml.YAMLError as exc:
@@ -188,7 +196,7 @@ def load_profile(name_or_path: str | Path, overrides: dict | None = None) -> Pro
         raise ConfigError(f"{where}: expected a mapping at the top level, got {type(data).__name__}")
     data = deep_merge(data, overrides or {})
     prof = validate_config(Profile, data, where)
-    if (where != f"profile '{name_or_path}'" or overrides) and prof.name in builtin_profiles():
+    if (not src.builtin or overrides) and prof.name in builtin_profiles():
         _refuse_builtin_name_clash(prof, where)
     return prof
 

@@ -1,6 +1,7 @@
 import pytest
 
-from ragrasp.config import builtin_profiles, load_profile
+from ragrasp.config import load_profile
+from ragrasp.profiles import builtin_profiles
 from ragrasp.errors import ConfigError
 
 

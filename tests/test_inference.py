@@ -16,9 +16,10 @@ from ragrasp.cli import main as cli_main
 from ragrasp.das import SelectorConfig, SuccessTable, train_selector
 from ragrasp.das.data import LEDGER_SCHEMA
 from ragrasp.gai.conditioning import model_and_clouds, scene_features
-from ragrasp.inference import GraspRequest, InputError, grasp_object, load_trained, load_user_object, resolve_run
+from ragrasp.inference.inputs import InputError, load_user_object
 from ragrasp.inference.outputs import write_outputs
-from ragrasp.inference.runs import find_runs
+from ragrasp.inference.pipeline import GraspRequest, grasp_object, load_trained
+from ragrasp.inference.runs import find_runs, resolve_run
 from ragrasp.models.checkpoints import save_completion_checkpoint
 from ragrasp.models.completion import CompletionConfig, CompletionNet
 from ragrasp.models.sampling import parse_scene_id

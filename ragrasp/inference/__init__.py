@@ -5,12 +5,9 @@
 - `pipeline`: completion -> type choice (DAS / --type / --types) -> GAI sampling -> top-k,
   tabletop filter, optional MuJoCo verification;
 - `outputs`: Parquet/NPZ + DexGraspBench layout, PNG contact sheet, one-screen summary;
-- `cli`: the argparse sub-command.
+- `cli`: the argparse sub-command;
+- `serve`: the same request over local HTTP with the run loaded once (`ragrasp serve`).
+
+Nothing is imported here: `ragrasp --help` registers `cli` without loading torch or trimesh, so
+import from the defining modules.
 """
-
-from ragrasp.inference.inputs import InputError, UserObject, load_user_object
-from ragrasp.inference.pipeline import GraspRequest, GraspResult, grasp_object, load_trained
-from ragrasp.inference.runs import TrainedRun, find_runs, resolve_run
-
-__all__ = ["GraspRequest", "GraspResult", "InputError", "TrainedRun", "UserObject", "find_runs", "grasp_object",
-           "load_trained", "load_user_object", "resolve_run"]

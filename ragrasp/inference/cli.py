@@ -11,7 +11,7 @@ import argparse
 import os
 import sys
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "object_and_request", "run"]
 
 
 def _types(value: str) -> str | list[int]:
@@ -58,24 +58,33 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+def object_and_request(args):
+    """The validated user object and the request, from parsed ``grasp`` arguments: the one place both
+    `ragrasp grasp` and `ragrasp serve` (per HTTP request) turn options into work, so they check alike."""
+    from ragrasp.inference.inputs import load_user_object
+    from ragrasp.inference.pipeline import GraspRequest
+
+    obj = load_user_object(args.input, args.units, args.up, args.camera)
+    req = GraspRequest(k=args.k, type_id=args.type_id, types=args.types, tau=args.tau, seed=args.seed,
+                       table_z=args.table, verify=args.verify)  # fmt: skip
+    return obj, req
+
+
 def run(args) -> int:
     """Validate the input, compute, write; errors raise InputError (one line, nothing written)."""
     import torch
 
     from ragrasp.config import PROJECT_ROOT
-    from ragrasp.inference.inputs import load_user_object
     from ragrasp.inference.outputs import output_paths, summary_text, write_outputs
-    from ragrasp.inference.pipeline import GraspRequest, grasp_object, load_trained
+    from ragrasp.inference.pipeline import grasp_object, load_trained
     from ragrasp.inference.runs import resolve_run
 
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1") or 1))
     output_paths(args.out)  # bad -o before any work
-    obj = load_user_object(args.input, args.units, args.up, args.camera)
+    obj, req = object_and_request(args)
     storage = args.storage or (os.path.join(os.getcwd(), "storage") if os.path.isdir("storage") else PROJECT_ROOT / "storage")
     run_ = resolve_run(args.run, storage)
     loaded = load_trained(run_)
-    req = GraspRequest(k=args.k, type_id=args.type_id, types=args.types, tau=args.tau, seed=args.seed,
-                       table_z=args.table, verify=args.verify)  # fmt: skip
     res = grasp_object(loaded, obj, req, storage_root=run_.run_dir.parent.parent)
     res.timings = {"load run": loaded.seconds, **res.timings}
     paths = write_outputs(res, args.out, sheet=not args.no_sheet, dgb=not args.no_dgb)

@@ -24,6 +24,10 @@ from ragrasp.objects.procedural import ALL_KINDS
 
 _KINDS = ALL_KINDS
 
+#: Plausible AABB half-diagonals [m] of an object a Shadow Hand can grasp (1 cm .. 0.5 m); a scale
+#: outside is almost always a unit slip (50.0 meant 50 mm), which would build a 100 m object.
+SCALE_RANGE = (0.01, 0.5)
+
 
 class CoacdParams(BaseModel):
     """CoACD arguments; defaults are the fast settings of platform_notes §3 (0.05-16.5 s/mesh)."""
@@ -44,7 +48,7 @@ class ObjectSetConfig(BaseModel):
 
     source: "procedural" (n_objects, seed, kinds), "mesh_folder" (mesh_dir, limit) or
         "pybullet_random_urdfs" (limit; needs the optional pybullet package).
-    scales: AABB half-diagonals [m]; the protocol's floating scales by default.
+    scales: AABB half-diagonals [m], each in `SCALE_RANGE`; the protocol's floating scales by default.
     mass: every object's mass [kg] (the protocol fixes 0.1 through density).
     decomposition: non-convex meshes: "auto" (CoACD if installed, else convex hull), "coacd", "hull".
     decomposition_cache: folder of cached CoACD results; a profile sets `<storage_root>/cache/
@@ -93,8 +97,11 @@ class ObjectSetConfig(BaseModel):
     def _positive_unique_scales(cls, v: tuple[float, ...]) -> tuple[float, ...]:
         if not v:
             raise ValueError("scales must not be empty")
-        if any(not (s > 0) for s in v):
-            raise ValueError(f"scales must be > 0 m, got {list(v)}")
+        lo, hi = SCALE_RANGE
+        bad = [s for s in v if not lo <= s <= hi]
+        if bad:
+            raise ValueError(f"scales are AABB half-diagonals in metres, each in [{lo:g}, {hi:g}]; got {bad} "
+                             "(millimetres? 60 mm is 0.06)")  # fmt: skip
         mm = [int(round(s * 1000)) for s in v]
         if len(set(mm)) != len(mm):
             raise ValueError(f"scales must differ at millimetre resolution (scene ids), got {list(v)}")

@@ -1,0 +1,128 @@
+"""`ragrasp serve`: started as a real process on a free loopback port, asked for two different objects
+(JSON, then Parquet), each answer equal to what the library gives for the same input and seed; a bad
+file gets HTTP 400 with the one line `ragrasp grasp` prints for it; SIGTERM stops it in bounded time."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import trimesh
+
+from ragrasp.cli import main as cli_main
+from ragrasp.inference.inputs import load_user_object
+from ragrasp.inference.pipeline import GraspRequest, grasp_object, load_trained
+from ragrasp.inference.runs import resolve_run
+from ragrasp.inference.serve import request_argv
+from ragrasp.testing.trained_run import build_trained_run
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    return build_trained_run(tmp_path_factory.mktemp("serve") / "storage", "plain")
+
+
+@pytest.fixture(scope="module")
+def objects(tmp_path_factory):
+    d = tmp_path_factory.mktemp("objects")
+    trimesh.creation.cylinder(radius=30.0, height=90.0, sections=24).export(d / "mug.stl")  # millimetres
+    trimesh.creation.box(extents=(0.05, 0.08, 0.12)).export(d / "carton.obj")  # metres
+    (d / "broken.stl").write_bytes(b"\x00garbage" * 40)
+    return d
+
+
+def _start(run_dir: Path) -> tuple[subprocess.Popen, str, threading.Thread, list[str]]:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.Popen([sys.executable, "-m", "ragrasp.cli", "serve", "--run", str(run_dir), "--port", "0"],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    lines: queue.Queue = queue.Queue()
+    seen: list[str] = []
+    reader = threading.Thread(target=lambda: [(lines.put(ln), seen.append(ln)) for ln in proc.stdout], daemon=True)
+    reader.start()
+    try:
+        while True:
+            line = lines.get(timeout=240)  # imports + loading the run, on a busy machine
+            if "listening on http://127.0.0.1:" in line:
+                return proc, line.split("listening on ")[1].split()[0], reader, seen
+    except queue.Empty:
+        proc.kill()
+        raise AssertionError(f"ragrasp serve did not start: {proc.stderr.read()[-2000:]}") from None
+
+
+def _post(url: str, path: Path, accept: str = "", **params) -> tuple[int, bytes]:
+    query = "&".join(f"{k}={v}" for k, v in {"name": path.name, **params}.items())
+    req = urllib.request.Request(f"{url}/grasp?{query}", data=path.read_bytes(), method="POST",
+                                 headers={"Accept": accept} if accept else {})  # fmt: skip
+    try:
+        with urllib.request.urlopen(req, timeout=120) as resp:
+            return resp.status, resp.read()
+    except urllib.error.HTTPError as exc:
+        return exc.code, exc.read()
+
+
+def test_serve_answers_twice_like_the_library_and_refuses_bad_input(run_dir, objects, tmp_path, monkeypatch, capsys):
+    proc, url, reader, stdout = _start(run_dir)
+    try:
+        status, body = _post(url, objects / "mug.stl", units="mm", k=4, seed=1)
+        assert status == 200, body
+        first = json.loads(body)
+        status, parquet = _post(url, objects / "carton.obj", accept="application/vnd.apache.parquet", k=3, seed=2)
+        assert status == 200, parquet
+        second = pq.read_table(io.BytesIO(parquet))
+        bad_status, bad_body = _post(url, objects / "broken.stl", k=2)
+        with urllib.request.urlopen(f"{url}/health", timeout=30) as resp:
+            health = json.loads(resp.read())
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(timeout=60)
+        reader.join(timeout=10)  # stdout closed: the last line is in
+    assert rc == 0 and "stopped after 2 objects" in "".join(stdout), (rc, stdout, proc.stderr.read()[-2000:])
+
+    loaded = load_trained(resolve_run(run_dir, run_dir.parent.parent))
+    want1 = grasp_object(loaded, load_user_object(objects / "mug.stl", units="mm"), GraspRequest(k=4, seed=1))
+    want2 = grasp_object(loaded, load_user_object(objects / "carton.obj"), GraspRequest(k=3, seed=2))
+    assert first["n_grasps"] == 4 and first["input"] == "mug.stl" and first["meta"]["units"] == 1e-3
+    assert [g["record_id"] for g in first["grasps"]] == want1.record_ids
+    for key in ("pregrasp", "grasp", "squeeze"):
+        np.testing.assert_array_equal(np.array([g[key] for g in first["grasps"]]), getattr(want1, key).astype(np.float64))
+    np.testing.assert_array_equal(first["frame"]["offset"], np.asarray(want1.obj.offset, dtype=float))
+    assert second.column("record_id").to_pylist() == want2.record_ids
+    np.testing.assert_array_equal(np.array(second.column("squeeze").to_pylist()), want2.squeeze.astype(np.float64))
+    assert json.loads(second.schema.metadata[b"ragrasp_grasp"])["input"] == "carton.obj"
+    assert health["status"] == "ok" and health["served"] == 2 and health["types"] == [1, 2]
+
+    assert bad_status == 400
+    monkeypatch.chdir(objects)
+    capsys.readouterr()
+    assert cli_main(["grasp", "broken.stl", "--run", str(run_dir), "-o", str(tmp_path / "g.parquet")]) == 2
+    cli_line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert json.loads(bad_body)["error"] == cli_line and "broken.stl" in cli_line
+    assert not (tmp_path / "g.parquet").exists()
+
+
+def test_request_options_map_to_the_grasp_command_line(tmp_path):
+    argv = request_argv(tmp_path / "a.ply", tmp_path / "g.parquet",
+                        {"name": ["a.ply"], "k": ["5"], "up": ["-y"], "types": ["1,6"], "verify": ["true"]})  # fmt: skip
+    assert argv == ["grasp", str(tmp_path / "a.ply"), "-o", str(tmp_path / "g.parquet"), "-k=5", "--up=-y",
+                    "--types=1,6", "--verify"]  # fmt: skip
+    from ragrasp.inference.serve import RequestError
+
+    with pytest.raises(RequestError, match=r"\?run=: not a per-request option"):
+        request_argv(tmp_path / "a.ply", tmp_path / "g.parquet", {"run": ["elsewhere"]})
+    with pytest.raises(RequestError, match=r"\?verify=maybe: expected true or false"):
+        request_argv(tmp_path / "a.ply", tmp_path / "g.parquet", {"verify": ["maybe"]})
