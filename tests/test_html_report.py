@@ -89,3 +89,32 @@ def test_real_tiny_run_report(tmp_path):
     assert seen.broken_images == [] and seen.empty_tables == 0 and seen.console_errors == []
     assert {"Training curves", "Stage 0 yield per type"} <= set(seen.sections)
     assert (tmp_path / "shot.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_table4_leads_in_the_papers_form_with_best_and_worst_objects(small_run, tmp_path):
+    """Table 4 used to print raw columns (gsr, gsr_lo, gsr_hi, ...) under a caption that said GSR is in
+    [0, 1] next to values like 100: now GSR % [lo, hi] etc., one unit per column, first on the page,
+    with rendered grasps of the best and the worst held-out object."""
+    import re
+
+    import pyarrow.parquet as pq
+
+    run, objects = small_run
+    rep = write_html_report(run, tmp_path / "r", lookup=objects.get, title="small")
+    head = rep.tables["table4"]
+    assert list(head[0]) == ["Method", "GSR↑ %", "OSR↑ %", "CDC↓ mm", "PD↓ mm", "SPD↓ mm", "D↓ %", "grasps", "objects"]
+    summary = {r["method"]: r for r in pq.read_table(run / "gai" / "table4.parquet").to_pylist()}
+    for row in head:
+        r = summary[row["Method"]]
+        assert row["GSR↑ %"] == f"{r['gsr']:.1f} [{r['gsr_lo']:.1f}, {r['gsr_hi']:.1f}]"
+        assert re.fullmatch(r"\d+\.\d \[\d+\.\d, \d+\.\d\]", row["CDC↓ mm"])
+    assert all(k == "Method" or k.endswith(" %") for k in rep.tables["table4_per_type"][0])
+    page = rep.page.read_text()
+    assert "gsr_lo" not in page and "[0, 1]" not in page
+    assert rep.sections[0].startswith("Table 4")
+    ext = {r["which"]: r for r in rep.tables["table4_extremes"]}
+    assert set(ext) == {"best", "worst"} and ext["best"]["gsr"] >= ext["worst"]["gsr"]
+    assert {ext["best"]["object"], ext["worst"]["object"]} == set(objects.object_ids)
+    pics = sorted(p.name for p in (tmp_path / "r" / "table4").iterdir())
+    assert pics and all(p.startswith(("best_", "worst_")) for p in pics)
+    assert all((tmp_path / "r" / "table4" / p).read_bytes()[:4] == b"\x89PNG" for p in pics)

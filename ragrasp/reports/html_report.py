@@ -3,7 +3,8 @@
 Built only from a run directory's artifacts (the same ones `run_report` turns into Markdown), so it
 can be regenerated at any time and opened from disk: no server, no network, no scripts. Sections
 appear when their artifacts exist: objects (thumbnails), Stage 0 yield per type, training curves,
-Table 4 + Fig. 5 (GAI), Table 3 (per type), Table 2 + Fig. 6 (DAS), a gallery of rendered grasps per
+Table 4 first (the paper's form: GSR % [lo, hi], one unit per column; rendered grasps of the best and
+worst held-out objects) + Fig. 5 (GAI), Table 3 (per type), Table 2 + Fig. 6 (DAS), a gallery of rendered grasps per
 type (successes and typical failures with the force direction they failed under), wall time. The
 function also returns the tables as plain rows, so the pipeline can publish the same content as
 Prefect artifacts (`tasks.reports`).
@@ -27,7 +28,7 @@ from ragrasp.atomic import atomic_path, write_text
 from ragrasp.dataset.schema import type_name
 from ragrasp.reports.timings import read_timings
 
-__all__ = ["HtmlReport", "report_dir", "write_html_report"]
+__all__ = ["HEADLINE", "HtmlReport", "report_dir", "table4_rows", "write_html_report"]
 
 STYLE = """body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px;color:#222}
 table{border-collapse:collapse;margin:.5em 0 1.5em;font-size:13px}th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}
@@ -168,6 +169,106 @@ def _stage1(b: _Builder) -> None:
     b.section("Stage I yield per type (D^succ)", b.table("stage1_yield", rows))
 
 
+#: Table 4's pooled metrics as the paper prints them: (column, header with its one unit).
+HEADLINE = (("gsr", "GSR↑ %"), ("osr", "OSR↑ %"), ("cdc_mm", "CDC↓ mm"), ("pd_mm", "PD↓ mm"), ("spd_mm", "SPD↓ mm"),
+            ("d", "D↓ %"))  # fmt: skip
+_NOT_TYPES = {"method", "n_grasps", "n_objects", "avg_success"}
+
+
+def _interval(x, lo=None, hi=None) -> str:
+    """'42.5 [36.1, 48.9]' (one decimal; the interval left out when there is none)."""
+    if x is None or not math.isfinite(x):
+        return "–"
+    if lo is None or hi is None or not (math.isfinite(lo) and math.isfinite(hi)):
+        return f"{x:.1f}"
+    return f"{x:.1f} [{lo:.1f}, {hi:.1f}]"
+
+
+def table4_rows(summary: list[dict]) -> tuple[list[dict], list[dict]]:
+    """(headline rows: Method | GSR↑ % [lo, hi] | ... | grasps | objects, per-type rows: Method | Avg. success %
+    | one GSR % column per type) from ``table4.parquet``'s rows; cells are strings, one unit per column."""
+    head, per_type = [], []
+    for r in summary:
+        row = {"Method": r["method"]}
+        row.update({h: _interval(r.get(c), r.get(f"{c}_lo"), r.get(f"{c}_hi")) for c, h in HEADLINE})
+        row.update({"grasps": r.get("n_grasps"), "objects": r.get("n_objects")})
+        head.append(row)
+        types = [c for c in r if c not in _NOT_TYPES and not any(c == p or c.startswith(p + "_") for p, _ in HEADLINE)]
+        per_type.append({"Method": r["method"], "Avg. success %": _interval(r.get("avg_success")),
+                         **{f"{c} %": _interval(r[c]) for c in types}})  # fmt: skip
+    return head, per_type
+
+
+def _best_and_worst(run_dir: Path, per_object: int = 3) -> tuple[list, dict[str, dict]]:
+    """Gallery items for the held-out objects with the highest and the lowest GSR under GAI (the last
+    Table 4 row with a results file): the best object's successes first, the worst one's failures first."""
+    from ragrasp.reports.html_figures import GalleryItem
+
+    candidates = [run_dir / "gai" / f"results_{m.replace('+', '_').lower()}.parquet" for m in
+                  ("Base+Comp+Data+Ret", "Base+Comp+Ret", "Base+Comp", "Base")]  # fmt: skip
+    path = next((p for p in candidates if p.exists()), None)
+    if path is None:
+        return [], {}
+    cols = ["scene_id", "object_id", "scale", "success", "fail_stage", "grasp", "type_id"]
+    rows = pq.read_table(path, columns=cols).to_pylist()
+    by_obj: dict[str, list[dict]] = {}
+    for r in rows:
+        by_obj.setdefault(r["object_id"], []).append(r)
+    if not by_obj:
+        return [], {}
+    gsr = {o: 100.0 * sum(bool(r["success"]) for r in rs) / len(rs) for o, rs in by_obj.items()}
+    order = sorted(gsr, key=lambda o: (-gsr[o], o))
+    picks = {"best": order[0], "worst": order[-1]} if len(order) > 1 else {"best": order[0]}
+    items, info = [], {}
+    for label, obj in picks.items():
+        rs = sorted(by_obj[obj], key=lambda r: (not r["success"]) if label == "best" else bool(r["success"]))
+        info[label] = {"object": obj, "gsr": gsr[obj], "grasps": len(rs), "method": path.stem.removeprefix("results_")}
+        for k, r in enumerate(rs[:per_object]):
+            items.append(GalleryItem(r["scene_id"], r["object_id"], float(r["scale"]), np.asarray(r["grasp"]),
+                                     int(r["type_id"]), bool(r["success"]), r["fail_stage"] or "", label,
+                                     f"table4/{label}_{k}.png"))  # fmt: skip
+    return items, info
+
+
+def _table4(b: _Builder, lookup) -> None:
+    gai = b.run_dir / "gai"
+    table, fig = gai / "table4.parquet", gai / "fig5" / "fig5.png"
+    if not table.exists() and not fig.exists():
+        return
+    body = ""
+    if table.exists():
+        head, per_type = table4_rows(pq.read_table(table).to_pylist())
+        body += ("<p>Pooled over grasp types, with 95 % bootstrap intervals over held-out objects: rates in %, "
+                 "distances in mm, D = diversity in %.</p>" + b.table("table4", head))  # fmt: skip
+        paired = gai / "table4_paired.parquet"
+        if paired.exists():
+            p = pq.read_table(paired).to_pylist()[0]
+            body += (f"<p>Paired per-object GSR difference {html.escape(str(p['label']))}: <b>{p['mean']:+.1f} points</b> "
+                     f"(95 % interval [{p['lo']:+.1f}, {p['hi']:+.1f}], {p['n_objects']} objects).</p>")  # fmt: skip
+        body += "<p>Grasp success rate per type (%).</p>" + b.table("table4_per_type", per_type)
+    if lookup is not None:
+        from ragrasp.reports.html_figures import render_gallery
+
+        items, info = _best_and_worst(b.run_dir)
+        if items:
+            (b.out_dir / "table4").mkdir(exist_ok=True)
+            done = render_gallery(items, lookup, b.out_dir)
+            for label, meta in info.items():
+                figs = []
+                for it in (i for i in done if i.source == label):
+                    b.report.images.append(b.out_dir / it.file)
+                    cls, cap = ("ok", "success") if it.success else ("fail", _describe(it.fail_stage))
+                    figs.append(f'<figure>{_img(it.file, f"{label} object grasp: {cap}", 200)}<figcaption class="{cls}">'
+                                f"{html.escape(cap)}<br>{html.escape(it.scene_id)}, type {it.type_id}</figcaption></figure>")  # fmt: skip
+                body += (f"<h3>{label.capitalize()} held-out object: {html.escape(meta['object'])} "
+                         f"(GSR {meta['gsr']:.1f} % of {meta['grasps']} grasps, {html.escape(meta['method'])})</h3>"
+                         + "".join(figs))  # fmt: skip
+            b.report.tables["table4_extremes"] = [{"which": k, **v} for k, v in info.items()]
+    if fig.exists():
+        body += "<p>Fig. 5: +Comp with and without GAI over training iterations.</p>" + _img(b.copy(fig, fig.name), "Fig. 5", 640)
+    b.section("Table 4: GAI ablation (held-out objects)", body)
+
+
 def _gallery_items(run_dir: Path, per_type: int = 2):
     """Per type: up to ``per_type`` successes (model results first, then Stage 0's validated grasps)
     and ``per_type`` failures of the type's most common failing stage, from the evaluated results."""
@@ -265,14 +366,13 @@ def write_html_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike | N
     out_dir = Path(out_dir) if out_dir is not None else report_dir(run_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     b = _Builder(run_dir, out_dir)
-    gai, models = run_dir / "gai", run_dir / "models"
+    models = run_dir / "models"
+    _table4(b, lookup)  # the headline result leads
     _objects(b, lookup)
     _stage0(b)
     _curves(b)
-    _parquet_section(b, "table4", "Table 4: GAI ablation (held-out objects)", gai / "table4.parquet", gai / "fig5" / "fig5.png",
-                     "GSR/OSR in [0, 1], distances in mm, D = diversity; _lo/_hi: 95 % bootstrap over objects. "
-                     "The figure is Fig. 5: +Comp with and without GAI over training iterations.")  # fmt: skip
-    _parquet_section(b, "table3", "Table 3: per-type success, type-unconditioned", models / "table3.parquet")
+    _parquet_section(b, "table3", "Table 3: per-type success, type-unconditioned", models / "table3.parquet",
+                     note="Grasp success rate per type and its mean over types, in %.")  # fmt: skip
     _stage1(b)
     t2 = next(iter(sorted(run_dir.rglob("table2.parquet"))), None)
     f6 = next(iter(sorted(run_dir.rglob("fig6.png"))), None)
