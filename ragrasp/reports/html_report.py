@@ -200,13 +200,13 @@ def table4_rows(summary: list[dict]) -> tuple[list[dict], list[dict]]:
 
 
 def _best_and_worst(run_dir: Path, per_object: int = 3) -> tuple[list, dict[str, dict]]:
-    """Gallery items for the held-out objects with the highest and the lowest GSR under GAI (the last
-    Table 4 row with a results file): the best object's successes first, the worst one's failures first."""
+    """Gallery items for the held-out objects with the highest and the lowest GSR under GAI (or the next
+    Table 4 row that has a results file): the best object's successes first, the worst one's failures first."""
     from ragrasp.reports.html_figures import GalleryItem
 
-    candidates = [run_dir / "gai" / f"results_{m.replace('+', '_').lower()}.parquet" for m in
-                  ("Base+Comp+Data+Ret", "Base+Comp+Ret", "Base+Comp", "Base")]  # fmt: skip
-    path = next((p for p in candidates if p.exists()), None)
+    methods = ("Base+Comp+Data+Ret", "Base+Comp+Ret", "Base+Comp", "Base")  # `ragrasp.gai.ablation.ROWS`, GAI first
+    found = [(m, run_dir / "gai" / f"results_{m.replace('+', '_').lower()}.parquet") for m in methods]
+    method, path = next(((m, p) for m, p in found if p.exists()), (None, None))
     if path is None:
         return [], {}
     cols = ["scene_id", "object_id", "scale", "success", "fail_stage", "grasp", "type_id"]
@@ -218,15 +218,15 @@ def _best_and_worst(run_dir: Path, per_object: int = 3) -> tuple[list, dict[str,
         return [], {}
     gsr = {o: 100.0 * sum(bool(r["success"]) for r in rs) / len(rs) for o, rs in by_obj.items()}
     order = sorted(gsr, key=lambda o: (-gsr[o], o))
-    picks = {"best": order[0], "worst": order[-1]} if len(order) > 1 else {"best": order[0]}
+    picks = {"best": order[0], "worst": order[-1]} if len(order) > 1 else {"only": order[0]}
     items, info = [], {}
     for label, obj in picks.items():
-        rs = sorted(by_obj[obj], key=lambda r: (not r["success"]) if label == "best" else bool(r["success"]))
-        info[label] = {"object": obj, "gsr": gsr[obj], "grasps": len(rs), "method": path.stem.removeprefix("results_")}
+        rs = sorted(by_obj[obj], key=lambda r: bool(r["success"]) if label == "worst" else not r["success"])
+        info[label] = {"object": obj, "gsr": gsr[obj], "grasps": len(rs), "method": method}
         for k, r in enumerate(rs[:per_object]):
             items.append(GalleryItem(r["scene_id"], r["object_id"], float(r["scale"]), np.asarray(r["grasp"]),
                                      int(r["type_id"]), bool(r["success"]), r["fail_stage"] or "", label,
-                                     f"table4/{label}_{k}.png"))  # fmt: skip
+                                     f"table4/{label}_{k}.png"))  # fmt: skip (source: which pick it belongs to)
     return items, info
 
 
@@ -244,7 +244,7 @@ def _table4(b: _Builder, lookup) -> None:
         if paired.exists():
             p = pq.read_table(paired).to_pylist()[0]
             body += (f"<p>Paired per-object GSR difference {html.escape(str(p['label']))}: <b>{p['mean']:+.1f} points</b> "
-                     f"(95 % interval [{p['lo']:+.1f}, {p['hi']:+.1f}], {p['n_objects']} objects).</p>")  # fmt: skip
+                     f"(95 % interval [{p['lo']:+.1f}, {p['hi']:+.1f}], {p['n_objects']} object{'s' if p['n_objects'] != 1 else ''}).</p>")  # fmt: skip
         body += "<p>Grasp success rate per type (%).</p>" + b.table("table4_per_type", per_type)
     if lookup is not None:
         from ragrasp.reports.html_figures import render_gallery
@@ -260,7 +260,8 @@ def _table4(b: _Builder, lookup) -> None:
                     cls, cap = ("ok", "success") if it.success else ("fail", _describe(it.fail_stage))
                     figs.append(f'<figure>{_img(it.file, f"{label} object grasp: {cap}", 200)}<figcaption class="{cls}">'
                                 f"{html.escape(cap)}<br>{html.escape(it.scene_id)}, type {it.type_id}</figcaption></figure>")  # fmt: skip
-                body += (f"<h3>{label.capitalize()} held-out object: {html.escape(meta['object'])} "
+                which = "The only held-out object" if label == "only" else f"{label.capitalize()} held-out object"
+                body += (f"<h3>{which}: {html.escape(meta['object'])} "
                          f"(GSR {meta['gsr']:.1f} % of {meta['grasps']} grasps, {html.escape(meta['method'])})</h3>"
                          + "".join(figs))  # fmt: skip
             b.report.tables["table4_extremes"] = [{"which": k, **v} for k, v in info.items()]
