@@ -75,6 +75,8 @@ def cmd_grasps(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
+    start = time.perf_counter()
+    out = _results_path(_grasp_path(args.grasps), Path(args.out) if args.out else None)  # before heavy imports
     from ragrasp.atomic import write_parquet
     from ragrasp.objects.library import build_object_set
     from ragrasp.sim.evaluator import evaluate_grasp_set
@@ -82,9 +84,7 @@ def cmd_evaluate(args) -> int:
     from ragrasp.sim.metrics import aggregate, per_scene
     from ragrasp.sim.report import metrics_markdown
 
-    start = time.perf_counter()
     prof = _profile(args)
-    out = _results_path(Path(args.grasps), Path(args.out) if args.out else None)
     grasps = load_grasp_set(args.grasps)
     objects = build_object_set(prof.objects).get
     with _progress_bar(len(grasps), "evaluate", quiet=args.quiet) as bar:
@@ -114,6 +114,14 @@ def evaluate_summary(results, wall_s: float, out: Path) -> str:
     return f"evaluated {n} grasps: {gsr}, wall {wall_s:.1f} s; per-grasp results -> {out}"
 
 
+def _grasp_path(value: str) -> Path:
+    """A missing grasp file fails before the profile and the simulator load (`load_grasp_set`'s message)."""
+    path = Path(value)
+    if not path.exists():
+        raise RagraspError(f"{path}: grasp file does not exist")
+    return path
+
+
 def _results_path(grasps: Path, out: Path | None) -> Path:
     """Where `evaluate` writes; refuses paths that would overwrite or pollute its input."""
     out = out if out is not None else grasps.with_suffix("").with_name(grasps.stem + "_results.parquet")
@@ -130,6 +138,7 @@ def _results_path(grasps: Path, out: Path | None) -> Path:
 
 
 def cmd_render(args) -> int:
+    _grasp_path(args.grasps)
     from ragrasp.objects.library import build_object_set
     from ragrasp.sim.grasp_set import load_grasp_set
     from ragrasp.sim.render import save_grasp_png

@@ -61,6 +61,7 @@ def test_bad_profile_every_command(case, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     value = value_of(tmp_path)
     (tmp_path / "src").mkdir()
+    (tmp_path / "g.parquet").write_bytes(b"not read: the profile fails first")
     before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
     for name, argv in _commands(tmp_path).items():
         capsys.readouterr()
