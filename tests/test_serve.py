@@ -85,6 +85,9 @@ def test_serve_answers_twice_like_the_library_and_refuses_bad_input(run_dir, obj
         assert status == 200, parquet
         second = pq.read_table(io.BytesIO(parquet))
         bad_status, bad_body = _post(url, objects / "broken.stl", k=2)
+        dots = urllib.request.Request(f"{url}/grasp?name=..", data=b"x", method="POST")
+        with pytest.raises(urllib.error.HTTPError) as no_name:
+            urllib.request.urlopen(dots, timeout=60)
         with urllib.request.urlopen(f"{url}/health", timeout=30) as resp:
             health = json.loads(resp.read())
     finally:
@@ -107,6 +110,7 @@ def test_serve_answers_twice_like_the_library_and_refuses_bad_input(run_dir, obj
     assert health["status"] == "ok" and health["served"] == 2 and health["types"] == [1, 2]
 
     assert bad_status == 400
+    assert no_name.value.code == 400 and "?name=..: expected the posted file's name" in json.loads(no_name.value.read())["error"]
     monkeypatch.chdir(objects)
     capsys.readouterr()
     assert cli_main(["grasp", "broken.stl", "--run", str(run_dir), "-o", str(tmp_path / "g.parquet")]) == 2

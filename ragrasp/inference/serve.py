@@ -124,9 +124,10 @@ class GraspService:
         from ragrasp.inference.pipeline import grasp_object
 
         names = params.get("name") or [""]
-        name = Path(names[-1]).name
-        if not name:
-            raise RequestError("?name=: expected the posted file's name (its extension says the format), e.g. ?name=mug.stl")
+        name = Path(names[-1]).name  # a bare file name: never a path on the server
+        if name in ("", ".", "..") or "\x00" in name:
+            raise RequestError(f"?name={names[-1]}: expected the posted file's name (its extension says the format), "
+                               "e.g. ?name=mug.stl")  # fmt: skip
         parquet = _wants_parquet(params, accept)
         with tempfile.TemporaryDirectory(prefix="ragrasp-serve-") as tmp:
             src, out = Path(tmp) / name, Path(tmp) / "out" / "grasps.parquet"
