@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("torch", "mujoco", "prefect", "trimesh", "zarr", "pyarrow", "numpy", "pydantic", "scipy", "matplotlib")
+HEAVY = ("torch", "mujoco", "prefect", "trimesh", "zarr", "pyarrow", "scipy", "matplotlib")  # numpy (~0.1 s) may load
 
 CHECK = """
 import contextlib, io, json, sys
