@@ -95,8 +95,7 @@ def test_entry_point_api_starts_under_load(tmp_path, prefect_harness):
 
 def test_entry_point_bad_profile_exits_2_before_prefect(tmp_path):
     env = _env(tmp_path / "prefect-home")
-    for value, words in [(str(tmp_path / "missing.yaml"), "no such profile file"),
-                         ("../../prefect", "not a built-in profile name")]:  # fmt: skip
+    for value, words in [("../../prefect", "not a built-in profile name")]:  # every case: tests/test_profiles.py
         proc = _run([sys.executable, "-m", "flows.full_pipeline", "--profile", value], env, timeout=180)
         lines = proc.stderr.strip().splitlines()
         assert proc.returncode == 2 and len(lines) == 1, proc.stderr
