@@ -23,10 +23,11 @@ import trimesh
 
 from ragrasp.cli import main as cli_main
 from ragrasp.inference.inputs import load_user_object
-from ragrasp.inference.pipeline import GraspRequest, grasp_object, load_trained
-from ragrasp.inference.runs import resolve_run
+from ragrasp.inference.pipeline import grasp_object, load_trained
+from ragrasp.inference.request import GraspRequest
+from ragrasp.inference.runs import resolve_run, stage3_settings
 from ragrasp.inference.serve import request_argv
-from ragrasp.testing.trained_run import build_trained_run
+from tests.grasp_run import build_run
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.usefixtures("torch_one_thread")
@@ -34,7 +35,9 @@ pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    return build_trained_run(tmp_path_factory.mktemp("serve") / "storage", "plain")
+    storage = tmp_path_factory.mktemp("serve") / "storage"
+    build_run(storage, "plain", das=False)
+    return storage / "runs" / "plain"
 
 
 @pytest.fixture(scope="module")
@@ -96,9 +99,11 @@ def test_serve_answers_twice_like_the_library_and_refuses_bad_input(run_dir, obj
         reader.join(timeout=10)  # stdout closed: the last line is in
     assert rc == 0 and "stopped after 2 objects" in "".join(stdout), (rc, stdout, proc.stderr.read()[-2000:])
 
-    loaded = load_trained(resolve_run(run_dir, run_dir.parent.parent))
-    want1 = grasp_object(loaded, load_user_object(objects / "mug.stl", units="mm"), GraspRequest(k=4, seed=1))
-    want2 = grasp_object(loaded, load_user_object(objects / "carton.obj"), GraspRequest(k=3, seed=2))
+    run = resolve_run(run_dir, run_dir.parent.parent)
+    loaded, settings = load_trained(run), stage3_settings(run)
+    want1 = grasp_object(loaded, load_user_object(objects / "mug.stl", units="mm"),
+                         GraspRequest(k=4, seed=1).with_settings(settings))  # fmt: skip
+    want2 = grasp_object(loaded, load_user_object(objects / "carton.obj"), GraspRequest(k=3, seed=2).with_settings(settings))
     assert first["n_grasps"] == 4 and first["input"] == "mug.stl" and first["meta"]["units"] == 1e-3
     assert [g["record_id"] for g in first["grasps"]] == want1.record_ids
     for key in ("pregrasp", "grasp", "squeeze"):
@@ -122,8 +127,8 @@ def test_serve_answers_twice_like_the_library_and_refuses_bad_input(run_dir, obj
 def test_request_options_map_to_the_grasp_command_line(tmp_path):
     argv = request_argv(tmp_path / "a.ply", tmp_path / "g.parquet",
                         {"name": ["a.ply"], "k": ["5"], "up": ["-y"], "types": ["1,6"], "verify": ["true"]})  # fmt: skip
-    assert argv == ["grasp", str(tmp_path / "a.ply"), "-o", str(tmp_path / "g.parquet"), "-k=5", "--up=-y",
-                    "--types=1,6", "--verify"]  # fmt: skip
+    assert argv == ["grasp", str(tmp_path / "a.ply"), "-o", str(tmp_path / "g.parquet"), "--no-sheet", "--no-dgb",
+                    "-k=5", "--up=-y", "--types=1,6", "--verify"]  # fmt: skip
     from ragrasp.inference.serve import RequestError
 
     with pytest.raises(RequestError, match=r"\?run=: not a per-request option"):

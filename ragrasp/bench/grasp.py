@@ -38,7 +38,7 @@ from pathlib import Path
 TARGETS = {"help_s": 0.5, "arg_error_s": 0.5, "total_s": 4.0, "serve_per_object_s": 1.0}
 #: What `ragrasp grasp` imports before its work (see `ragrasp.inference.cli.run`).
 _GRASP_IMPORTS = ("torch", "ragrasp.config", "ragrasp.inference.inputs", "ragrasp.inference.outputs",
-                  "ragrasp.inference.pipeline", "ragrasp.inference.runs")  # fmt: skip
+                  "ragrasp.inference.request", "ragrasp.inference.pipeline", "ragrasp.inference.runs")  # fmt: skip
 _ARG_ERRORS = (["grasp"], ["grasp", "m.obj", "-o", "g.parquet", "--units", "km"], ["objects", "--profile", "nope"],
                ["pipeline", "--profile", "missing.yaml"], ["serve", "--port", "http"])  # fmt: skip
 
@@ -112,8 +112,9 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(1)
     from ragrasp.inference.inputs import load_user_object
     from ragrasp.inference.outputs import write_outputs
-    from ragrasp.inference.pipeline import GraspRequest, grasp_object, load_trained
-    from ragrasp.inference.runs import resolve_run
+    from ragrasp.inference.pipeline import grasp_object, load_trained
+    from ragrasp.inference.request import GraspRequest
+    from ragrasp.inference.runs import resolve_run, stage3_settings
 
     run = resolve_run(a.run, a.storage)
     loaded = load_trained(run)
@@ -124,7 +125,8 @@ def main(argv: list[str] | None = None) -> dict:
         times = []
         for r in range(a.repeat + 1):
             t0 = time.perf_counter()
-            res = grasp_object(loaded, load_user_object(mesh), GraspRequest(k=a.k, seed=r))
+            req = GraspRequest(k=a.k, seed=r).with_settings(stage3_settings(run))  # as `ragrasp grasp` asks
+            res = grasp_object(loaded, load_user_object(mesh), req)
             times.append(time.perf_counter() - t0)
         t1 = time.perf_counter()
         write_outputs(res, Path(tmp) / "g.parquet")

@@ -1,13 +1,37 @@
 """Inference on a user's object (`ragrasp grasp`): no Prefect, one trained run, one object.
 
-- `inputs`: mesh / captured cloud -> validated object in our frame (one-line errors, nothing written);
-- `runs`: which trained run (explicit, or the most capable one in storage);
-- `pipeline`: completion -> type choice (DAS / --type / --types) -> GAI sampling -> top-k,
-  tabletop filter, optional MuJoCo verification;
-- `outputs`: Parquet/NPZ + DexGraspBench layout, PNG contact sheet, one-screen summary;
-- `cli`: the argparse sub-command;
-- `serve`: the same request over local HTTP with the run loaded once (`ragrasp serve`).
+The public steps, in the order the command runs them (a service calls the same functions):
 
-Nothing is imported here: `ragrasp --help` registers `cli` without loading torch or trimesh, so
-import from the defining modules.
+1. check the request: `check_object_args` (input file kind, units / size / up / camera),
+   `check_request` (-k, types, τ, seed, table, verify -> `GraspRequest`), `check_outputs` (no output
+   replaces an input or a file the command did not write);
+2. read the object: `load_user_object` (mesh or captured cloud -> `UserObject` in our frame);
+   `check_table` (a tabletop above the object);
+3. the run: `resolve_run`, `run_types` + `check_run_types`, `stage3_settings` ->
+   `GraspRequest.with_settings`, then `load_trained` (once per process);
+4. compute: `grasp_object` -> `GraspResult`;
+5. write: `write_outputs` (Parquet/NPZ, DexGraspBench folder, PNG sheet, summary), `summary_text`.
+
+Modules: `errors` (`InputError`: every failure, one line, exit 2, nothing written), `inputs`
+(+ `filecheck`: truncated files), `request`, `runs`, `pipeline`, `outputs`, `cli`. The names above are
+importable from the package; each loads its module on first use (PEP 562), so `ragrasp --help` and
+the argument checks of `ragrasp.inference.cli` never import torch (only `pipeline` does).
 """
+
+from importlib import import_module
+
+_WHERE = {
+    "InputError": "errors", "UserObject": "inputs", "check_object_args": "inputs", "check_table": "inputs",
+    "input_kind": "inputs", "load_user_object": "inputs", "GraspRequest": "request", "check_request": "request",
+    "check_run_types": "request", "Stage3Settings": "runs", "TrainedRun": "runs", "find_runs": "runs",
+    "resolve_run": "runs", "run_types": "runs", "stage3_settings": "runs", "check_outputs": "outputs",
+    "summary_text": "outputs", "write_outputs": "outputs", "GraspResult": "pipeline", "LoadedRun": "pipeline",
+    "grasp_object": "pipeline", "load_trained": "pipeline",
+}  # fmt: skip
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(import_module(f"ragrasp.inference.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'ragrasp.inference' has no attribute {name!r}")

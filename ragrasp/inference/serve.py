@@ -10,8 +10,9 @@ start-up, no imports, no run loading).
 - ``POST /grasp?name=FILE&OPTIONS``: the body is the mesh or cloud file; ``name`` is its file name (the
   extension says the format, the stem names the grasps). OPTIONS are `ragrasp grasp`'s, as query
   parameters: ``k``, ``type``, ``types``, ``tau``, ``table``, ``units``, ``up``, ``camera``, ``seed``,
-  ``verify=true``. They are parsed by the very argument parser of `ragrasp grasp` and the object and
-  request are built by `ragrasp.inference.cli.object_and_request`, so every input check is the CLI's.
+  ``size``, ``verify=true``. They are parsed by the very argument parser of `ragrasp grasp` and checked
+  by its functions (`check_args`, `load_user_object`, `check_table`, `check_run_types`), so every input
+  check is the CLI's.
 - Reply: JSON (default) with the grasps as rows (29-number poses in the object frame, ranked) and the
   frame metadata; or, with ``?format=parquet`` or ``Accept: application/vnd.apache.parquet``, the very
   Parquet file `ragrasp grasp -o g.parquet` writes.
@@ -72,7 +73,7 @@ def _grasp_parser() -> argparse.ArgumentParser:
 
 def request_argv(path: Path, out: Path, params: dict[str, list[str]]) -> list[str]:
     """``ragrasp grasp`` argv for the saved body at ``path`` and the query ``params`` (``name`` / ``format`` removed)."""
-    argv = ["grasp", str(path), "-o", str(out)]
+    argv = ["grasp", str(path), "-o", str(out), "--no-sheet", "--no-dgb"]
     for key, values in params.items():
         if key in ("name", "format"):
             continue
@@ -102,8 +103,10 @@ class GraspService:
 
     def __init__(self, run, storage_root: Path):
         from ragrasp.inference.pipeline import load_trained
+        from ragrasp.inference.runs import run_types, stage3_settings
 
         self.run, self.storage_root = run, Path(storage_root)
+        self.types, self.settings = run_types(run), stage3_settings(run)  # read once, as `run` reads them per call
         self.loaded = load_trained(run)
         self.parser = _grasp_parser()
         self.lock = threading.Lock()
@@ -119,9 +122,11 @@ class GraspService:
         (the message names the posted file by its ``name``, not the server's temporary copy)."""
         import pyarrow.parquet as pq
 
-        from ragrasp.inference.cli import object_and_request
+        from ragrasp.inference.cli import check_args
+        from ragrasp.inference.inputs import check_table, load_user_object
         from ragrasp.inference.outputs import write_outputs
         from ragrasp.inference.pipeline import grasp_object
+        from ragrasp.inference.request import check_run_types
 
         names = params.get("name") or [""]
         name = Path(names[-1]).name  # a bare file name: never a path on the server
@@ -135,7 +140,12 @@ class GraspService:
                 src.write_bytes(body)
                 args = self.parser.parse_args(request_argv(src, out, params))
                 t0 = time.perf_counter()
-                obj, req = object_and_request(args)
+                # the steps of `ragrasp.inference.cli.run`, with the run already resolved and loaded
+                c = check_args(args)
+                obj = load_user_object(args.input, args.units, args.up, args.camera, args.size)
+                check_table(obj, c.request.table_z)
+                check_run_types(c.request, self.run.name, self.types)
+                req = c.request.with_settings(self.settings)
                 obj.path = Path(name)  # the client's file, not our temporary copy (grasp file metadata)
                 with self.lock:
                     res = grasp_object(self.loaded, obj, req, storage_root=self.storage_root)
