@@ -1,5 +1,8 @@
 """The `ragrasp` command. Library calls only (no Prefect); `pipeline` runs the Prefect flow.
 
+Every heavy library is imported inside the sub-command that needs it, and arguments and `--profile`
+are checked before that, so `ragrasp --help` and argument errors cost a fraction of a second.
+
     ragrasp objects  --profile tiny                 build the object set, write its manifest
     ragrasp views    --profile tiny                 render partial point clouds into storage/
     ragrasp grasps   --profile tiny -o g.parquet    the built-in heuristic grasp set
@@ -9,6 +12,7 @@
     ragrasp evaluate ROOT --profile P                judge a store's unjudged grasps, verdicts -> its shards
     ragrasp export --root R -o OUT                  store -> DexGraspBench layout
     ragrasp grasp mesh.obj -o g.parquet             grasps for your own object (ragrasp.inference)
+    ragrasp serve --run R --port 8765               the same over local HTTP, run loaded once (robot cells)
     ragrasp pipeline --profile tiny [--runner dask --dask-address ADDR]   python -m flows.full_pipeline
     ragrasp bench evaluator                         python -m ragrasp.bench.evaluator
 """
@@ -74,6 +78,8 @@ def cmd_grasps(args) -> int:
 def cmd_evaluate(args) -> int:
     if _is_dataset_root(Path(args.grasps)):
         return _evaluate_store(args)
+    start = time.perf_counter()
+    out = _results_path(_grasp_path(args.grasps), Path(args.out) if args.out else None)  # before heavy imports
     from ragrasp.atomic import write_parquet
     from ragrasp.objects.library import build_object_set
     from ragrasp.sim.evaluator import evaluate_grasp_set
@@ -81,9 +87,7 @@ def cmd_evaluate(args) -> int:
     from ragrasp.sim.metrics import aggregate, per_scene
     from ragrasp.sim.report import metrics_markdown
 
-    start = time.perf_counter()
     prof = _profile(args)
-    out = _results_path(Path(args.grasps), Path(args.out) if args.out else None)
     grasps = load_grasp_set(args.grasps)
     objects = build_object_set(prof.objects).get
     with _progress_bar(len(grasps), "evaluate", quiet=args.quiet) as bar:
@@ -135,6 +139,14 @@ def evaluate_summary(results, wall_s: float, out: Path) -> str:
     return f"evaluated {n} grasps: {gsr}, wall {wall_s:.1f} s; per-grasp results -> {out}"
 
 
+def _grasp_path(value: str) -> Path:
+    """A missing grasp file fails before the profile and the simulator load (`load_grasp_set`'s message)."""
+    path = Path(value)
+    if not path.exists():
+        raise RagraspError(f"{path}: grasp file does not exist")
+    return path
+
+
 def _results_path(grasps: Path, out: Path | None) -> Path:
     """Where `evaluate` writes; refuses paths that would overwrite or pollute its input."""
     out = out if out is not None else grasps.with_suffix("").with_name(grasps.stem + "_results.parquet")
@@ -151,6 +163,7 @@ def _results_path(grasps: Path, out: Path | None) -> Path:
 
 
 def cmd_render(args) -> int:
+    _grasp_path(args.grasps)
     from ragrasp.objects.library import build_object_set
     from ragrasp.sim.grasp_set import load_grasp_set
     from ragrasp.sim.render import save_grasp_png
@@ -223,6 +236,7 @@ def pipeline_argv(args) -> list[str]:
 
 
 def cmd_pipeline(args) -> int:
+    _profile(args)  # a bad profile: one line and exit 2 here, not a traceback from the flow process
     return subprocess.call(pipeline_argv(args))
 
 
@@ -242,7 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_)
         p.set_defaults(fn=fn)
         if name not in ("bench",):
-            p.add_argument("--profile", default="tiny", help="profile name (tiny, demo, full) or YAML path")
+            p.add_argument("--profile", default="tiny", help="built-in profile name (tiny, gai, demo, full) or a path to a .yaml file")
         return p
 
     add("objects", cmd_objects, "build the object set and its Parquet manifest").add_argument("--out", "-o")
@@ -280,6 +294,9 @@ def build_parser() -> argparse.ArgumentParser:
     from ragrasp.inference.cli import add_parser as add_grasp_parser
 
     add_grasp_parser(sub)
+    from ragrasp.inference.serve import add_parser as add_serve_parser
+
+    add_serve_parser(sub)
     p = add("pipeline", cmd_pipeline, "run the Prefect full pipeline")
     p.add_argument("--runner", choices=("process", "dask"), help="override the profile's execution.runner")
     p.add_argument("--dask-address", metavar="ADDR", help="run the fan-outs on this Dask scheduler (tcp://host:8786)")
@@ -294,9 +311,13 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(join_dash_values(list(sys.argv[1:] if argv is None else argv)))
     try:
+        if getattr(args, "profile", None) is not None:  # a bad --profile fails here, before any heavy import
+            from ragrasp.profiles import find_profile
+
+            find_profile(args.profile)
         return args.fn(args)
     except RagraspError as exc:
-        print(f"ragrasp {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"ragrasp {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:  # a file where a folder is expected, permissions, a full disk: name the path
         where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
@@ -304,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
     """Errors print as one line (pydantic/config messages can span several)."""
     return " | ".join(line.strip() for line in str(exc).splitlines() if line.strip())
 
