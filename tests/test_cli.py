@@ -29,7 +29,8 @@ def test_cli_errors_are_clear(tmp_path, tiny_profile_yaml, capsys):
 def test_cli_export_then_import_round_trip(tmp_path, capsys):
     import numpy as np
 
-    from ragrasp.dataset.store import make_shard, read_shard, write_shard
+    from ragrasp.dataset.shard import make_shard
+    from ragrasp.dataset.store import read_shard, write_shard
 
     rng = np.random.default_rng(0)
     poses = np.zeros((3, 29))

@@ -11,7 +11,8 @@ import pyarrow as pa
 import pytest
 
 from ragrasp.dataset.fingerprint import valid_grasps_fingerprint
-from ragrasp.dataset.store import list_shards, make_shard, write_shard
+from ragrasp.dataset.shard import make_shard
+from ragrasp.dataset.store import list_shards, write_shard
 from ragrasp.models.data import TrajectoryDataset, training_cache_key
 from ragrasp.models.train_config import TrainConfig
 from ragrasp.testing import synthetic_fixture

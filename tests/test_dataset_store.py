@@ -15,16 +15,8 @@ from ragrasp.atomic import tmp_sibling
 from ragrasp.dataset import manifest as manifest_mod
 from ragrasp.dataset import store, zarr_io
 from ragrasp.dataset.schema import SCHEMA_VERSION, TYPE_NAMES, parse_type, type_folder, type_name
-from ragrasp.dataset.store import (
-    ShardData,
-    is_complete,
-    list_shards,
-    make_shard,
-    read_shard,
-    shard_dir,
-    with_evaluation,
-    write_shard,
-)
+from ragrasp.dataset.shard import ShardData, make_shard, with_evaluation
+from ragrasp.dataset.store import is_complete, list_shards, read_shard, shard_dir, write_shard
 from ragrasp.dataset.torch_dataset import GraspDataset
 from ragrasp.errors import GraspRecordError, StoreError
 

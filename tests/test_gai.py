@@ -15,7 +15,7 @@ from ragrasp.gai.retrieve import GraspBank, retrieve
 from ragrasp.gai.origin import origin_markdown, origin_table
 from ragrasp.gai.sampler import gai_candidates, gai_sample_to_store
 from ragrasp.models.completion import CompletionConfig, CompletionNet
-from ragrasp.models.grasp_model import GraspModelConfig, build_model
+from ragrasp.models.generators import build_model, model_config
 from ragrasp.models.sampling import parse_scene_id
 from ragrasp.models.training import synthetic_fixture
 from ragrasp.perception.store import read_views
@@ -59,7 +59,7 @@ def world(tmp_path_factory):
     root = tmp_path_factory.mktemp("gai")
     scenes = synthetic_fixture(root / "ds", root / "pc", n_objects=4, grasps_per_type=5, n_views=2, n_points_view=128)
     torch.manual_seed(0)
-    model = build_model(GraspModelConfig(**SMALL))
+    model = build_model(model_config(SMALL))
     model.set_completion(CompletionNet(CompletionConfig(n_coarse=32, fold_grid=2, feat_dim=32, fold_dim=8)))
     model.eval()
     clouds = SceneClouds(model, lambda s: read_views(root / "pc", s), n_points=64)

@@ -266,19 +266,6 @@ def test_conditioned_distribution_matches_the_model_calls():
         diff.condition(pts, types).latents(b.squeeze)
 
 
-def test_old_import_paths_still_work():
-    from ragrasp.models import diffusion, grasp_model, heads
-    from ragrasp.models.flow import ConditionalSO3R3Flow
-    from ragrasp.models.flow.so3 import geodesic_angle as g2
-    from ragrasp.models.nets.flow import ConditionalSO3R3Flow as F2
-
-    assert ConditionalSO3R3Flow is F2 and g2 is geodesic_angle and heads.pose_to_rt is pose_to_rt
-    assert grasp_model.GraspFlowModel is GraspFlowModel and diffusion.GraspDiffusionModel is GraspDiffusionModel
-    cfg = grasp_model.GraspModelConfig(kind="diffusion", **SMALL)
-    assert cfg == grasp_model.GraspModelConfig.model_validate({"kind": "diffusion", **SMALL}) and cfg.kind == "diffusion"
-    assert isinstance(make_model(), grasp_model.GraspModelBase)
-
-
 def test_sampler_bench_round_trip_reports_nan_as_a_failure():
     from ragrasp.bench.sampler import roundtrip, worst
 

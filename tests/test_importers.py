@@ -413,7 +413,8 @@ def test_bodex_like_grasps_with_negative_j3_and_thj1_import_without_clip(tmp_pat
 
 def test_our_stage0_data_round_trips_through_dgb_layout(tmp_path):
     """Synthesized grasps (and older ones left up to 0.01 rad past the limits) export -> import exactly."""
-    from ragrasp.dataset.store import ShardData, write_shard
+    from ragrasp.dataset.shard import ShardData
+    from ragrasp.dataset.store import write_shard
     from ragrasp.synthesis.shard import result_to_shard
     from ragrasp.synthesis.synthesizer import synthesize_scene
     from tests.shapes import cylinder_asset

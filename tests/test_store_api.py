@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from ragrasp.dataset.store import GraspStore, is_complete, list_shards, make_shard, read_shard, shard_dir
+from ragrasp.dataset.shard import make_shard
+from ragrasp.dataset.store import GraspStore, is_complete, list_shards, read_shard, shard_dir
 from ragrasp.errors import StoreError
 from ragrasp.perception.partial_cloud import PartialViews
 from ragrasp.perception.store import ViewStore, list_scenes, read_views, scene_dir

@@ -8,7 +8,7 @@ Modules, one job each:
 - `zarr_io`: one shard directory <-> Zarr v3 group (`open_shard`, `read_arrays`, `read_shard_dir`,
   `write_group`; the ``complete`` marker goes last).
 - `store`: the dataset-root layout: scene id -> path, listing, completeness, atomic `write_shard`,
-  `GraspStore`; re-exports `shard` and `zarr_io` so ``ragrasp.dataset.store`` stays the import path.
+  `GraspStore`.
 - `manifest`: the Parquet manifest over all shards (counts, success rates per type).
 - `fingerprint`: a content hash of the valid grasps (the training cache key's data part).
 - `torch_dataset`: `GraspDataset` (torch; imported lazily).
@@ -28,19 +28,9 @@ from ragrasp.dataset.importers import (
 )
 from ragrasp.dataset.manifest import build_manifest, read_manifest, type_success_rates
 from ragrasp.dataset.schema import SCHEMA_VERSION, TYPE_NAMES, parse_type, type_folder, type_name
-from ragrasp.dataset.store import (
-    Rejections,
-    ShardData,
-    is_complete,
-    iter_shards,
-    list_shards,
-    make_shard,
-    read_shard,
-    read_shard_dir,
-    shard_dir,
-    with_evaluation,
-    write_shard,
-)
+from ragrasp.dataset.shard import Rejections, ShardData, make_shard, with_evaluation
+from ragrasp.dataset.store import is_complete, iter_shards, list_shards, read_shard, shard_dir, write_shard
+from ragrasp.dataset.zarr_io import read_shard_dir
 
 def __getattr__(name: str):
     """`GraspDataset` is imported lazily: it pulls in torch, which store-only users do not need."""

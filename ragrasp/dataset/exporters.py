@@ -24,7 +24,9 @@ from ragrasp.atomic import atomic_path
 from ragrasp.errors import StoreError
 from ragrasp.hand.pose import to_dgb_pose
 from ragrasp.dataset.schema import UNTYPED, type_folder
-from ragrasp.dataset.store import ShardData, list_shards, read_shard, read_shard_dir
+from ragrasp.dataset.shard import ShardData
+from ragrasp.dataset.store import list_shards, read_shard
+from ragrasp.dataset.zarr_io import read_shard_dir
 
 _IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
 

@@ -18,7 +18,8 @@ from collections.abc import Iterable
 import numpy as np
 
 from ragrasp.dataset.shard import VERDICT_ARRAYS, training_rows
-from ragrasp.dataset.store import list_shards, read_arrays, shard_dir
+from ragrasp.dataset.store import list_shards, shard_dir
+from ragrasp.dataset.zarr_io import read_arrays
 
 __all__ = ["valid_grasps_fingerprint"]
 

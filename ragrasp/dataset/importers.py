@@ -51,7 +51,8 @@ from ragrasp.dataset.formats.dexonomy import read_dexonomy_file  # noqa: F401 - 
 from ragrasp.dataset.formats.dgb import read_dgb_file  # noqa: F401 - re-exported
 from ragrasp.dataset.manifest import build_manifest
 from ragrasp.dataset.schema import UNTYPED
-from ragrasp.dataset.store import ShardData, make_shard, read_shard, write_shard
+from ragrasp.dataset.shard import ShardData, make_shard
+from ragrasp.dataset.store import read_shard, write_shard
 from ragrasp.errors import GraspRecordError, ImportSourceError, RecordFormatError
 from ragrasp.hand.constants import JOINT_NAMES, POSE_DIM
 from ragrasp.objects.asset import scene_id as make_scene_id

@@ -33,7 +33,8 @@ import pyarrow.parquet as pq
 from ragrasp.atomic import write_parquet
 from ragrasp.errors import StoreError
 from ragrasp.dataset.schema import SCHEMA_VERSION, type_name
-from ragrasp.dataset.store import REJECTED_GROUP, list_shards, open_shard, shard_dir
+from ragrasp.dataset.store import list_shards, shard_dir
+from ragrasp.dataset.zarr_io import REJECTED_GROUP, open_shard
 
 MANIFEST_FILE = "manifest.parquet"
 SCENES_FILE = "manifest_scenes.parquet"

@@ -8,8 +8,7 @@ This module owns that layout: scene id -> path (`shard_dir`), listing and comple
 (`list_shards`, `is_complete`), and the root-level read / atomic write (`read_shard`,
 `write_shard`, `GraspStore`). What a shard holds is `ragrasp.dataset.shard` (`ShardData`,
 `Rejections`, `make_shard`, `with_evaluation`); how it is stored is `ragrasp.dataset.zarr_io`
-(`open_shard`, `read_arrays`, `read_shard_dir`). Both are re-exported here, so
-``from ragrasp.dataset.store import ...`` keeps working for every name.
+(`open_shard`, `read_arrays`, `read_shard_dir`); import those names from their own modules.
 
 Why this shape: a shard is the unit of work of Stage 0 (one Prefect task per object x scale), so
 one shard = one atomic write, and a crashed or re-run task can never corrupt another scene.
@@ -26,14 +25,13 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from ragrasp.atomic import publish_dir
-from ragrasp.dataset.shard import SAFE_NAME, Rejections, ShardData, make_shard, with_evaluation
-from ragrasp.dataset.zarr_io import REJECTED_GROUP, open_shard, read_arrays, read_shard_dir, write_group
+from ragrasp.dataset.shard import SAFE_NAME, ShardData
+from ragrasp.dataset.zarr_io import open_shard, read_shard_dir, write_group
 from ragrasp.errors import StoreError
 
 __all__ = [
-    "REJECTED_GROUP", "SHARDS_DIR", "SUFFIX", "GraspStore", "Rejections", "ShardData", "is_complete", "iter_shards",
-    "list_shards", "make_shard", "open_shard", "read_arrays", "read_shard", "read_shard_dir", "shard_dir",
-    "with_evaluation", "write_shard",
+    "SHARDS_DIR", "SUFFIX", "GraspStore", "is_complete", "iter_shards", "list_shards", "read_shard", "shard_dir",
+    "write_shard",
 ]  # fmt: skip
 
 SHARDS_DIR = "shards"

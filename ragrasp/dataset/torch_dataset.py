@@ -24,7 +24,8 @@ from torch.utils.data import Dataset
 
 from ragrasp.errors import StoreError
 from ragrasp.dataset.shard import VERDICT_ARRAYS, training_rows
-from ragrasp.dataset.store import list_shards, read_arrays, shard_dir
+from ragrasp.dataset.store import list_shards, shard_dir
+from ragrasp.dataset.zarr_io import read_arrays
 
 N_POINTS = 1024
 ViewsFor = Callable[[str], object]

@@ -28,7 +28,8 @@ import torch
 
 from ragrasp.dataset.manifest import EVALUATOR_STAGE
 from ragrasp.dataset.schema import type_folder
-from ragrasp.dataset.store import is_complete, list_shards, make_shard, read_shard, write_shard
+from ragrasp.dataset.shard import make_shard
+from ragrasp.dataset.store import is_complete, list_shards, read_shard, write_shard
 from ragrasp.gai.conditioning import SceneClouds
 from ragrasp.gai.config import Stage1Config
 from ragrasp.perception.partial_cloud import derive_seed

@@ -30,7 +30,8 @@ import pyarrow.compute as pc
 
 from ragrasp.atomic import write_parquet, write_text
 from ragrasp.dataset.schema import type_name
-from ragrasp.dataset.store import read_shard, with_evaluation, write_shard
+from ragrasp.dataset.shard import with_evaluation
+from ragrasp.dataset.store import read_shard, write_shard
 from ragrasp.models.sampling import Mode, sample_to_store
 from ragrasp.sim.grasp_set import GraspSet
 from ragrasp.sim.metrics import aggregate
@@ -244,7 +245,7 @@ def build_heuristic_fixture(
     grasps (`ragrasp.synthesis.heuristic.power_grasps`), evaluate them, and store all of them with
     their verdicts as source ``synth`` (type ``type_id``, Large_Diameter by default; the heuristic
     has no taxonomy). Only the evaluator-valid ones are training data. Returns per-scene counts."""
-    from ragrasp.dataset.store import make_shard
+    from ragrasp.dataset.shard import make_shard
     from ragrasp.perception.store import ensure_views
     from ragrasp.sim.evaluator import evaluate_grasp_set
     from ragrasp.synthesis.heuristic import power_grasps

@@ -28,8 +28,9 @@ import numpy as np
 import torch
 
 from ragrasp.dataset.schema import type_folder
-from ragrasp.dataset.store import ShardData, is_complete, make_shard, write_shard
-from ragrasp.models.grasp_model import GraspModelBase
+from ragrasp.dataset.shard import ShardData, make_shard
+from ragrasp.dataset.store import is_complete, write_shard
+from ragrasp.models.generators import GraspGenerator
 from ragrasp.perception.partial_cloud import derive_seed
 
 __all__ = ["SampleReport", "load_scene_points", "parse_scene_id", "resolve_model", "sample_to_store", "samples_shard"]
@@ -61,9 +62,9 @@ def parse_scene_id(scene_id: str) -> tuple[str, float]:
     return oid, int(rest) / 1000.0
 
 
-def resolve_model(model: GraspModelBase | str | os.PathLike, n_points: int | None = None) -> tuple[GraspModelBase, int, str]:
+def resolve_model(model: GraspGenerator | str | os.PathLike, n_points: int | None = None) -> tuple[GraspGenerator, int, str]:
     """(model, n_points, tag) from a model or a checkpoint path (n_points from its TrainConfig)."""
-    if isinstance(model, GraspModelBase):
+    if isinstance(model, GraspGenerator):
         return model, int(n_points or 1024), model.cfg.version_hash()
     from ragrasp.models.training import load_model
 
@@ -101,7 +102,7 @@ def _types_for(type_ids: Iterable[int] | Mapping[str, Iterable[int]], scene_id: 
 
 
 def sample_to_store(
-    model: GraspModelBase | str | os.PathLike,
+    model: GraspGenerator | str | os.PathLike,
     scene_ids: Iterable[str],
     out_root: str | os.PathLike,
     pointcloud_root: str | os.PathLike | None = None,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ragrasp.dataset.store import ShardData, make_shard
+from ragrasp.dataset.shard import ShardData, make_shard
 from ragrasp.objects.asset import ObjectAsset
 from ragrasp.synthesis.synthesizer import SynthesisResult
 

@@ -34,7 +34,8 @@ def synthetic_fixture(
     Views are random-camera-visible faces of the box surface. Grasps are flagged as source successes
     (source ``synth``), so they are all training data.
     """
-    from ragrasp.dataset.store import make_shard, write_shard
+    from ragrasp.dataset.shard import make_shard
+    from ragrasp.dataset.store import write_shard
     from ragrasp.hand.kinematics import joint_limits
     from ragrasp.perception.partial_cloud import PartialViews
     from ragrasp.perception.store import write_views

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ragrasp.models.heads import pose_to_rt
+from ragrasp.models.nets.heads import pose_to_rt
 from ragrasp.models.training import TrainConfig, load_checkpoint, load_model, synthetic_fixture, train_model
 
 TINY = dict(batch_size=8, n_points=64, val_every=3, val_batches=1, ckpt_every=4,
