@@ -33,8 +33,8 @@ from ragrasp.das import (
     write_table2,
 )
 from ragrasp.das.data import LEDGER_SCHEMA
-from ragrasp.das.experiment import held_out_metrics
-from ragrasp.das.synthetic import synthetic_type_data
+from ragrasp.studies.das_experiment import held_out_metrics
+from ragrasp.studies.das_synthetic import synthetic_type_data
 from ragrasp.das.train import LOSSES_NAME, PLOT_NAME, selector_targets
 from ragrasp.retrieval.index import RetrievalIndex
 
@@ -438,7 +438,7 @@ def test_operating_points_task_chooses_tau_on_training_objects_only(tmp_path):
 def test_validate_cli_on_a_synthetic_ledger(tmp_path, capsys):
     import json
 
-    from ragrasp.das.validate import main
+    from ragrasp.studies.das_validate import main
 
     assert main(["--synthetic", "0.35", "--out", str(tmp_path), "--set", "max_iter=5", "hidden=8", "head_hidden=4",
                  "weight_decay=0", "--variants", "relative", "relative_threshold0.8"]) == 0  # fmt: skip

@@ -15,7 +15,7 @@ from ragrasp.dataset.shard import make_shard
 from ragrasp.dataset.store import list_shards, write_shard
 from ragrasp.models.data import TrajectoryDataset, training_cache_key
 from ragrasp.models.train_config import TrainConfig
-from ragrasp.testing import synthetic_fixture
+from ragrasp.testing.fixtures import synthetic_fixture
 
 pytestmark = pytest.mark.usefixtures("torch_one_thread")
 

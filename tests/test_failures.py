@@ -19,7 +19,8 @@ from prefect import flow, task
 from prefect.task_runners import ThreadPoolTaskRunner
 
 
-from tasks.common import ProcessLockManager, _boot_id, _start_ticks, cached_options, with_storage
+from tasks.common import cached_options, with_storage
+from tasks.locks import PREFECT_TESTED, PRIVATE_HOOKS, ProcessLockManager, _boot_id, _start_ticks
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -80,6 +81,32 @@ def test_reused_pid_and_other_boot_are_stale_other_hosts_are_not(tmp_path):
     mgr = ProcessLockManager(locks)
     assert not mgr.is_locked("reused") and not mgr.is_locked("reboot") and not mgr.is_locked("old-prefect")
     assert mgr.is_locked("remote") and mgr.is_locked("prefect")
+
+
+def test_lock_expiry_written_by_us_is_read_back_by_prefect_and_expires(tmp_path):
+    """The lock file's expiration (stdlib datetime, ISO text) is parsed by Prefect's own reader, and a
+    lock past it is free: a format Prefect could not read would raise or never expire."""
+    locks = tmp_path / "locks"
+    mgr = ProcessLockManager(locks)
+    assert mgr.acquire_lock("k", "me", hold_timeout=0.2)
+    info = ProcessLockManager(locks)._get_lock_info("k", use_cache=False)
+    assert info["expiration"] is not None and info["expiration"].tzinfo is not None
+    time.sleep(0.3)
+    other = ProcessLockManager(locks)
+    assert other.acquire_lock("k", "someone-else", acquire_timeout=0.5) and other.is_lock_holder("k", "someone-else")
+
+
+def test_the_prefect_internals_the_lock_manager_overrides_are_the_tested_release(tmp_path):
+    """tasks.locks overrides private helpers of Prefect's FileSystemLockManager; on another Prefect
+    release they may change meaning silently. This fails first, naming the module to re-check."""
+    import prefect
+    from prefect.locking.filesystem import FileSystemLockManager
+
+    assert prefect.__version__ == PREFECT_TESTED, (
+        f"Prefect {prefect.__version__} is installed, tasks/locks.py was checked against {PREFECT_TESTED}: "
+        "re-read FileSystemLockManager's private helpers, then update PREFECT_TESTED")
+    plain = FileSystemLockManager(tmp_path)
+    assert all(hasattr(plain, name) for name in PRIVATE_HOOKS), [n for n in PRIVATE_HOOKS if not hasattr(plain, n)]
 
 
 # ------------------------------------------------------------------------------------------------

@@ -228,7 +228,7 @@ def test_sampling_excludes_validation_objects_from_retrieval(world, tmp_path):
 
 
 def test_validation_split_and_setting_parser():
-    from ragrasp.gai.tune import parse_setting, validation_split
+    from ragrasp.studies.gai_tune import parse_setting, validation_split
 
     objs = [f"o{i}" for i in range(12)] * 2  # two scales per object
     v = validation_split(objs, 0.25, seed=0)
@@ -247,12 +247,13 @@ def test_validation_split_and_setting_parser():
 
 
 def test_validation_run_profile_excludes_the_parents_held_out_objects(tmp_path, capsys):
-    """`python -m ragrasp.gai.validation_run` writes a loadable profile: the parent's objects minus
+    """`python -m ragrasp.studies.gai_validation_run` writes a loadable profile: the parent's objects minus
     exactly the parent's held-out ones, only the stages Stage III tuning needs, and `tune --unseen`
     refuses a profile that excludes nothing (it would be a run whose held-out objects are real ones)."""
     from ragrasp.config import load_profile
-    from ragrasp.gai import tune, validation_run
     from ragrasp.objects.library import raw_objects
+    from ragrasp.studies import gai_tune as tune
+    from ragrasp.studies import gai_validation_run as validation_run
 
     parent = load_profile("demo")
     out = tmp_path / "demo_val.yaml"

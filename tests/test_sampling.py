@@ -16,7 +16,7 @@ from ragrasp.models.sampling import load_scene_points, parse_scene_id, sample_to
 from ragrasp.models.training import TrainConfig, train_model
 from ragrasp.perception.partial_cloud import PartialViews
 from ragrasp.perception.store import read_views, write_views
-from ragrasp.testing import synthetic_fixture
+from ragrasp.testing.fixtures import synthetic_fixture
 
 SMALL = {"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,
          "diffusion_hidden": (16, 16),

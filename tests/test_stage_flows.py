@@ -195,7 +195,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert bench["seconds_1"] > 0 and bench["seconds_2"] > 0
 
     # Stage III settings are chosen on a validation split of training objects, never on held-out ones
-    from ragrasp.gai.tune import RetrievalSetting, TunedRun, run_held_out, run_validation
+    from ragrasp.studies.gai_tune import RetrievalSetting, TunedRun, run_held_out, run_validation
 
     tuned = TunedRun(prof, workers=1)
     setting = RetrievalSetting(1, "jitter", 0.2)
@@ -209,12 +209,12 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert len({r["n_grasps"] for r in held_rows.values()}) == 1 and held_rows["Base"]["diff_vs_Base"] == 0.0
     assert held_rows["Base+Comp"]["diff_vs_Base+Comp"] == 0.0 and "comp_diff_lo" in held_rows["Base"]
 
-    # a validation run (ragrasp.gai.validation_run) is this profile minus exactly this run's held-out objects; its
+    # a validation run (ragrasp.studies.gai_validation_run) is this profile minus exactly this run's held-out objects; its
     # own split then holds out training objects only, and --unseen compares settings on those
     import yaml
 
-    from ragrasp.gai.tune import best_setting, run_unseen
-    from ragrasp.gai.validation_run import parent_held_out_objects, validation_profile
+    from ragrasp.studies.gai_tune import best_setting, run_unseen
+    from ragrasp.studies.gai_validation_run import parent_held_out_objects, validation_profile
     from ragrasp.objects.library import build_object_set
 
     assert parent_held_out_objects(prof) == sorted(held)  # computed from the object set = the training stage's split
@@ -236,7 +236,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
 
     # a DAS head-1 variant is measured on held-out scenes the way Stage II measures its DAS: the default variant
     # ("relative" = Stage II's own settings and seed) retrained outside Stage II reproduces Stage II's tau = 1 grasps
-    from ragrasp.stage2.held_out import measure_variant
+    from ragrasp.studies.stage2_held_out import measure_variant
 
     das_rows, das_out = measure_variant(prof, "relative", 1.0, "exact", workers=1)
     das_rows = {r["method"]: r for r in das_rows.to_pylist()}

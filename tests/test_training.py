@@ -22,7 +22,7 @@ from ragrasp.models.training import (
     training_cache_key,
 )
 from ragrasp.perception.store import read_views
-from ragrasp.testing import synthetic_fixture
+from ragrasp.testing.fixtures import synthetic_fixture
 
 TINY = dict(batch_size=8, n_points=64, val_every=3, val_batches=1, ckpt_every=4,
             model={"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,

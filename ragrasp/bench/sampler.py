@@ -92,7 +92,7 @@ def train_small(preset: str, iters: int, batch: int, seed: int, workdir: Path):
     """A model of the preset's architecture trained briefly on the synthetic store: (model, clouds, types)."""
     from ragrasp.models.training import load_model, train_model
     from ragrasp.perception.store import read_views
-    from ragrasp.testing import synthetic_fixture
+    from ragrasp.testing.fixtures import synthetic_fixture
 
     ds, pc = workdir / "ds", workdir / "pc"
     scenes = synthetic_fixture(ds, pc, n_objects=4, type_ids=(1, 2, 3), grasps_per_type=16, n_views=2,

@@ -18,9 +18,10 @@ Owns:
                   (GSR and D against τ, Parquet + PNG);
   * ``validate``  settings and τ chosen on a validation split of the *training* objects (no simulation,
                   no held-out data): `operating_points` gives Table 2's "Ours(div)" / "Ours(succ)" τ;
-                  ``python -m ragrasp.das.validate`` compares head-1 target variants on a finished run;
-  * ``synthetic`` / ``experiment``  synthetic ledgers with a known truth and the head-1 target
-                  experiment (relative vs soft vs thresholded, high- and low-success regimes; ``python -m ragrasp.das.experiment``).
+                  ``python -m ragrasp.studies.das_validate`` compares head-1 target variants on a finished run.
+
+Studies of the method (synthetic ledgers with a known truth, the head-1 target experiment) live in
+`ragrasp.studies` (``das_synthetic``, ``das_experiment``); this package never imports them.
 
 Must not import: Prefect, ``flows``, ``tasks``, nor the grasp-model training / sampling code (the
 pipeline wires this library in, never the other way round). It reads ``ragrasp.retrieval``

@@ -38,7 +38,7 @@ class SelectorConfig(Versioned, BaseModel):
     #: success *relative to the object's best type*, which keeps τ meaningful when absolute rates are
     #: low), the scene's own success rates ("soft"), 1[rate >= head1_bar] ("threshold") or
     #: 1[rate >= head1_bar x best rate] ("relative_threshold": binary "feasible" labels, the paper's
-    #: wording, on the relative scale); measured in `ragrasp.das.experiment` and `ragrasp.das.validate`
+    #: wording, on the relative scale); measured in `ragrasp.studies.das_experiment` and `ragrasp.studies.das_validate`
     head1_targets: Literal["soft", "threshold", "relative", "relative_threshold"] = "relative"
     head1_bar: float = Field(0.5, gt=0, lt=1)
     hidden: int = Field(256, ge=4)

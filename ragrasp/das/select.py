@@ -12,13 +12,13 @@ float32 implementation (and presumably the paper's): float32 rounds the sigmoid 
 above ~16.6, so τ = 1.0 then admits the types the net is *extremely* confident about, a set that
 grows with training length and shrinks with weight decay, i.e. a saturation artefact rather than
 a calibrated probability. Both modes are deterministic; `saturation_logit` gives the float32 cutoff.
-Measured with `ragrasp.das.validate` (validation split of training objects): on the gai run and on
+Measured with `ragrasp.studies.das_validate` (validation split of training objects): on the gai run and on
 a synthetic ledger at our success level, float32 τ = 1.0 equals head 2 after the profiles' schedule
 and after 4x that schedule without weight decay, for relative and for binary (``relative_threshold``)
 targets; only 20 000 iterations at constant lr without weight decay (synthetic, binary targets)
 pushed held-out logits to ~90, and float32 τ = 1.0 then admitted 2.1-2.4 types per object instead
 of 2.0 at similar expected success, i.e. the paper's τ = 1.0 behaviour appears with training length
-(``python -m ragrasp.das.validate --synthetic 0.35 --out DIR --set max_iter=20000 lr_min=0.001
+(``python -m ragrasp.studies.das_validate --synthetic 0.35 --out DIR --set max_iter=20000 lr_min=0.001
 weight_decay=0 --variants relative_threshold0.8 relative_threshold0.5``).
 
 Every selector maps (test_features (m, F), s_retrieved (m, T), n_grasps, seed[, scene_ids]) to

@@ -5,15 +5,15 @@ Targets from each training scene's *own* ledger rates r (T,), NaN where a type w
 * head 1 (BCE with logits), ``relative`` (the default) or ``soft``, see below. ``soft`` = r itself, so sigmoid(head 1) estimates the success rate and
   τ thresholds an estimated rate, as the paper describes τ; ``threshold`` = 1[r >= head1_bar] (the
   rejected alternative: τ in [0.3, 0.9] then hardly changes the candidate set, measured in
-  `ragrasp.das.experiment`); ``relative`` = r / max_t r (0 where nothing succeeded): "this type
+  `ragrasp.studies.das_experiment`); ``relative`` = r / max_t r (0 where nothing succeeded): "this type
   succeeds at least a fraction τ as often as the object's best type". Soft targets make τ an absolute
   success bar, so where every rate is low (our Stage I: 7-33 % per type) no type ever reaches
   τ >= 0.5 and DAS collapses to its head 2; relative targets keep the τ sweep meaningful there and
-  match soft targets where rates are high (`ragrasp.das.experiment`, both regimes), hence the default.
+  match soft targets where rates are high (`ragrasp.studies.das_experiment`, both regimes), hence the default.
   ``relative_threshold`` = 1[r >= head1_bar x max_t r] (0 where nothing succeeded): binary
   "feasible" labels as the paper words head 1, on the relative scale; trained without weight decay
   its confident logits pass float32 saturation, so float32 τ = 1.0 admits several types
-  (`ragrasp.das.validate` compares it with the default on a validation split of training objects).
+  (`ragrasp.studies.das_validate` compares it with the default on a validation split of training objects).
   NaN entries are masked out of the loss.
 * head 2 (CE): a uniform distribution over the types that tie for the scene's highest rate; a
   scene whose best rate is 0 (nothing succeeded) carries no "most probable type" and is weighted 0.

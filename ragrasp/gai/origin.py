@@ -6,6 +6,9 @@ random fill, a GAI row measures Base sampling, not retrieval; if it keeps retrie
 more often than random ones, retrieval is hurting. This table separates the two: per origin
 (``retrieved`` / ``random``, and ``all``), kept grasps and their grasp success rate. Sampled shards
 record the origin of every kept grasp in their ``origin`` attribute (`ragrasp.gai.sampler`).
+
+The run report's origin table is built here; the command that prints it for a finished run (and
+re-samples runs whose shards predate origin records) is the study `ragrasp.studies.gai_origin`.
 """
 
 from __future__ import annotations
@@ -77,67 +80,3 @@ def origin_markdown(tables: list[pa.Table]) -> str:
                  fmt(pooled["random"]), fmt(all_)]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def _resampled_origins(prof, samples_root: Path, bank_root: Path, out_root: Path) -> Path:
-    """Re-run GAI sampling (no simulation) for a run whose shards predate origin records, into
-    ``out_root``; refuses unless every re-sampled squeeze pose equals the stored one bit for bit (then the
-    origins belong to exactly the grasps the run evaluated)."""
-    from ragrasp.gai.conditioning import comp_model_with_tag, scene_features
-    from ragrasp.gai.retrieve import GraspBank
-    from ragrasp.gai.sampler import gai_sample_to_store
-    from ragrasp.retrieval.index import RetrievalIndex
-
-    scenes = [s for s in list_shards(samples_root) if is_complete(samples_root, s)]
-    first = read_shard(samples_root, scenes[0])
-    want_tag = first.attrs["model"]
-    _, net, tag, clouds = comp_model_with_tag(prof.run_dir / "models", want_tag, prof.pointcloud_root)
-    bank = GraspBank(bank_root, RetrievalIndex.load(prof.run_dir / "gai" / "index"))
-    feats = dict(zip(scenes, scene_features(net, clouds, scenes)))
-    types = sorted({int(t) for t in first.type_id})
-    gai_sample_to_store(net, tag, clouds, bank, feats, types, out_root, n=int(first.attrs["n_candidates"]),
-                        keep=int(first.attrs["keep"]), n_retr=int(first.attrs["n_retr"]), seed=int(first.attrs["seed"]),
-                        source_name=str(first.attrs["retrieval"]), overwrite=True)  # fmt: skip
-    for sid in scenes:
-        if not np.array_equal(read_shard(out_root, sid).squeeze, read_shard(samples_root, sid).squeeze):
-            raise RuntimeError(f"{sid}: re-sampled grasps differ from {samples_root} (other code or model)")
-    return out_root
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m ragrasp.gai.origin --profile demo [--storage-root DIR]``: the origin table of a
-    finished run; the last line is JSON (kept share and GSR per origin, pooled, per retrieval row)."""
-    import argparse
-    import json
-    import tempfile
-
-    import pyarrow.parquet as pq
-    import torch
-
-    from ragrasp.config import load_profile
-
-    torch.set_num_threads(1)
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--profile", default="tiny")
-    ap.add_argument("--storage-root", default=None, help="the run's storage root (default: the profile's)")
-    a = ap.parse_args(argv)
-    prof = load_profile(a.profile, {"storage_root": a.storage_root} if a.storage_root else None)
-    gai = prof.run_dir / "gai"
-    banks = {"samples_gt_ret": prof.dataset_root, "samples_gai": gai / "dsucc"}  # where each row retrieved from
-    tables = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for samples, results, method in RETRIEVAL_ROWS:
-            bank_root = banks[samples]
-            root = gai / samples
-            if not kept_origins(root):
-                root = _resampled_origins(prof, root, bank_root, Path(tmp) / samples)
-            tables.append(origin_table(root, pq.read_table(gai / results), method))
-    print(origin_markdown(tables))
-    pooled = {t.column("method")[0].as_py(): {r["origin"]: {"n_kept": r["n_kept"], "gsr": r["gsr"]}
-                                              for r in t.to_pylist() if r["type_id"] == -1} for t in tables}  # fmt: skip
-    print(json.dumps(pooled))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

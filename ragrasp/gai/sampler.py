@@ -132,7 +132,7 @@ def gai_sample_to_store(model, tag: str, clouds: SceneClouds, bank: GraspBank, t
     ``k * n // keep`` candidates, so every scene ranks the same budget whatever the selector chose.
     Retrieval never returns a grasp of the test scene's own object (a held-out object is never in the
     index; the exclusion makes that hold for any index a caller passes), nor one of ``exclude_objects``
-    (a validation split of training objects, `ragrasp.gai.tune`). ``fill`` / ``jitter``: `gai_candidates`."""
+    (a validation split of training objects, `ragrasp.studies.gai_tune`). ``fill`` / ``jitter``: `gai_candidates`."""
     excluded = tuple(exclude_objects)
     out_root = Path(out_root)
     report = GaiReport(out_root)

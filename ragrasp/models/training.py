@@ -91,7 +91,7 @@ def list_snapshots(out_dir: str | os.PathLike) -> list[tuple[int, Path]]:
 
 def __getattr__(name: str):
     if name == "synthetic_fixture":  # moved to ragrasp.testing (imported lazily: tests only)
-        from ragrasp.testing import synthetic_fixture
+        from ragrasp.testing.fixtures import synthetic_fixture
 
         return synthetic_fixture
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -50,7 +50,7 @@ class ObjectSetConfig(BaseModel):
     decomposition_cache: folder of cached CoACD results; a profile sets `<storage_root>/cache/
         decomposition` (everything a run writes stays under its storage root).
     exclude: object ids left out of the set (every scale), e.g. another run's held-out objects, so
-        that a validation run (`ragrasp.gai.validation_run`) never sees them; an id the source does
+        that a validation run (`ragrasp.studies.gai_validation_run`) never sees them; an id the source does
         not produce is an error, not a silent no-op.
     """
 

@@ -35,7 +35,7 @@ stage1:
   n_pred: 10
   candidates_factor: 10
 stage3:
-  # n_retr / fill / jitter: the Stage3Config defaults (10 retrieved, jittered fill; chosen by ragrasp.gai.tune)
+  # n_retr / fill / jitter: the Stage3Config defaults (10 retrieved, jittered fill; chosen by ragrasp.studies.gai_tune)
   bootstrap: 1000
 stage2:
   selector: {max_iter: 1000, val_fraction: 0.0}

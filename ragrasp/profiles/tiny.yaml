@@ -32,7 +32,7 @@ stage1:
   n_pred: 4
   candidates_factor: 5
 stage3:
-  # n_retr / fill / jitter: the Stage3Config defaults (10 retrieved, jittered fill; chosen by ragrasp.gai.tune)
+  # n_retr / fill / jitter: the Stage3Config defaults (10 retrieved, jittered fill; chosen by ragrasp.studies.gai_tune)
   bootstrap: 200
 stage2:
   selector: {max_iter: 200, val_fraction: 0.0, ckpt_every: 100, val_every: 50}

@@ -4,7 +4,3 @@ clouds, squared-L2 distances, per-query rankings and the retrieved successful gr
 Owns: the retrieval index (features + scene ids) and `retrieve` over a D^succ store. Must not import
 Prefect, the flows, or the type selector (DAS reads the index, never the other way round).
 """
-
-from ragrasp.retrieval.index import RetrievalIndex
-
-__all__ = ["RetrievalIndex"]

@@ -5,7 +5,3 @@ imports only the stores and the hand model) and `model_fingerprint` (a command t
 training runs' losses and samples to compare two checkouts; it sits on top of
 `ragrasp.models.training` and is not imported here). Must not import Prefect.
 """
-
-from ragrasp.testing.fixtures import synthetic_fixture
-
-__all__ = ["synthetic_fixture"]

@@ -12,7 +12,7 @@ pick once on the finished run's held-out scenes, the way Stage II measures its o
    single-label and DAS τ = 1.0 rows, read from Stage II's results (found by plan hash, so they are
    the very grasps Stage II simulated; a missing one means the run's Stage II is not finished).
 
-``python -m ragrasp.stage2.held_out --profile demo --variant relative_threshold0.5_saturating``
+``python -m ragrasp.studies.stage2_held_out --profile demo --variant relative_threshold0.5_saturating``
 writes ``<run>/das/head1_variants/held_out_<variant>_tau<τ>_<mode>/table2.{md,parquet}`` and prints
 the rows as JSON (last line). Per-grasp results are kept; a rerun with the same inputs reuses them.
 """
@@ -54,7 +54,7 @@ def measure_variant(prof, variant: str, tau: float = 1.0, mode: str = "float32",
     import torch
 
     from ragrasp.gai.conditioning import scene_features
-    from ragrasp.gai.tune import RetrievalSetting, TunedRun
+    from ragrasp.studies.gai_tune import RetrievalSetting, TunedRun
     from ragrasp.validation import validate_config
 
     if variant not in VARIANTS:
@@ -86,7 +86,7 @@ def measure_variant(prof, variant: str, tau: float = 1.0, mode: str = "float32",
                                                                (), out, plan=plan)  # fmt: skip
     pq_path, md_path = write_table2(rows, out, n_boot=prof.stage3.bootstrap, seed=seed)
     note = (f"\n{len(scenes)} held-out scenes. The variant and its τ reading were chosen on the validation split of "
-            "training objects (`python -m ragrasp.das.validate`: the run's das/head1_variants/validation.md); this is its "
+            "training objects (`python -m ragrasp.studies.das_validate`: the run's das/head1_variants/validation.md); this is its "
             "one measurement on held-out objects. The (run) rows are Stage II's own grasps.\n")  # fmt: skip
     write_text(md_path.read_text() + note, md_path)
     return pq.read_table(pq_path), out

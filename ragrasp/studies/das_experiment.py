@@ -1,16 +1,16 @@
 """Head-1 targets (relative, soft or thresholded rates), measured on synthetic ledgers with known truth.
 
-``python -m ragrasp.das.experiment [--seeds 0 1 2] [--out DIR]`` trains, per seed, a DAS selector
+``python -m ragrasp.studies.das_experiment [--seeds 0 1 2] [--out DIR]`` trains, per seed, a DAS selector
 with soft head-1 targets, one with targets 1[rate >= 0.5], a soft one retrieving k = 3 objects,
 and the single-label baseline on the
-same synthetic Stage I ledger (`ragrasp.das.synthetic`), then on held-out objects sweeps τ and
+same synthetic Stage I ledger (`ragrasp.studies.das_synthetic`), then on held-out objects sweeps τ and
 reports, per selector and τ: top-type accuracy (share of grasps given the truly best type), mean
 true success of the chosen types (the expected GSR), distinct types per object, and head-1
 calibration (mean |sigmoid - true rate|). The last line is JSON. Honest numbers: nothing here is
 simulated grasping; it checks which target makes τ behave as the paper describes (a threshold on
 the success probability that trades success for diversity smoothly).
 
-Measured (``python -m ragrasp.das.experiment --seeds 0 1 2``, 1500 iterations, 60 training / 30
+Measured (``python -m ragrasp.studies.das_experiment --seeds 0 1 2``, 1500 iterations, 60 training / 30
 held-out objects x 3 scales, 8 types, 10 grasps per scene; means over the 3 seeds; "success" is
 the mean true success probability of the chosen types, "types" distinct types per object):
 
@@ -34,7 +34,7 @@ beat thresholded targets; k = 3 neighbours is within noise of k = 1, so k = 1 (t
 Low success rates (our real Stage I: 7-33 % per type) break soft targets: head 1 then estimates rates
 below 0.5 everywhere, no τ in the paper's sweep admits a type and DAS is its head 2. ``relative``
 targets (each rate over the object's best, `ragrasp.das.train`) keep the sweep working. Measured
-(``python -m ragrasp.das.experiment --seeds 0 --max-iter 800 --rate-scale R --selectors das_soft
+(``python -m ragrasp.studies.das_experiment --seeds 0 --max-iter 800 --rate-scale R --selectors das_soft
 das_relative single``; success % / types per object, exact τ):
 
 | τ | R = 0.35: soft | R = 0.35: relative | R = 1.0: soft | R = 1.0: relative |
@@ -66,7 +66,7 @@ import pyarrow as pa
 from ragrasp.das.data import retrieved_rates
 from ragrasp.das.model import SelectorConfig
 from ragrasp.das.select import DasSelector, RandomSelector, SingleLabelSelector, TypeSelector
-from ragrasp.das.synthetic import SyntheticTypeData, synthetic_type_data
+from ragrasp.studies.das_synthetic import SyntheticTypeData, synthetic_type_data
 from ragrasp.das.train import load_selector, train_selector
 from ragrasp.das.validate import chosen_rates, plan_types_per_object
 

@@ -1,4 +1,4 @@
-"""flows.fingerprint: equal content in two storage roots digests equal (wall times, absolute paths
+"""ragrasp.studies.fingerprint: equal content in two storage roots digests equal (wall times, absolute paths
 and writer metadata left out); any changed value, row or scene is reported with its file."""
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ def _run(root: Path, gsr: float = 50.0, wall: float = 1.0, extra_row: bool = Fal
 
 
 def test_same_content_in_two_roots_matches(tmp_path, capsys):
-    from flows.fingerprint import fingerprint_run, main
+    from ragrasp.studies.fingerprint import fingerprint_run, main
 
     a, b = _run(tmp_path / "a", wall=1.0), _run(tmp_path / "b", wall=7.5)
     fa, fb = fingerprint_run(a), fingerprint_run(b)
@@ -43,7 +43,7 @@ def test_same_content_in_two_roots_matches(tmp_path, capsys):
 
 @pytest.mark.parametrize("change", [dict(gsr=50.0 + 1e-9), dict(gsr=51.0), dict(extra_row=True)])
 def test_a_changed_value_or_row_differs_and_names_the_file(tmp_path, capsys, change):
-    from flows.fingerprint import fingerprint_run, main
+    from ragrasp.studies.fingerprint import fingerprint_run, main
 
     a, b = _run(tmp_path / "a"), _run(tmp_path / "b", **change)
     fa, fb = fingerprint_run(a), fingerprint_run(b)
@@ -56,7 +56,7 @@ def test_a_changed_value_or_row_differs_and_names_the_file(tmp_path, capsys, cha
 
 
 def test_missing_run_folder_is_a_clear_error(tmp_path, capsys):
-    from flows.fingerprint import main
+    from ragrasp.studies.fingerprint import main
 
     assert main([str(tmp_path / "nope")]) == 2
     assert "not a run folder" in capsys.readouterr().err

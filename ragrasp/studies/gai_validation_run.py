@@ -1,6 +1,6 @@
 """A validation *run* for Stage III settings: the parent profile's training objects only, split again.
 
-Why: the in-run validation split of `ragrasp.gai.tune` reuses the finished run's flow and D^succ,
+Why: the in-run validation split of `ragrasp.studies.gai_tune` reuses the finished run's flow and D^succ,
 which were trained on (and collected from) the validation objects themselves, so random latents fit
 those objects unusually well and every retrieval setting looks worse there than it is on unseen
 objects. A validation run removes that bias at the price of a second pipeline run: it is the
@@ -9,9 +9,9 @@ own split rule holds out a part of the parent's training objects, and the valida
 completion network, D^succ and retrieval index never see that part -- the situation of the parent's
 held-out objects, without reading any of them.
 
-    python -m ragrasp.gai.validation_run --profile demo     # writes storage/profiles/demo_val.yaml
+    python -m ragrasp.studies.gai_validation_run --profile demo     # writes storage/profiles/demo_val.yaml
     python -m flows.full_pipeline --profile storage/profiles/demo_val.yaml      # the validation run
-    python -m ragrasp.gai.tune --profile storage/profiles/demo_val.yaml --unseen --settings 10:jitter:0.25 30 100
+    python -m ragrasp.studies.gai_tune --profile storage/profiles/demo_val.yaml --unseen --settings 10:jitter:0.25 30 100
 
 The validation profile trains only what Stage III needs (nflow and +Comp nflow; no diffusion, no
 Fig. 5, no Stage II); everything else -- object source, views, Stage 0, schedule, budget, seeds -- is
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     prof = load_profile(a.profile)
     data = validation_profile(prof)
     out = Path(a.out) if a.out else prof.root / "profiles" / f"{data['name']}.yaml"
-    header = (f"# {data['name']}: validation run of profile {prof.name!r} (ragrasp.gai.validation_run): its training\n"
+    header = (f"# {data['name']}: validation run of profile {prof.name!r} (ragrasp.studies.gai_validation_run): its training\n"
               f"# objects only ({len(data['objects']['exclude'])} held-out objects excluded); Stage III settings are\n"
               "# compared on this run's own held-out objects, which none of its models has seen.\n")  # fmt: skip
     write_text(header + yaml.safe_dump(data, sort_keys=False), out)

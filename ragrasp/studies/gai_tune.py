@@ -14,14 +14,14 @@ Caveat, stated in every table: the flow was trained on V's Stage 0 grasps and D^
 grasps, so V is easier than held-out objects for every row alike; the rows are comparable with each
 other, not with Table 4.
 
-``python -m ragrasp.gai.tune --profile demo [--storage-root DIR] [--settings 100 30 30:jitter:0.25]``
+``python -m ragrasp.studies.gai_tune --profile demo [--storage-root DIR] [--settings 100 30 30:jitter:0.25]``
 writes ``<run>/gai/tune/validation.{md,parquet}`` and prints JSON (last line) with the rows and the
-best setting. ``--held-out SETTING`` then measures one setting once on the run's held-out scenes next
-to the run's own Base, +Comp and GAI rows (``held_out_<name>.{md,parquet}``). Each setting's
-per-grasp results are kept (``<name>/results.parquet``), so a rerun only simulates new settings.
+best setting. Each setting's per-grasp results are kept (``<name>/results.parquet``), so a rerun
+only simulates new settings. There is no mode that measures a setting on the run's own held-out
+objects: choices are made on validation splits or validation runs only (issue #20).
 
 ``--unseen`` removes the caveat at the price of a second run: on a validation run
-(`ragrasp.gai.validation_run`: the parent's training objects only, split again), the settings are
+(`ragrasp.studies.gai_validation_run`: the parent's training objects only, split again), the settings are
 compared on that run's held-out objects, which its flow and D^succ never saw
 (``unseen_validation.{md,parquet}``, best setting in the JSON).
 """
@@ -250,20 +250,12 @@ def run_rows(run: TunedRun, settings: list[RetrievalSetting], out: Path, stem: s
     return table
 
 
-def run_held_out(run: TunedRun, setting: RetrievalSetting, out: Path,
-                 chosen_on: str = "the validation split (validation.md)") -> pa.Table:  # fmt: skip
-    """One setting chosen on validation (``chosen_on`` says where), measured once on the run's held-out objects."""
-    note = (f"the setting was chosen on {chosen_on}, this is its one measurement on held-out objects. Base, "
-            "Base+Comp and GAI (run) are the run's own rows.")
-    return run_rows(run, [setting], out, f"held_out_{setting.name}", f"GAI {setting.name} on held-out objects", note)
-
-
 def run_unseen(run: TunedRun, settings: list[RetrievalSetting], out: Path) -> pa.Table:
-    """Settings compared on a validation run's held-out objects (`ragrasp.gai.validation_run`): objects
+    """Settings compared on a validation run's held-out objects (`ragrasp.studies.gai_validation_run`): objects
     of the parent's training split that none of this run's models or D^succ has seen."""
     excluded = len(run.prof.objects.exclude)
     note = (f"this is a validation run ({excluded} objects of the parent profile excluded, "
-            "`ragrasp.gai.validation_run`): its held-out objects are training objects of the parent that none of "
+            "`ragrasp.studies.gai_validation_run`): its held-out objects are training objects of the parent that none of "
             "this run's models, D^succ or retrieval index has seen, so settings are compared as they would act on "
             "the parent's held-out objects, which are never read. Base, Base+Comp and GAI (run) are this run's own rows.")
     return run_rows(run, settings, out, "unseen_validation", "Stage III retrieval settings on a validation run", note)
@@ -271,7 +263,7 @@ def run_unseen(run: TunedRun, settings: list[RetrievalSetting], out: Path) -> pa
 
 def best_setting(table: pa.Table, settings: list[RetrievalSetting]) -> dict:
     """The declared rule: the setting with the highest GSR (first listed on a tie) among ``settings``;
-    a setting's row is named after it (validation split) or ``GAI <name>`` (held-out / unseen tables)."""
+    a setting's row is named after it (validation split) or ``GAI <name>`` (the unseen table)."""
     specs = {s.name: s.spec for s in settings}
     named = {**{n: n for n in specs}, **{f"GAI {n}": n for n in specs}}
     best = named[max((r for r in table.to_pylist() if r["method"] in named), key=lambda r: r["gsr"])["method"]]
@@ -291,31 +283,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--val-fraction", type=float, default=0.25)
     ap.add_argument("--seed", type=int, default=0, help="seed of the validation split")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--held-out", default=None, metavar="SETTING", help="measure this one setting on held-out scenes")
-    ap.add_argument("--chosen-on", default="the validation split (validation.md)",
-                    help="--held-out: where the setting was chosen, for the table's note")
     ap.add_argument("--unseen", action="store_true",
-                    help="the profile is a validation run (ragrasp.gai.validation_run): compare --settings on its "
+                    help="the profile is a validation run (ragrasp.studies.gai_validation_run): compare --settings on its "
                          "held-out objects")  # fmt: skip
     a = ap.parse_args(argv)
     try:
         settings = [parse_setting(s) for s in a.settings]
-        held = parse_setting(a.held_out) if a.held_out else None
     except ValueError as exc:
         ap.error(str(exc))
-    if a.unseen and held is not None:
-        ap.error("--unseen compares --settings on a validation run; --held-out measures one setting: pick one")
     prof = load_profile(a.profile, {"storage_root": a.storage_root} if a.storage_root else None)
     if a.unseen and not prof.objects.exclude:
         ap.error(f"--unseen: profile {prof.name!r} excludes no objects, so it is not a validation run; write one with "
-                 "python -m ragrasp.gai.validation_run")  # fmt: skip
+                 "python -m ragrasp.studies.gai_validation_run")  # fmt: skip
     run = TunedRun(prof, a.workers)
     out = run.gai / "tune"
-    if held is not None:
-        table = run_held_out(run, held, out, a.chosen_on)
-        print((out / f"held_out_{held.name}.md").read_text())
-        print(json.dumps({"held_out": table.to_pylist()}))
-        return 0
     if a.unseen:
         table = run_unseen(run, settings, out)
         print((out / "unseen_validation.md").read_text())

@@ -1,8 +1,8 @@
 """Content digests of a finished run's artifact tables, to check that a refactor left outputs unchanged.
 
-    python -m flows.fingerprint storage/runs/tiny                       # one digest line per artifact
-    python -m flows.fingerprint RUN_A --compare RUN_B                   # which artifacts match, which differ
-    python -m flows.fingerprint RUN_A --compare RUN_B --files           # ... and which file inside each
+    python -m ragrasp.studies.fingerprint storage/runs/tiny                       # one digest line per artifact
+    python -m ragrasp.studies.fingerprint RUN_A --compare RUN_B                   # which artifacts match, which differ
+    python -m ragrasp.studies.fingerprint RUN_A --compare RUN_B --files           # ... and which file inside each
 
 Why digests of *content* and not of files: Parquet and Zarr files carry writer versions, and the
 runs carry wall times, absolute paths and dates; two runs of the same code with the same seeds in
