@@ -1,5 +1,6 @@
 """GAI library: the retrieval index, retrieval from a grasp bank, exact re-conditioning in GAI
-sampling (retrieved latents decoded under the same scene give the retrieved grasps back), the
+sampling (retrieved latents decoded under the same scene give the retrieved grasps back; across
+scenes they are inverted under the retrieved scene and decoded under the test scene), the
 budget-filling rule, and the object-level bootstrap intervals."""
 
 from __future__ import annotations
@@ -104,6 +105,37 @@ def test_gai_round_trip_under_the_same_scene_returns_the_retrieved_grasps(world)
     for t in got.squeeze[:, :3]:
         assert np.min(np.linalg.norm(out_t - t, axis=1)) < 1e-8
     assert (np.diff(arrays["log_prob"]) <= 0).all()
+
+
+def test_gai_inverts_under_the_retrieved_scene_and_decodes_under_the_test_scene(world):
+    """Across scenes, GAI's candidates are latents_of(grasp | retrieved scene) decoded under the *test*
+    scene, checked against a manual latents_of / decode. The same-scene round trip cannot tell this from
+    inverting under the test scene (then decoding gives the retrieved poses back unchanged); here the two
+    differ, so conditioning on the wrong scene fails."""
+    import copy
+
+    root, scenes, base_model, clouds, index = world
+    model = copy.deepcopy(base_model)  # a freshly built flow barely reads its condition: perturb it so the scene matters
+    model.flow.perturb_(1.0, torch.Generator().manual_seed(0))
+    bank = GraspBank(root / "ds", index)
+    test = scenes[3]  # not indexed: every retrieved grasp comes from another scene
+    got = retrieve(bank, scene_features(model, clouds, [test])[0], 1, n_retr=4)
+    assert len(got) == 4 and test not in set(got.scene_ids.tolist())
+    arrays, k = gai_candidates(model, clouds, test, got, n=len(got), keep=len(got))
+    assert k == len(got) and arrays["from_retrieval"].all()
+    tid = torch.tensor([1])
+    want, wrong = [], []
+    for i, sid in enumerate(got.scene_ids.tolist()):
+        pose = torch.as_tensor(got.squeeze[i : i + 1][None])
+        z = model.latents_of(pose, clouds([sid]), tid, complete=False)
+        want.append(model.decode(z, clouds([test]), tid, complete=False).squeeze[0, 0].numpy())
+        z_test = model.latents_of(pose, clouds([test]), tid, complete=False)  # the bug: inverted under the test scene
+        wrong.append(model.decode(z_test, clouds([test]), tid, complete=False).squeeze[0, 0].numpy())
+    want, wrong = np.stack(want), np.stack(wrong)
+    assert np.abs(wrong[:, :3] - got.squeeze[:, :3]).max() < 1e-8  # wrong conditioning = the retrieved poses back
+    assert np.abs(want[:, :3] - wrong[:, :3]).max() > 1e-6  # ... which the right one is not (the check has power)
+    for w in want:  # outputs are sorted by likelihood: match each manual pose to one output
+        assert np.min(np.abs(arrays["squeeze"] - w).max(axis=1)) < 1e-9
 
 
 def test_gai_fills_the_budget_with_random_latents_and_records_it(world, tmp_path):
