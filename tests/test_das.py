@@ -33,10 +33,10 @@ from ragrasp.das import (
     write_table2,
 )
 from ragrasp.das.data import LEDGER_SCHEMA
-from ragrasp.studies.das_experiment import held_out_metrics
-from ragrasp.studies.das_synthetic import synthetic_type_data
 from ragrasp.das.train import LOSSES_NAME, PLOT_NAME, selector_targets
 from ragrasp.retrieval.index import RetrievalIndex
+from ragrasp.studies.das_experiment import held_out_metrics
+from ragrasp.studies.das_synthetic import synthetic_type_data
 
 FAST = {"hidden": 64, "head_hidden": 32, "n_blocks": 1, "batch_size": 32, "max_iter": 250, "val_every": 100,
         "ckpt_every": 1000, "val_fraction": 0.2}  # fmt: skip
@@ -403,7 +403,25 @@ def test_validate_variants_trains_without_validation_objects_and_picks_by_the_de
     thr_state = torch.load(tmp_path / "thr" / "checkpoint.pt", weights_only=False)
     assert thr_state["step"] == 120 and thr_state["config"]["weight_decay"] == 0.0
     by = {(r["selector"], r["mode"], r["tau"]): r for r in rows if r["selector"].startswith(("relative", "thr"))}
-    assert by[("relative", "exact", 1.0)] == {**by[("relative", "exact", 1.1)], "tau": 1.0}  # exact 1.0 = head 2
+    # exact τ >= 1.0 admits no head-1 type, so the plan is head 2's argmax: scored here by hand from the saved
+    # net (SingleLabelSelector on it, not the τ path), on V's scenes with s^retr from the training objects only
+    from ragrasp.das.train import split_objects
+    from ragrasp.das.validate import plan_scores
+
+    val = split_objects(data.index.object_ids, 0.25, 0)
+    train_index = subset_index(data.index, set(data.index.object_ids) - val)
+    vrows = [i for i, o in enumerate(data.index.object_ids) if o in val]
+    v_scenes = [data.index.scene_ids[i] for i in vrows]
+    net = load_selector(tmp_path / "relative" / "checkpoint.pt")
+    s = retrieved_rates(train_index, data.table, data.index.features[vrows], k=net.cfg.k_retrieved,
+                        weighting=net.cfg.weighting)[0]  # fmt: skip
+    picks = SingleLabelSelector(net).select(data.index.features[vrows], s, 10, 0, scene_ids=v_scenes)
+    head2 = plan_scores(picks, data.table.rates[data.table.rows(v_scenes)], net.type_ids,
+                        [data.index.object_ids[i] for i in vrows])  # fmt: skip
+    for tau in (1.0, 1.1):
+        row = by[("relative", "exact", tau)]
+        assert {k: row[k] for k in head2} == pytest.approx(head2), tau
+    assert by[("relative", "exact", 0.5)]["types_per_object"] != head2["types_per_object"]  # τ < 1 is another plan
     oracle = next(r for r in rows if r["selector"] == "oracle")
     assert all(oracle["expected_success"] >= r["expected_success"] - 1e-9 for r in rows)  # the upper bound
     choice = pick(table, tolerance=100.0)  # every reading qualifies: the most types per object wins
@@ -415,7 +433,7 @@ def test_validate_variants_trains_without_validation_objects_and_picks_by_the_de
 
 def test_operating_points_task_chooses_tau_on_training_objects_only(tmp_path):
     """The Stage II task behind Table 2's div / succ rows: τ from V's ledger, written with its table."""
-    from ragrasp.das.validate import can_validate, operating_points
+    from ragrasp.das.validate import can_validate
     from tasks.das import operating_points_task
     from ragrasp.gai.config import Stage2Config
 
@@ -427,10 +445,19 @@ def test_operating_points_task_chooses_tau_on_training_objects_only(tmp_path):
     stage2 = Stage2Config(taus=(0.5, 0.9, 1.1))
     points = operating_points_task.fn(cfg, index_dir, ledger, tmp_path / "validate", stage2, 10)
     table = pq.read_table(tmp_path / "validate" / "validation.parquet")
-    assert points == operating_points(table, "das", "exact", stage2.tolerance)
     assert points["succ"] in stage2.taus and (points["div"] is None or points["div"] in stage2.taus)
+    # the declared rule, read off the written validation table by hand (not by calling operating_points again)
     das_rows = {r["tau"]: r for r in table.to_pylist() if r["selector"] == "das" and r["mode"] == "exact"}
+    assert sorted(das_rows) == sorted(stage2.taus)
     assert das_rows[points["succ"]]["expected_success"] == max(r["expected_success"] for r in das_rows.values())
+    single = next(r for r in table.to_pylist() if r["selector"] == "single")["expected_success"]
+    within = [r for r in das_rows.values() if r["expected_success"] >= single - stage2.tolerance]
+    if within:
+        assert points["div"] is not None
+        assert das_rows[points["div"]]["types_per_object"] == max(r["types_per_object"] for r in within)
+        assert das_rows[points["div"]]["expected_success"] >= single - stage2.tolerance
+    else:
+        assert points["div"] is None
     assert "operating_points" in (tmp_path / "validate" / "validation.md").read_text()
     assert not can_validate(["a", "a", "b"], 0.25) and can_validate(["a", "b", "c"], 0.25)
 
