@@ -16,12 +16,14 @@ from tasks.objects import build_objects
 from tasks.synthesis import manifest, synthesize
 
 OVERRIDES = {
-    "objects": {"n_objects": 3, "kinds": ["box", "capsule", "cylinder"], "scales": [0.06]},
+    # four objects, two held out (capsule, cylinder): with one held-out object every bootstrap interval is
+    # NaN and the CE-only classifier's plan equals DAS's head 2 by accident, so checks of either are vacuous
+    "objects": {"n_objects": 4, "kinds": ["box", "capsule", "cylinder", "sphere"], "scales": [0.06]},
     "synthesis": {"types": [6, 9, 11], "n_inits": 2},
     "learning": {"preset": "tiny", "methods": ["nflow"], "n_candidates": 8, "keep": 2,
-                 "train_overrides": {"max_iter": 6, "val_every": 3, "ckpt_every": 3, "held_out_fraction": 0.3}},
+                 "train_overrides": {"max_iter": 6, "val_every": 3, "ckpt_every": 3, "held_out_fraction": 0.5}},
     "completion": {"steps": 8, "batch_size": 4, "n_partial": 64, "net": {"n_coarse": 32, "feat_dim": 64}},
-    "stage1": {"n_pred": 2, "candidates_factor": 2},
+    "stage1": {"n_pred": 4, "candidates_factor": 2},
     "stage3": {"bootstrap": 20},
     "stage2": {"taus": [0.5, 1.0, 1.1], "selector": {"max_iter": 20, "val_fraction": 0.0, "hidden": 16, "head_hidden": 8,
                                                     "batch_size": 8, "ckpt_every": 10, "val_every": 10}},
@@ -64,7 +66,7 @@ def test_synthesize_task_writes_a_synth_shard_and_yield(stage_profile):
 
 @pytest.mark.slow
 def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_profile):
-    """The whole RAGrasp chain on 3 objects, then the leakage guards: no held-out object in D^succ,
+    """The whole RAGrasp chain on 4 objects (2 held out), then the leakage guards: no held-out object in D^succ,
     the retrieval index, the completion training scenes or the Stage I ledger (the statistics Stage II
     reads), held-out verdicts never land in a store retrieval reads, and a second run of the chain is
     served from the cache (no sampling task re-runs: evaluation does not touch the sample stores)."""
@@ -108,8 +110,8 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     for t in mine:
         waited = {i.id for i in t.task_inputs.get("wait_for", [])}
         assert waited and waited <= render_ids, (t.name, t.task_inputs)
-    assert summary["scenes"] == 3 and len(list_shards(prof.dataset_root)) == 3
-    assert summary["validated"] > 0, "stage 0 validated no grasp on 3 simple objects"
+    assert summary["scenes"] == 4 and len(list_shards(prof.dataset_root)) == 4
+    assert summary["validated"] > 0, "stage 0 validated no grasp on 4 simple objects"
     assert run is not None, "the object split left no typed training grasps (seeded: should not happen)"
     assert set(run.checkpoints) == {"nflow", COMP_METHOD}
     assert run.checkpoints["nflow"].parent.name.startswith("data-")  # run folders keyed on the data
@@ -117,7 +119,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert [r["method"] for r in table3] == ["nflow", COMP_METHOD, COMP_METHOD + "+GAI"]
     held = {parse_scene_id(s)[0] for s in run.held_out}
     train = {parse_scene_id(s)[0] for s in run.train_scenes}
-    assert held and train and not held & train
+    assert len(held) == 2 and train and not held & train
 
     # leakage guards
     succ_objects = {parse_scene_id(s)[0] for s in list_shards(s1.succ_root)}
@@ -134,7 +136,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
         shard = read_shard(s1.succ_root, r["scene_id"])
         assert r["n_evaluated"] == r["n_generated"] == prof.stage1.n_pred
         assert r["n_success"] == int((shard.type_id == r["type_id"]).sum())
-        assert shard.success.all() and set(shard.source) <= {"model"}  # successes only (often none on 3 objects)
+        assert shard.success.all() and set(shard.source) <= {"model"}  # successes only
         assert len(shard) + len(shard.rejected) == prof.stage1.n_pred * len(run.types)
 
     # the dataset manifest over D^succ counts the evaluator failures too: its rates are the ledger's
@@ -151,8 +153,9 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert list(t4) == ["Base", "Base+Comp", "Base+Comp+Ret", "Base+Comp+Data+Ret"]
     n_rows = {m: r["n_grasps"] for m, r in t4.items()}
     assert len(set(n_rows.values())) == 1 and n_rows["Base"] == len(run.held_out) * len(run.types) * prof.learning.keep
-    for m, r in t4.items():
-        assert 0.0 <= r["gsr"] <= 100.0 and (r["gsr_lo"] <= r["gsr"] <= r["gsr_hi"] or r["gsr_lo"] != r["gsr_lo"])
+    for m, r in t4.items():  # two held-out objects: every object-bootstrap interval is finite and brackets its GSR
+        assert np.isfinite([r["gsr_lo"], r["gsr_hi"]]).all(), (m, r)
+        assert 0.0 <= r["gsr_lo"] <= r["gsr"] <= r["gsr_hi"] <= 100.0, (m, r)
     gai_store = prof.run_dir / "gai" / "samples_gai"
     assert sorted(list_shards(gai_store)) == sorted(run.held_out)
     assert not any(read_shard(gai_store, s).evaluated.any() for s in run.held_out)  # verdicts live in results only
@@ -160,14 +163,35 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     fractions = s3["retrieved_fraction"]
     assert 0.0 < fractions["Base+Comp+Ret"] <= 1.0  # Stage 0 grasps of every type exist
     n_succ = sum(len(read_shard(s1.succ_root, s)) for s in list_shards(s1.succ_root))
-    assert (fractions["Base+Comp+Data+Ret"] > 0.0) == (n_succ > 0) and fractions["Base+Comp+Data+Ret"] <= 1.0
+    # an empty D^succ would make GAI's row Base+Comp's and every check of retrieval from it vacuous: seeded, so a failure
+    assert n_succ > 0, "Stage I stored no successful grasp"
+    assert 0.0 < fractions["Base+Comp+Data+Ret"] <= 1.0
     assert s3.get("fig5") and (prof.run_dir / "gai" / "fig5" / "fig5.png").stat().st_size > 1000
 
-    # Stage II: every selector sampled under the same budget; tau = 1.1 is exactly the single-label head
+    # Stage II: every selector sampled under the same budget; tau = 1.1 is exactly the DAS net's own head 2 (not
+    # the CE-only "single" classifier, a different network): its plan, built by hand from head 2's argmax, is the
+    # das_tau1.1 plan, and that plan's sampled results are the das_tau1.1 row
     t2 = {r["method"]: r for r in pq.read_table(prof.run_dir / "das" / "table2.parquet").to_pylist()}
     assert set(t2) == {"single", "random", "oracle", "das_tau0.5", "das_tau1", "das_tau1.1", "das_tau1_float32"}
     assert len({r["n_grasps"] for r in t2.values()}) == 1
-    assert t2["das_tau1.1"]["gsr"] == t2["single"]["gsr"] and t2["das_tau1.1"]["d"] == t2["single"]["d"]
+    from ragrasp.das import SingleLabelSelector, load_selector
+    from ragrasp.das.tables import table2
+    from ragrasp.stage2.plans import plan_hash, plan_of
+    from tasks.das import _selector_inputs, type_plans_task
+
+    das_net = load_selector(prof.run_dir / "das" / "das" / "checkpoint.pt")
+    feats, s_retr, _ = _selector_inputs(das_net, run.checkpoints[COMP_METHOD], s1.index, s1.ledger, run.held_out,
+                                        prof.pointcloud_root)  # fmt: skip
+    head2 = plan_of(SingleLabelSelector(das_net), feats, s_retr, run.held_out, prof.learning.keep, prof.stage2.seed)
+    plans = type_plans_task.fn(prof.run_dir / "das" / "das" / "checkpoint.pt", prof.run_dir / "das" / "single" /
+                               "checkpoint.pt", comp_ckpt=run.checkpoints[COMP_METHOD], index_dir=s1.index,
+                               ledger_path=s1.ledger, oracle_results=Path(s3["results"]["Base+Comp+Data+Ret"]),
+                               test_scenes=run.held_out, pointcloud_root=prof.pointcloud_root, cfg=prof.stage2,
+                               keep=prof.learning.keep)  # fmt: skip
+    assert plans["das_tau1.1"] == head2
+    row = table2({"h": pq.read_table(prof.run_dir / "das" / "results" / f"{plan_hash(head2)}.parquet")},
+                 n_boot=prof.stage3.bootstrap, seed=prof.stage2.seed).to_pylist()[0]  # fmt: skip
+    assert row["gsr"] == t2["das_tau1.1"]["gsr"] and row["d"] == t2["das_tau1.1"]["d"]
     assert s2["distinct_plans"] < len(t2)  # identical plans were sampled once
     assert (prof.run_dir / "das" / "fig6.png").stat().st_size > 1000
     tau_md = (prof.run_dir / "das" / "tau_diagnostics.md").read_text()  # why the τ rows look as they do
@@ -195,7 +219,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert bench["seconds_1"] > 0 and bench["seconds_2"] > 0
 
     # Stage III settings are chosen on a validation split of training objects, never on held-out ones
-    from ragrasp.studies.gai_tune import RetrievalSetting, TunedRun, run_held_out, run_validation
+    from ragrasp.studies.gai_tune import RetrievalSetting, TunedRun, run_validation
 
     tuned = TunedRun(prof, workers=1)
     setting = RetrievalSetting(1, "jitter", 0.2)
@@ -204,10 +228,6 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert val["comp_random"]["n_grasps"] == val[setting.name]["n_grasps"] > 0
     val_samples = prof.run_dir / "gai" / "tune" / setting.name / "samples"
     assert {parse_scene_id(s)[0] for s in list_shards(val_samples)} <= train  # validation scenes are training scenes
-    held_rows = {r["method"]: r for r in run_held_out(tuned, setting, prof.run_dir / "gai" / "tune").to_pylist()}
-    assert list(held_rows) == ["Base", "Base+Comp", "GAI (run)", f"GAI {setting.name}"]
-    assert len({r["n_grasps"] for r in held_rows.values()}) == 1 and held_rows["Base"]["diff_vs_Base"] == 0.0
-    assert held_rows["Base+Comp"]["diff_vs_Base+Comp"] == 0.0 and "comp_diff_lo" in held_rows["Base"]
 
     # a validation run (ragrasp.studies.gai_validation_run) is this profile minus exactly this run's held-out objects; its
     # own split then holds out training objects only, and --unseen compares settings on those
@@ -225,11 +245,15 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     vprof = load_profile(prof.root / "val.yaml")
     assert {a.object_id for a in build_object_set(vprof.objects).assets} == train
     assert set(parent_held_out_objects(vprof)) < train and parent_held_out_objects(vprof)
+    # --unseen's table, plumbing only: run here on this run (the CLI refuses a profile that excludes nothing) so the
+    # chain need not run twice; its Base / GAI (run) rows are the run's own Table 4 rows, read from its results
     settings = [setting, RetrievalSetting(2)]
     unseen_table = run_unseen(tuned, settings, prof.run_dir / "gai" / "tune")
     unseen = {r["method"]: r for r in unseen_table.to_pylist()}
     assert list(unseen) == ["Base", "Base+Comp", "GAI (run)", f"GAI {setting.name}", "GAI retr2"]
-    assert unseen[f"GAI {setting.name}"]["gsr"] == held_rows[f"GAI {setting.name}"]["gsr"]  # same inputs, cached
+    assert len({r["n_grasps"] for r in unseen.values()}) == 1
+    assert unseen["Base"]["gsr"] == pytest.approx(t4["Base"]["gsr"])
+    assert unseen["GAI (run)"]["gsr"] == pytest.approx(t4["Base+Comp+Data+Ret"]["gsr"])
     pick = best_setting(unseen_table, settings)
     best_gsr = max(unseen[f"GAI {s.name}"]["gsr"] for s in settings)
     assert pick["best_setting"] in {s.spec for s in settings} and unseen["GAI " + pick["best"]]["gsr"] == best_gsr

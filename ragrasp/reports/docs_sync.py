@@ -1,0 +1,148 @@
+"""The numbers in README.md and docs/results/history.md, rendered from committed report files.
+
+Why: figures typed by hand into prose drift from the reports they quote. Here the README's results
+table is rendered from the committed demo report (``docs/results/demo/table4.parquet``,
+``table4_paired.parquet``, ``table2.parquet``) and the results history from
+``docs/results/history.jsonl`` (one line per committed report: date, run commit, setting, headline
+figures, each read from a report file in git history when the line was written). The rendered text
+sits between ``<!-- docs_sync:NAME -->`` and ``<!-- /docs_sync:NAME -->`` markers; everything else in
+those files is prose and is left alone.
+
+    python -m ragrasp.reports.docs_sync            # rewrite the marked blocks from the report files
+    python -m ragrasp.reports.docs_sync --check    # exit 1 naming every block that is out of date
+
+``tests/test_docs.py`` runs the check, so a committed report and the docs that quote it cannot part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from ragrasp.atomic import write_text
+
+__all__ = ["BLOCKS", "check", "main", "readme_results", "history_table", "sync"]
+
+ROOT = Path(__file__).resolve().parents[2]
+DEMO = Path("docs/results/demo")
+HISTORY = Path("docs/results/history.jsonl")
+
+#: Table 4 rows shown in the README, in the paper's order, with the labels used there.
+TABLE4_ROWS = (("Base", "Base"), ("Base+Comp", "+Comp"), ("Base+Comp+Ret", "+Comp+Ret (Stage 0 grasps)"),
+               ("Base+Comp+Data+Ret", "**GAI** (+Comp+Ret from D^succ)"))  # fmt: skip
+#: Table 2 rows shown in the README (the validation-chosen operating points are found by prefix).
+TABLE2_ROWS = (("single", "single-label classifier"), ("random", "random type"), ("oracle", "oracle (upper bound)"))
+
+
+def _interval(r: dict, key: str = "gsr") -> str:
+    return f"{r[key]:.1f} [{r[f'{key}_lo']:.1f}, {r[f'{key}_hi']:.1f}]"
+
+
+def readme_results(root: Path = ROOT) -> str:
+    """Table 4 and Table 2 headline rows of the committed demo report, with 95 % object-bootstrap intervals."""
+    t4 = {r["method"]: r for r in pq.read_table(root / DEMO / "table4.parquet").to_pylist()}
+    paired = pq.read_table(root / DEMO / "table4_paired.parquet").to_pylist()[0]
+    t2 = {r["method"]: r for r in pq.read_table(root / DEMO / "table2.parquet").to_pylist()}
+    n_obj = t4["Base"]["n_objects"]
+    lines = [f"Table 4 (GAI ablation), {n_obj} held-out objects, {t4['Base']['n_grasps']} grasps per row:", "",
+             "| method | GSR % [95 % CI] | D % (↓ more diverse) |", "|---|---|---|"]  # fmt: skip
+    lines += [f"| {label} | {_interval(t4[m])} | {t4[m]['d']:.1f} |" for m, label in TABLE4_ROWS if m in t4]
+    lines += ["", f"Paired per-object difference GAI − Base: **{paired['mean']:+.1f} points** "
+                  f"[{paired['lo']:+.1f}, {paired['hi']:+.1f}]; GAI / Base = "
+                  f"{t4['Base+Comp+Data+Ret']['gsr'] / t4['Base']['gsr']:.2f}×.", ""]  # fmt: skip
+    lines += [f"Table 2 (type-conditioned, DAS), {t2['single']['n_objects']} held-out objects:", "",
+              "| selector | GSR % [95 % CI] | D % | types / object |", "|---|---|---|---|"]  # fmt: skip
+    picked = [(m, f"DAS, τ chosen on validation ({m.split('_')[1]}, τ = {m.rsplit('tau', 1)[1]})")
+              for m in t2 if m.startswith(("das_div_tau", "das_succ_tau"))]  # fmt: skip
+    for m, label in (*TABLE2_ROWS, *picked):
+        r = t2[m]
+        lines.append(f"| {label} | {_interval(r)} | {r['d']:.1f} | {r['types_per_object']:.2f} |")
+    return "\n".join(lines)
+
+
+def _fmt(v: list | None) -> str:
+    if not v:
+        return "–"
+    return f"{v[0]:.1f}" if len(v) == 1 else f"{v[0]:.1f} [{v[1]:.1f}, {v[2]:.1f}]"
+
+
+def history_table(root: Path = ROOT) -> str:
+    """One row per line of ``docs/results/history.jsonl`` (file order)."""
+    rows = [json.loads(line) for line in (root / HISTORY).read_text().splitlines() if line.strip()]
+    lines = ["| date | run commit | profile | setting | held-out objects | Base GSR % | GAI GSR % | GAI − Base (paired) "
+             "| single-label GSR % / D % | report |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        single = r.get("single_gsr_d")
+        lines.append(" | ".join([
+            f"| {r['date']}", f"`{r['run_commit']}`", r["profile"], r["setting"], str(r.get("held_out_objects", "–")),
+            _fmt(r.get("base_gsr")), _fmt(r.get("gai_gsr")),
+            (lambda p: f"{p[0]:+.1f} [{p[1]:+.1f}, {p[2]:+.1f}]")(r["paired_gai_minus_base"]),
+            f"{single[0]:.1f} / {single[1]:.1f}" if single else "–", f"{r['report']}" + (f" ({r['note']})" if r.get("note") else ""),
+        ]) + " |")  # fmt: skip
+    return "\n".join(lines)
+
+
+#: block name -> (file, renderer)
+BLOCKS: dict[str, tuple[Path, Callable[[Path], str]]] = {
+    "results": (Path("README.md"), readme_results),
+    "history": (Path("docs/results/history.md"), history_table),
+}
+
+
+def _pattern(name: str) -> re.Pattern:
+    return re.compile(rf"(<!-- docs_sync:{name} -->)(.*?)(<!-- /docs_sync:{name} -->)", re.S)
+
+
+def _render(root: Path) -> dict[Path, tuple[str, str]]:
+    """{file: (current text, text with every block re-rendered)}; a missing marker is an error."""
+    out: dict[Path, tuple[str, str]] = {}
+    for name, (rel, render) in BLOCKS.items():
+        path = root / rel
+        old, new = out.get(path, (path.read_text(), path.read_text()))
+        if not _pattern(name).search(new):
+            raise ValueError(f"{rel}: no <!-- docs_sync:{name} --> ... <!-- /docs_sync:{name} --> block")
+        body = render(root)
+        new = _pattern(name).sub(lambda m: f"{m.group(1)}\n{body}\n{m.group(3)}", new)
+        out[path] = (old, new)
+    return out
+
+
+def check(root: Path = ROOT) -> list[str]:
+    """The files whose marked blocks differ from what the report files render (empty = in sync)."""
+    return [str(p.relative_to(root)) for p, (old, new) in _render(root).items() if old != new]
+
+
+def sync(root: Path = ROOT) -> list[str]:
+    """Rewrite the marked blocks; returns the files that changed."""
+    changed = []
+    for path, (old, new) in _render(root).items():
+        if old != new:
+            write_text(new, path)
+            changed.append(str(path.relative_to(root)))
+    return changed
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="change nothing; exit 1 if a block is out of date")
+    a = ap.parse_args(argv)
+    try:
+        stale = check() if a.check else sync()
+    except (OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if a.check and stale:
+        print("out of date (run python -m ragrasp.reports.docs_sync): " + ", ".join(stale), file=sys.stderr)
+        return 1
+    print(("up to date" if a.check else "rewrote: " + (", ".join(stale) or "nothing")))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
