@@ -47,7 +47,7 @@ class Stage3Config(BaseModel):
     latents); ``fill`` / ``jitter``: how the rest of the budget is filled (random latents, or perturbed
     retrieved latents: `ragrasp.gai.sampler`). The defaults (10 retrieved, jitter fill, σ = 0.25) were
     chosen on a validation split of the demo run's *training* objects among {100, 30} x random fill and
-    {30, 10} x jitter (`python -m ragrasp.studies.gai_tune`, docs/results/demo/tune/); the paper's reading, all
+    {30, 10} x jitter (`python -m ragrasp.studies.gai_tune`; docs/results/history.md); the paper's reading, all
     100 candidates retrieved, is ``n_retr: 100, fill: random``. ``fig5_types``: types evaluated at every
     training snapshot for Fig. 5 (empty: the first two training types)."""
 

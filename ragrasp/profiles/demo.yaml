@@ -42,7 +42,7 @@ stage3:
   # 3 retrieved latents + jittered fill (sigma 0.25, the Stage3Config default): the highest GSR of seven
   # settings on the validation run demo_val, whose held-out objects are demo training objects none of its
   # models saw (python -m ragrasp.studies.gai_tune --profile demo_val.yaml --unseen;
-  # docs/results/demo/tune/unseen_validation.md). fill / jitter: the Stage3Config defaults.
+  # docs/results/history.md). fill / jitter: the Stage3Config defaults.
   n_retr: 3
   bootstrap: 1000
 stage2:
