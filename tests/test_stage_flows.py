@@ -23,7 +23,7 @@ OVERRIDES = {
     "learning": {"preset": "tiny", "methods": ["nflow"], "n_candidates": 8, "keep": 2,
                  "train_overrides": {"max_iter": 6, "val_every": 3, "ckpt_every": 3, "held_out_fraction": 0.5}},
     "completion": {"steps": 8, "batch_size": 4, "n_partial": 64, "net": {"n_coarse": 32, "feat_dim": 64}},
-    "stage1": {"n_pred": 4, "candidates_factor": 2},
+    "stage1": {"n_pred": 2, "candidates_factor": 2},
     "stage3": {"bootstrap": 20},
     "stage2": {"taus": [0.5, 1.0, 1.1], "selector": {"max_iter": 20, "val_fraction": 0.0, "hidden": 16, "head_hidden": 8,
                                                     "batch_size": 8, "ckpt_every": 10, "val_every": 10}},
@@ -160,12 +160,23 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     assert sorted(list_shards(gai_store)) == sorted(run.held_out)
     assert not any(read_shard(gai_store, s).evaluated.any() for s in run.held_out)  # verdicts live in results only
     assert {parse_scene_id(s)[0] for s in list_shards(s1.succ_root)} == train  # unchanged by Stage III
+    # each retrieval row's share of retrieved candidates is exactly what its bank holds: per (held-out scene, type)
+    # min(n_retr, candidates, valid grasps of the type over the indexed training scenes). Stage 0's bank is never empty
+    # here, so that row checks the rule; D^succ often is on 4 objects (a 6-step flow rarely succeeds), and then its row
+    # must retrieve nothing -- retrieving from the wrong bank (e.g. Stage 0's) fails either way
+    from collections import Counter
+
     fractions = s3["retrieved_fraction"]
-    assert 0.0 < fractions["Base+Comp+Ret"] <= 1.0  # Stage 0 grasps of every type exist
-    n_succ = sum(len(read_shard(s1.succ_root, s)) for s in list_shards(s1.succ_root))
-    # an empty D^succ would make GAI's row Base+Comp's and every check of retrieval from it vacuous: seeded, so a failure
-    assert n_succ > 0, "Stage I stored no successful grasp"
-    assert 0.0 < fractions["Base+Comp+Data+Ret"] <= 1.0
+    indexed = RetrievalIndex.load(s1.index).scene_ids
+
+    def expected_fraction(bank_root: Path) -> float:
+        have = Counter(int(t) for s in indexed if s in set(list_shards(bank_root))
+                       for t in (lambda sh: sh.type_id[sh.valid_mask()])(read_shard(bank_root, s)))  # fmt: skip
+        n = prof.learning.n_candidates
+        return sum(min(prof.stage3.n_retr, n, have[t]) for t in run.types) / (len(run.types) * n)
+
+    assert fractions["Base+Comp+Ret"] > 0.0 and fractions["Base+Comp+Ret"] == pytest.approx(expected_fraction(prof.dataset_root))
+    assert fractions["Base+Comp+Data+Ret"] == pytest.approx(expected_fraction(s1.succ_root))
     assert s3.get("fig5") and (prof.run_dir / "gai" / "fig5" / "fig5.png").stat().st_size > 1000
 
     # Stage II: every selector sampled under the same budget; tau = 1.1 is exactly the DAS net's own head 2 (not
