@@ -1,5 +1,6 @@
 """GAI library: the retrieval index, retrieval from a grasp bank, exact re-conditioning in GAI
-sampling (retrieved latents decoded under the same scene give the retrieved grasps back), the
+sampling (retrieved latents decoded under the same scene give the retrieved grasps back; across
+scenes they are inverted under the retrieved scene and decoded under the test scene), the
 budget-filling rule, and the object-level bootstrap intervals."""
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from ragrasp.gai.retrieve import GraspBank, retrieve
 from ragrasp.gai.origin import origin_markdown, origin_table
 from ragrasp.gai.sampler import gai_candidates, gai_sample_to_store
 from ragrasp.models.completion import CompletionConfig, CompletionNet
-from ragrasp.models.grasp_model import GraspModelConfig, build_model
+from ragrasp.models.generators import build_model, model_config
 from ragrasp.models.sampling import parse_scene_id
 from ragrasp.models.training import synthetic_fixture
 from ragrasp.perception.store import read_views
@@ -59,7 +60,7 @@ def world(tmp_path_factory):
     root = tmp_path_factory.mktemp("gai")
     scenes = synthetic_fixture(root / "ds", root / "pc", n_objects=4, grasps_per_type=5, n_views=2, n_points_view=128)
     torch.manual_seed(0)
-    model = build_model(GraspModelConfig(**SMALL))
+    model = build_model(model_config(SMALL))
     model.set_completion(CompletionNet(CompletionConfig(n_coarse=32, fold_grid=2, feat_dim=32, fold_dim=8)))
     model.eval()
     clouds = SceneClouds(model, lambda s: read_views(root / "pc", s), n_points=64)
@@ -104,6 +105,37 @@ def test_gai_round_trip_under_the_same_scene_returns_the_retrieved_grasps(world)
     for t in got.squeeze[:, :3]:
         assert np.min(np.linalg.norm(out_t - t, axis=1)) < 1e-8
     assert (np.diff(arrays["log_prob"]) <= 0).all()
+
+
+def test_gai_inverts_under_the_retrieved_scene_and_decodes_under_the_test_scene(world):
+    """Across scenes, GAI's candidates are latents_of(grasp | retrieved scene) decoded under the *test*
+    scene, checked against a manual latents_of / decode. The same-scene round trip cannot tell this from
+    inverting under the test scene (then decoding gives the retrieved poses back unchanged); here the two
+    differ, so conditioning on the wrong scene fails."""
+    import copy
+
+    root, scenes, base_model, clouds, index = world
+    model = copy.deepcopy(base_model)  # a freshly built flow barely reads its condition: perturb it so the scene matters
+    model.flow.perturb_(1.0, torch.Generator().manual_seed(0))
+    bank = GraspBank(root / "ds", index)
+    test = scenes[3]  # not indexed: every retrieved grasp comes from another scene
+    got = retrieve(bank, scene_features(model, clouds, [test])[0], 1, n_retr=4)
+    assert len(got) == 4 and test not in set(got.scene_ids.tolist())
+    arrays, k = gai_candidates(model, clouds, test, got, n=len(got), keep=len(got))
+    assert k == len(got) and arrays["from_retrieval"].all()
+    tid = torch.tensor([1])
+    want, wrong = [], []
+    for i, sid in enumerate(got.scene_ids.tolist()):
+        pose = torch.as_tensor(got.squeeze[i : i + 1][None])
+        z = model.latents_of(pose, clouds([sid]), tid, complete=False)
+        want.append(model.decode(z, clouds([test]), tid, complete=False).squeeze[0, 0].numpy())
+        z_test = model.latents_of(pose, clouds([test]), tid, complete=False)  # the bug: inverted under the test scene
+        wrong.append(model.decode(z_test, clouds([test]), tid, complete=False).squeeze[0, 0].numpy())
+    want, wrong = np.stack(want), np.stack(wrong)
+    assert np.abs(wrong[:, :3] - got.squeeze[:, :3]).max() < 1e-8  # wrong conditioning = the retrieved poses back
+    assert np.abs(want[:, :3] - wrong[:, :3]).max() > 1e-6  # ... which the right one is not (the check has power)
+    for w in want:  # outputs are sorted by likelihood: match each manual pose to one output
+        assert np.min(np.abs(arrays["squeeze"] - w).max(axis=1)) < 1e-9
 
 
 def test_gai_fills_the_budget_with_random_latents_and_records_it(world, tmp_path):
@@ -228,7 +260,7 @@ def test_sampling_excludes_validation_objects_from_retrieval(world, tmp_path):
 
 
 def test_validation_split_and_setting_parser():
-    from ragrasp.gai.tune import parse_setting, validation_split
+    from ragrasp.studies.gai_tune import parse_setting, validation_split
 
     objs = [f"o{i}" for i in range(12)] * 2  # two scales per object
     v = validation_split(objs, 0.25, seed=0)
@@ -247,12 +279,13 @@ def test_validation_split_and_setting_parser():
 
 
 def test_validation_run_profile_excludes_the_parents_held_out_objects(tmp_path, capsys):
-    """`python -m ragrasp.gai.validation_run` writes a loadable profile: the parent's objects minus
+    """`python -m ragrasp.studies.gai_validation_run` writes a loadable profile: the parent's objects minus
     exactly the parent's held-out ones, only the stages Stage III tuning needs, and `tune --unseen`
     refuses a profile that excludes nothing (it would be a run whose held-out objects are real ones)."""
     from ragrasp.config import load_profile
-    from ragrasp.gai import tune, validation_run
     from ragrasp.objects.library import raw_objects
+    from ragrasp.studies import gai_tune as tune
+    from ragrasp.studies import gai_validation_run as validation_run
 
     parent = load_profile("demo")
     out = tmp_path / "demo_val.yaml"
