@@ -30,7 +30,7 @@ from flows.perception import chunks, submit_views
 from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
 from flows.stage0 import builds_dataset, dataset_stage
-from ragrasp.cli import one_line
+from ragrasp.errors import one_line
 from ragrasp.config import load_profile
 from ragrasp.errors import ConfigError
 from tasks.bound import stage_tasks

@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from ragrasp.errors import RagraspError
+from ragrasp.errors import RagraspError, one_line
 
 
 def _profile(args):
@@ -323,11 +323,6 @@ def main(argv: list[str] | None = None) -> int:
         where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
         print(f"ragrasp {args.command}: error: {where + ': ' if where else ''}{exc.strerror or exc}", file=sys.stderr)
         return 2
-
-
-def one_line(exc: BaseException) -> str:
-    """Errors print as one line (pydantic/config messages can span several)."""
-    return " | ".join(line.strip() for line in str(exc).splitlines() if line.strip())
 
 
 if __name__ == "__main__":

@@ -58,3 +58,8 @@ class RecordFormatError(GraspRecordError):
 
 class ImportSourceError(GraspRecordError):
     """An import source as a whole is unusable: missing, empty, or every file in it is corrupt."""
+
+
+def one_line(exc: BaseException) -> str:
+    """Errors print as one line (pydantic/config messages can span several)."""
+    return " | ".join(line.strip() for line in str(exc).splitlines() if line.strip())

@@ -192,7 +192,7 @@ class _Handler(BaseHTTPRequestHandler):
             self._json(404, {"error": f"no such endpoint {urlsplit(self.path).path}; GET /health, POST /grasp?name=FILE"})
 
     def do_POST(self) -> None:  # noqa: N802
-        from ragrasp.cli import one_line
+        from ragrasp.errors import one_line
 
         url = urlsplit(self.path)
         if url.path != "/grasp":

@@ -13,7 +13,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from ragrasp.errors import ConfigError
-from ragrasp.objects.config import ObjectSetConfig, ObjectSource
+# ObjectSetConfig / ObjectSource (ragrasp.objects.config) appear in annotations only and are not imported:
+# objects.config calls into this module from its validators, so an import back would be a cycle.
 
 __all__ = ["check_unique_ids", "object_ids", "origins", "source_ids", "disjointness_problem"]
 
