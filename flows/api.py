@@ -11,7 +11,7 @@ checks that the server answers.
 
 from __future__ import annotations
 
-__all__ = ["STARTUP_TIMEOUT_S", "ensure_api"]
+__all__ = ["STARTUP_TIMEOUT_S", "ensure_api", "start"]
 
 #: Seconds to wait for the temporary server (a fresh database took 276 s at load 12 on 2 cores; its
 #: migrations run at start-up); a larger value already set by the user is kept.
@@ -40,3 +40,22 @@ def ensure_api(timeout_s: int = STARTUP_TIMEOUT_S) -> str:
         raise RuntimeError(f"Prefect API at {where} does not answer ({err}); start it with "
                            "`bash scripts/prefect_local.sh server` or unset PREFECT_API_URL")  # fmt: skip
     return url or f"temporary server {where}"
+
+
+def start(prog: str, *profiles: str | None) -> None:
+    """What every ``python -m flows.*`` entry point does before its flow: each named profile is loaded
+    (a bad one is one line on stderr and exit 2, before Prefect starts), then `ensure_api`."""
+    import sys
+
+    from ragrasp.config import load_profile
+    from ragrasp.errors import ConfigError, one_line
+
+    for name in profiles:
+        if name is None:
+            continue
+        try:
+            load_profile(name)
+        except ConfigError as exc:
+            print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
+            raise SystemExit(2) from None
+    print(f"Prefect API: {ensure_api()}")

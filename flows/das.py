@@ -15,6 +15,7 @@ from pathlib import Path
 
 from prefect import flow
 
+from flows.api import start
 from flows.gai import Stage1Outputs, sample_spec, stage1_stage, stage3_stage, trained_run
 from flows.learning import COMP_METHOD, LearningRun
 from flows.progress import gather
@@ -95,4 +96,5 @@ if __name__ == "__main__":
     ap.add_argument("--profile", default="tiny")
     add_runner_args(ap)
     a = ap.parse_args()
+    start("flows.das", a.profile)
     stage2_das(a.profile, a.runner, a.dask_address)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from prefect import flow
 
+from flows.api import start
 from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
@@ -60,4 +61,5 @@ if __name__ == "__main__":
     ap.add_argument("--out-dir", default=None)
     add_runner_args(ap)
     a = ap.parse_args()
+    start("flows.evaluate", a.profile)
     evaluate(a.grasps, a.profile, a.out_dir, a.runner, a.dask_address)

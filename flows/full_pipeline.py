@@ -20,7 +20,7 @@ from pathlib import Path
 
 from prefect import flow
 
-from flows.api import ensure_api
+from flows.api import start
 from flows.evaluate import evaluate_stage
 from flows.das import stage2_stage
 from flows.gai import stage1_stage, stage3_stage
@@ -30,9 +30,7 @@ from flows.perception import chunks, submit_views
 from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
 from flows.stage0 import builds_dataset, dataset_stage
-from ragrasp.errors import one_line
 from ragrasp.config import load_profile
-from ragrasp.errors import ConfigError
 from tasks.bound import stage_tasks
 from ragrasp.reports.timings import StageClock
 from tasks.reports import report_run
@@ -111,12 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="tiny", help="built-in profile name (tiny, gai, demo, full) or a path to a .yaml file")
     add_runner_args(ap)
     a = ap.parse_args(argv)
-    try:
-        load_profile(a.profile)
-    except ConfigError as exc:
-        print(f"flows.full_pipeline: error: {one_line(exc)}", file=sys.stderr)
-        return 2
-    print(f"Prefect API: {ensure_api()}")
+    start("flows.full_pipeline", a.profile)
     full_pipeline(a.profile, a.runner, a.dask_address)
     return 0
 

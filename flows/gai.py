@@ -18,6 +18,7 @@ from pathlib import Path
 
 from prefect import flow
 
+from flows.api import start
 from flows.learning import COMP_METHOD, LearningRun, learning_stage, training_views
 from flows.perception import submit_views
 from flows.progress import gather
@@ -198,6 +199,7 @@ if __name__ == "__main__":
     ap.add_argument("--no-evaluate", action="store_true", help="stage3 --objects: sample only")
     add_runner_args(ap)
     a = ap.parse_args()
+    start("flows.gai", a.profile, a.objects)
     if a.stage == "stage1":
         stage1_collect(a.profile, a.runner, a.dask_address)
     else:

@@ -13,6 +13,7 @@ from pathlib import Path
 from prefect import flow
 from prefect.futures import as_completed
 
+from flows.api import start
 from flows.perception import submit_views
 from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
@@ -129,4 +130,5 @@ if __name__ == "__main__":
     ap.add_argument("--profile", default="tiny")
     add_runner_args(ap)
     a = ap.parse_args()
+    start("flows.learning", a.profile)
     train_models(a.profile, a.runner, a.dask_address)

@@ -15,6 +15,7 @@ import argparse
 
 from prefect import flow
 
+from flows.api import start
 from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
@@ -75,4 +76,5 @@ if __name__ == "__main__":
     ap.add_argument("--profile", default="tiny")
     add_runner_args(ap)
     a = ap.parse_args()
+    start("flows.stage0", a.profile)
     stage0_synthesize(a.profile, a.runner, a.dask_address)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from prefect import flow
 
+from flows.api import start
 from flows.gai import sample_spec, stage1_stage, trained_run
 from flows.learning import COMP_METHOD
 from flows.perception import chunks
@@ -132,5 +133,6 @@ if __name__ == "__main__":
     ap.add_argument("--out", required=True, help="JSON file: the result paths of every row and selector")
     add_runner_args(ap)
     a = ap.parse_args()
+    start("flows.testset", a.profile)
     summary = testset(a.profile, a.runner, a.dask_address)
     write_text(json.dumps(summary, indent=1) + "\n", Path(a.out))

@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 WITH_HELPER = """
@@ -93,12 +95,16 @@ def test_entry_point_api_starts_under_load(tmp_path, prefect_harness):
     assert bad.returncode != 0 and "Timed out while attempting to connect to ephemeral Prefect API server" in bad.stderr
 
 
-def test_entry_point_bad_profile_exits_2_before_prefect(tmp_path):
+@pytest.mark.parametrize("entry", [
+    ["flows.full_pipeline"], ["flows.stage0"], ["flows.learning"], ["flows.gai", "stage1"], ["flows.das"],
+    ["flows.evaluate", "--grasps", "g.parquet"], ["flows.testset", "--out", "summary.json"],
+])  # fmt: skip
+def test_every_flow_entry_point_refuses_a_bad_profile_in_one_line_before_prefect(tmp_path, entry):
     env = _env(tmp_path / "prefect-home")
-    for value, words in [("../../prefect", "not a built-in profile name")]:  # every case: tests/test_profiles.py
-        proc = _run([sys.executable, "-m", "flows.full_pipeline", "--profile", value], env, timeout=180)
-        lines = proc.stderr.strip().splitlines()
-        assert proc.returncode == 2 and len(lines) == 1, proc.stderr
-        assert lines[0].startswith("flows.full_pipeline: error: ") and words in lines[0]
-        assert "temporary server" not in proc.stdout + proc.stderr
+    # every profile case is in tests/test_profiles.py; here: each entry point's own handling of one
+    proc = _run([sys.executable, "-m", *entry, "--profile", "../../prefect"], env, timeout=180)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith(f"{entry[0]}: error: ") and "not a built-in profile name" in lines[0]
+    assert "temporary server" not in proc.stdout + proc.stderr
     assert not (tmp_path / "prefect-home" / "prefect.db").exists()
