@@ -118,3 +118,16 @@ def test_table4_leads_in_the_papers_form_with_best_and_worst_objects(small_run, 
     pics = sorted(p.name for p in (tmp_path / "r" / "table4").iterdir())
     assert pics and all(p.startswith(("best_", "worst_")) for p in pics)
     assert all((tmp_path / "r" / "table4" / p).read_bytes()[:4] == b"\x89PNG" for p in pics)
+
+
+def test_table4_rows_name_each_row_by_its_label_and_keep_labels_out_of_the_type_columns():
+    """The ablation's `label` column (a row named for its setting) is a name, not a grasp type: the
+    HTML writer crashed on it (`isfinite` of a string) in the first pipeline run that had it."""
+    from ragrasp.reports.html_report import table4_rows
+
+    row = {"method": "samples_gai", "label": "GAI (3 retrieved + jittered fill, σ 0.25)", "gsr": 42.5, "gsr_lo": 34.6,
+           "gsr_hi": 50.0, "n_grasps": 10, "n_objects": 2, "avg_success": 40.0, "1": 50.0}  # fmt: skip
+    head, per_type = table4_rows([row])
+    assert head[0]["Method"] == per_type[0]["Method"] == row["label"]
+    assert head[0]["GSR↑ %"] == "42.5 [34.6, 50.0]"
+    assert set(per_type[0]) == {"Method", "Avg. success %", "1 %"}

@@ -172,7 +172,7 @@ def _stage1(b: _Builder) -> None:
 #: Table 4's pooled metrics as the paper prints them: (column, header with its one unit).
 HEADLINE = (("gsr", "GSR↑ %"), ("osr", "OSR↑ %"), ("cdc_mm", "CDC↓ mm"), ("pd_mm", "PD↓ mm"), ("spd_mm", "SPD↓ mm"),
             ("d", "D↓ %"))  # fmt: skip
-_NOT_TYPES = {"method", "n_grasps", "n_objects", "avg_success"}
+_NOT_TYPES = {"method", "label", "n_grasps", "n_objects", "avg_success"}
 
 
 def _interval(x, lo=None, hi=None) -> str:
@@ -189,12 +189,13 @@ def table4_rows(summary: list[dict]) -> tuple[list[dict], list[dict]]:
     | one GSR % column per type) from ``table4.parquet``'s rows; cells are strings, one unit per column."""
     head, per_type = [], []
     for r in summary:
-        row = {"Method": r["method"]}
+        name = r.get("label") or r["method"]  # the row named for what it is (gai.ablation.row_labels)
+        row = {"Method": name}
         row.update({h: _interval(r.get(c), r.get(f"{c}_lo"), r.get(f"{c}_hi")) for c, h in HEADLINE})
         row.update({"grasps": r.get("n_grasps"), "objects": r.get("n_objects")})
         head.append(row)
         types = [c for c in r if c not in _NOT_TYPES and not any(c == p or c.startswith(p + "_") for p, _ in HEADLINE)]
-        per_type.append({"Method": r["method"], "Avg. success %": _interval(r.get("avg_success")),
+        per_type.append({"Method": name, "Avg. success %": _interval(r.get("avg_success")),
                          **{f"{c} %": _interval(r[c]) for c in types}})  # fmt: skip
     return head, per_type
 
