@@ -97,7 +97,11 @@ def test_quick_start_scripts_exist_and_parse():
     for cmd in cmds:
         script = ROOT / shlex.split(cmd)[1]
         assert subprocess.run(["bash", "-n", str(script)]).returncode == 0, script
-    assert [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if line.startswith("bash ")] == cmds
+    # CI runs the Quick start's two commands first and last; in between only the imported-dataset
+    # path and the test-set reads, which need the tiny run (docs/profiles.md, docs/cli.md)
+    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if line.startswith(("bash ", ".venv/"))]
+    assert ci[0] == cmds[0] and ci[-1] == cmds[1], ci
+    assert all("tiny_import" in line or "bench_test.sh" in line for line in ci[1:-1]), ci
 
 
 def test_every_readme_command_exists_and_its_help_lists_the_flags_shown():

@@ -35,13 +35,26 @@ HISTORY = Path("docs/results/history.jsonl")
 
 #: Table 4 rows shown in the README, in the paper's order, with the labels used there.
 TABLE4_ROWS = (("Base", "Base"), ("Base+Comp", "+Comp"), ("Base+Comp+Ret", "+Comp+Ret (Stage 0 grasps)"),
-               ("Base+Comp+Data+Ret", "**GAI** (+Comp+Ret from D^succ)"))  # fmt: skip
+               ("Base+Comp+Data+Ret", None))  # fmt: skip  (None: the GAI row, named by its setting)
 #: Table 2 rows shown in the README (the validation-chosen operating points are found by prefix).
 TABLE2_ROWS = (("single", "single-label classifier"), ("random", "random type"), ("oracle", "oracle (upper bound)"))
 
 
 def _interval(r: dict, key: str = "gsr") -> str:
     return f"{r[key]:.1f} [{r[f'{key}_lo']:.1f}, {r[f'{key}_hi']:.1f}]"
+
+
+def _gai_label(row: dict) -> str:
+    """The GAI row named for its setting (issue #20): the report's own ``label`` column; a report from
+    before that column was written at the demo profile's current Stage III setting (n_retr 3, jittered
+    fill, σ 0.25; docs/results/history.md), so the profile names it."""
+    if row.get("label"):
+        return f"**{row['label']}**, +Comp+Ret from D^succ"
+    from ragrasp.config import load_profile
+    from ragrasp.gai.ablation import gai_label
+
+    prof = load_profile("demo")
+    return f"**{gai_label(prof.stage3, prof.learning.n_candidates)}**, +Comp+Ret from D^succ"
 
 
 def readme_results(root: Path = ROOT) -> str:
@@ -52,7 +65,8 @@ def readme_results(root: Path = ROOT) -> str:
     n_obj = t4["Base"]["n_objects"]
     lines = [f"Table 4 (GAI ablation), {n_obj} held-out objects, {t4['Base']['n_grasps']} grasps per row:", "",
              "| method | GSR % [95 % CI] | D % (↓ more diverse) |", "|---|---|---|"]  # fmt: skip
-    lines += [f"| {label} | {_interval(t4[m])} | {t4[m]['d']:.1f} |" for m, label in TABLE4_ROWS if m in t4]
+    lines += [f"| {label or _gai_label(t4[m])} | {_interval(t4[m])} | {t4[m]['d']:.1f} |"
+              for m, label in TABLE4_ROWS if m in t4]  # fmt: skip
     lines += ["", f"Paired per-object difference GAI − Base: **{paired['mean']:+.1f} points** "
                   f"[{paired['lo']:+.1f}, {paired['hi']:+.1f}]; GAI / Base = "
                   f"{t4['Base+Comp+Data+Ret']['gsr'] / t4['Base']['gsr']:.2f}×.", ""]  # fmt: skip
