@@ -10,3 +10,13 @@ VENV="${RAGRASP_VENV:-$ROOT/.venv}"  # another venv (a worktree sharing one): RA
 PREFECT="$VENV/bin/prefect"
 LOGS="${RAGRASP_LOGS:-$ROOT/logs}"
 mkdir -p "$LOGS" "$PREFECT_HOME"
+
+# Run a command against the local Prefect server on $PREFECT_PORT: started here (and stopped when the
+# calling script exits) unless one already answers.
+with_local_server() {
+  if ! curl -sf "http://127.0.0.1:$PREFECT_PORT/api/health" >/dev/null 2>&1; then
+    bash "$ROOT/scripts/prefect_local.sh" server
+    trap 'bash "$ROOT/scripts/prefect_local.sh" down >/dev/null' EXIT
+  fi
+  PREFECT_API_URL="http://127.0.0.1:$PREFECT_PORT/api" "$@"
+}

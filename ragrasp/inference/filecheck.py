@@ -18,7 +18,7 @@ import numpy as np
 
 from ragrasp.inference.errors import InputError
 
-__all__ = ["PlyHeader", "check_complete", "read_ply_header"]
+__all__ = ["PlyHeader", "check_complete", "read_pcd_header", "read_ply_header"]
 
 _PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
               "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}  # fmt: skip
@@ -159,13 +159,14 @@ def _check_npy(path: Path) -> None:
         raise _truncated(path, f"the .npy header promises shape {shape} {dtype} ({need} bytes), the file holds {have}")
 
 
-def _check_pcd(path: Path) -> None:
-    raw = path.read_bytes()
+def read_pcd_header(path: Path, raw: bytes) -> tuple[dict[str, list[str]], int]:
+    """(header fields by upper-case key, offset of the body) of a PCD file's bytes, up to its DATA line;
+    a header cut before that line is named as truncated."""
     header, pos = {}, 0
     while pos < len(raw):
         end = raw.find(b"\n", pos)
         if end < 0:
-            raise _truncated(path, "the PCD header ends before its DATA line")
+            break
         line = raw[pos:end].decode("ascii", "replace").strip()
         pos = end + 1
         if not line or line.startswith("#"):
@@ -173,9 +174,13 @@ def _check_pcd(path: Path) -> None:
         key, *vals = line.split()
         header[key.upper()] = vals
         if key.upper() == "DATA":
-            break
-    else:
-        raise _truncated(path, "the PCD header ends before its DATA line")
+            return header, pos
+    raise _truncated(path, "the PCD header ends before its DATA line")
+
+
+def _check_pcd(path: Path) -> None:
+    raw = path.read_bytes()
+    header, pos = read_pcd_header(path, raw)
     try:
         n = int(header.get("POINTS", header.get("WIDTH", ["0"]))[0])
         sizes = [int(s) for s in header.get("SIZE", [])]

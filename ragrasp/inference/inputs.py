@@ -24,7 +24,6 @@ the first).
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +32,8 @@ import numpy as np
 
 from ragrasp.errors import ObjectError
 from ragrasp.inference.errors import InputError
-from ragrasp.inference.filecheck import check_complete, read_ply_header
+from ragrasp.inference.filecheck import check_complete, read_pcd_header, read_ply_header
+from ragrasp.inference.request import finite_number
 
 __all__ = ["CLOUD_SUFFIXES", "FLAT_RATIO", "LINE_RATIO", "MESH_SUFFIXES", "MIN_POINTS", "SIZE_RANGE", "UNITS",
            "UserObject", "check_object_args", "check_table", "input_kind", "load_cloud", "load_mesh", "load_user_object",
@@ -167,7 +167,7 @@ def check_object_args(path: str | Path, units: str | None = None, up: str | None
     parse_up(up)
     kind = input_kind(path)
     if size is not None:
-        h = _finite(size, "--size")
+        h = finite_number(size, "--size")
         lo, hi = SIZE_RANGE
         if not lo <= h <= hi:
             raise InputError(f"--size {size}: expected an AABB half-diagonal of {lo}-{hi} m (a hand-graspable object)")
@@ -182,16 +182,6 @@ def check_object_args(path: str | Path, units: str | None = None, up: str | None
             raise InputError(f"{path}: --camera applies to captured point clouds, not meshes")
         parse_camera(camera)
     return kind
-
-
-def _finite(value, flag: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{flag} {value!r}: expected a number") from None
-    if not math.isfinite(v):
-        raise InputError(f"{flag} {value!r}: expected a finite number")
-    return v
 
 
 def _read_cloud(path: Path) -> np.ndarray:
@@ -222,18 +212,8 @@ def _read_cloud(path: Path) -> np.ndarray:
 def _read_pcd(path: Path) -> np.ndarray:
     """ASCII or binary PCD (x y z first, float32/float64 fields): the common output of RGB-D drivers."""
     raw = path.read_bytes()
-    header, data_kind, pos = {}, "ascii", 0
-    while pos < len(raw):
-        end = raw.index(b"\n", pos)
-        line = raw[pos:end].decode("ascii", "replace").strip()
-        pos = end + 1
-        if not line or line.startswith("#"):
-            continue
-        key, *vals = line.split()
-        header[key.upper()] = vals
-        if key.upper() == "DATA":
-            data_kind = vals[0].lower()
-            break
+    header, pos = read_pcd_header(path, raw)
+    data_kind = header["DATA"][0].lower() if header["DATA"] else "ascii"
     fields = header.get("FIELDS", [])
     sizes = [int(s) for s in header.get("SIZE", [])]
     types = header.get("TYPE", [])

@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 
 from ragrasp.inference.errors import InputError
 
-__all__ = ["MAX_K", "GraspRequest", "check_request", "check_run_types", "parse_k", "parse_seed", "parse_table", "parse_tau",
+__all__ = ["MAX_K", "GraspRequest", "check_request", "finite_number", "check_run_types", "parse_k", "parse_seed", "parse_table", "parse_tau",
            "parse_type", "parse_types"]  # fmt: skip
 
 MAX_K = 1000  # grasps per object: beyond this the candidate budget (k x 10) no longer fits a request
@@ -79,12 +79,20 @@ def parse_seed(value) -> int:
     return s
 
 
-def parse_tau(value) -> float:
+def finite_number(value, flag: str, expected: str = "a number") -> float:
+    """``value`` (a CLI string or a JSON number) as a finite float, else one line naming the flag."""
     try:
-        t = float(value)
+        v = float(value)
     except (TypeError, ValueError):
-        raise InputError(f"--tau {value!r}: expected a number (the DAS threshold, e.g. 0.5)") from None
-    if not math.isfinite(t) or t < 0:
+        raise InputError(f"{flag} {value!r}: expected {expected}") from None
+    if not math.isfinite(v):
+        raise InputError(f"{flag} {value!r}: expected a finite value ({expected})")
+    return v
+
+
+def parse_tau(value) -> float:
+    t = finite_number(value, "--tau", "a number >= 0, the DAS probability threshold, e.g. 0.5")
+    if t < 0:
         raise InputError(f"--tau {value!r}: expected a finite number >= 0 (the DAS probability threshold, e.g. 0.5)")
     return t
 
@@ -129,13 +137,7 @@ def parse_table(value) -> float | str | None:
         return None
     if isinstance(value, str) and value.strip().lower() == "bottom":
         return "bottom"
-    try:
-        z = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"--table {value!r}: expected a height in metres or 'bottom'") from None
-    if not math.isfinite(z):
-        raise InputError(f"--table {value!r}: expected a finite height in metres or 'bottom'")
-    return z
+    return finite_number(value, "--table", "a height in metres or 'bottom'")
 
 
 def check_request(k=10, type_id=None, types=None, tau=0.5, seed=0, table=None, verify: bool = False,

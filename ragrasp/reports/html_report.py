@@ -257,10 +257,7 @@ def _table4(b: _Builder, lookup) -> None:
             for label, meta in info.items():
                 figs = []
                 for it in (i for i in done if i.source == label):
-                    b.report.images.append(b.out_dir / it.file)
-                    cls, cap = ("ok", "success") if it.success else ("fail", _describe(it.fail_stage))
-                    figs.append(f'<figure>{_img(it.file, f"{label} object grasp: {cap}", 200)}<figcaption class="{cls}">'
-                                f"{html.escape(cap)}<br>{html.escape(it.scene_id)}, type {it.type_id}</figcaption></figure>")  # fmt: skip
+                    figs.append(_figure(b, it, f"{label} object grasp", f"{it.scene_id}, type {it.type_id}")[0])
                 which = "The only held-out object" if label == "only" else f"{label.capitalize()} held-out object"
                 body += (f"<h3>{which}: {html.escape(meta['object'])} "
                          f"(GSR {meta['gsr']:.1f} % of {meta['grasps']} grasps, {html.escape(meta['method'])})</h3>"
@@ -318,6 +315,15 @@ def _stage0_successes(root: Path, limit: int = 2) -> dict[int, list[dict]]:
     return out
 
 
+def _figure(b, it, alt: str, where: str) -> tuple[str, str]:
+    """(``<figure>`` of one rendered gallery grasp captioned with its verdict and ``where``, the verdict);
+    the image is registered with the report so the browser check covers it."""
+    b.report.images.append(b.out_dir / it.file)
+    cls, cap = ("ok", "success") if it.success else ("fail", _describe(it.fail_stage))
+    return (f'<figure>{_img(it.file, f"{alt}: {cap}", 200)}<figcaption class="{cls}">{html.escape(cap)}'
+            f"<br>{html.escape(where)}</figcaption></figure>", cap)  # fmt: skip
+
+
 def _describe(stage: str) -> str:
     if stage.startswith("force:"):
         return f"fails under force {stage.split(':', 1)[1]}"
@@ -338,10 +344,8 @@ def _gallery(b: _Builder, lookup) -> None:
     for t in sorted({i.type_id for i in done}):
         figs = []
         for it in (i for i in done if i.type_id == t):
-            b.report.images.append(b.out_dir / it.file)
-            cls, cap = ("ok", "success") if it.success else ("fail", _describe(it.fail_stage))
-            figs.append(f'<figure>{_img(it.file, f"type {t} {cap}", 200)}<figcaption class="{cls}">{html.escape(cap)}'
-                        f"<br>{html.escape(it.scene_id)} ({html.escape(it.source)})</figcaption></figure>")  # fmt: skip
+            fig, cap = _figure(b, it, f"type {t}", f"{it.scene_id} ({it.source})")
+            figs.append(fig)
             rows.append({"type": f"{t} {type_name(t)}", "scene": it.scene_id, "source": it.source,
                          "verdict": cap, "image": it.file})  # fmt: skip
         body.append(f"<h3>{t} {html.escape(type_name(t))}</h3>" + "".join(figs))
