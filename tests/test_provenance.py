@@ -65,7 +65,6 @@ def test_imports_are_followed(package_copy):
     not the model code itself; a new import of model code pulls that file in."""
     units = code_units("synthesis", package=package_copy)
     assert {"synthesis", "sim", "hand", "objects", "dataset", "errors", "atomic"} <= set(units)
-    assert "profiles" not in units
     assert "bench" not in units and "das" not in units
 
     def edit_changes_synthesis_scope(rel: str) -> bool:
@@ -73,6 +72,10 @@ def test_imports_are_followed(package_copy):
         path = package_copy / rel
         path.write_text(path.read_text() + "\n# edited\n")
         return code_version("synthesis", package=package_copy) != before
+
+    # config imports the profile lookup (ragrasp/profiles/__init__.py), never the profile files: an
+    # edited setting re-runs only the tasks that receive it
+    assert not edit_changes_synthesis_scope("profiles/tiny.yaml")
 
     assert not edit_changes_synthesis_scope("models/training.py")
     assert not edit_changes_synthesis_scope("gai/sampler.py")

@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from ragrasp.atomic import atomic_path, write_parquet, write_text
+from ragrasp.atomic import write_parquet, write_text
+from ragrasp.plotting import pyplot, save_png
 from ragrasp.sim.intervals import METRICS, object_bootstrap
 
 __all__ = [
@@ -128,34 +129,28 @@ def write_fig6(results_by_tau: Mapping[float, pa.Table], out_dir: str | os.PathL
     out_dir = Path(out_dir)
     table = fig6_table(results_by_tau, n_boot=n_boot, seed=seed)
     pq_path = write_parquet(table, out_dir / f"{name}.parquet")
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    t = table.to_pydict()
-    tau = np.asarray(t["tau"])
-    fig, ax1 = plt.subplots(figsize=(6.5, 4))
-    ax2 = ax1.twinx()
-    for ax, key, color, label in ((ax1, "gsr", "tab:blue", "GSR % ↑"), (ax2, "d", "tab:red", "D % ↓")):
-        v, lo, hi = (np.asarray(t[k], dtype=float) for k in (key, f"{key}_lo", f"{key}_hi"))
-        ax.errorbar(tau, v, yerr=[np.nan_to_num(v - lo), np.nan_to_num(hi - v)], color=color, marker="o", capsize=3,
-                    label=label)  # fmt: skip
-        ax.set_ylabel(label, color=color)
-    styles = iter(("--", ":", "-."))
-    for ref_name, res in (references or {}).items():
-        _check(res, ref_name)
-        style = next(styles, "--")
-        ax1.axhline(METRICS["gsr"](res), color="tab:blue", ls=style, lw=1, label=f"{ref_name} GSR")
-        ax2.axhline(METRICS["d"](res), color="tab:red", ls=style, lw=1, label=f"{ref_name} D")
-    ax1.set_xlabel("threshold τ")
-    ax1.set_title("DAS threshold ablation (Fig. 6)")
-    h1, l1 = ax1.get_legend_handles_labels()
-    h2, l2 = ax2.get_legend_handles_labels()
-    ax1.legend(h1 + h2, l1 + l2, fontsize=7, loc="best")
-    fig.tight_layout()
-    png = out_dir / f"{name}.png"
-    with atomic_path(png) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    plt.close(fig)
+    with pyplot() as plt:
+        t = table.to_pydict()
+        tau = np.asarray(t["tau"])
+        fig, ax1 = plt.subplots(figsize=(6.5, 4))
+        ax2 = ax1.twinx()
+        for ax, key, color, label in ((ax1, "gsr", "tab:blue", "GSR % ↑"), (ax2, "d", "tab:red", "D % ↓")):
+            v, lo, hi = (np.asarray(t[k], dtype=float) for k in (key, f"{key}_lo", f"{key}_hi"))
+            ax.errorbar(tau, v, yerr=[np.nan_to_num(v - lo), np.nan_to_num(hi - v)], color=color, marker="o", capsize=3,
+                        label=label)  # fmt: skip
+            ax.set_ylabel(label, color=color)
+        styles = iter(("--", ":", "-."))
+        for ref_name, res in (references or {}).items():
+            _check(res, ref_name)
+            style = next(styles, "--")
+            ax1.axhline(METRICS["gsr"](res), color="tab:blue", ls=style, lw=1, label=f"{ref_name} GSR")
+            ax2.axhline(METRICS["d"](res), color="tab:red", ls=style, lw=1, label=f"{ref_name} D")
+        ax1.set_xlabel("threshold τ")
+        ax1.set_title("DAS threshold ablation (Fig. 6)")
+        h1, l1 = ax1.get_legend_handles_labels()
+        h2, l2 = ax2.get_legend_handles_labels()
+        ax1.legend(h1 + h2, l1 + l2, fontsize=7, loc="best")
+        fig.tight_layout()
+        png = out_dir / f"{name}.png"
+        save_png(plt, fig, png, dpi=100)
     return pq_path, png

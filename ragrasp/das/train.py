@@ -41,6 +41,7 @@ import torch
 import torch.nn.functional as F
 
 from ragrasp.atomic import atomic_path, write_parquet, write_text
+from ragrasp.plotting import pyplot, save_png
 from ragrasp.das.data import DasTrainingData, SuccessTable, build_training_data
 from ragrasp.das.model import SelectorConfig, TypeSelectorNet
 from ragrasp.retrieval.index import RetrievalIndex
@@ -125,26 +126,20 @@ def _history_table(history: list[dict]) -> pa.Table:
 
 def _write_curves(history: list[dict], out_dir: Path, title: str) -> None:
     write_parquet(_history_table(history), out_dir / LOSSES_NAME)
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for split, style in (("train", "-"), ("val", "o-")):
-        rows = [r for r in history if r["split"] == split]
-        for key in ("loss", "bce", "ce"):
-            pts = [(r["step"], r[key]) for r in rows if r.get(key) is not None]
-            if pts:
-                ax.plot(*zip(*pts), style, ms=3, label=f"{split} {key}", alpha=1.0 if key == "loss" else 0.6)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("loss")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    with atomic_path(out_dir / PLOT_NAME) as tmp:
-        fig.savefig(tmp, format="png", dpi=90)
-    plt.close(fig)
+    with pyplot() as plt:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for split, style in (("train", "-"), ("val", "o-")):
+            rows = [r for r in history if r["split"] == split]
+            for key in ("loss", "bce", "ce"):
+                pts = [(r["step"], r[key]) for r in rows if r.get(key) is not None]
+                if pts:
+                    ax.plot(*zip(*pts), style, ms=3, label=f"{split} {key}", alpha=1.0 if key == "loss" else 0.6)
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("loss")
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        save_png(plt, fig, out_dir / PLOT_NAME, dpi=90)
 
 
 def _load_state(path: Path) -> dict:

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from ragrasp.atomic import atomic_path, write_parquet, write_text
+from ragrasp.atomic import write_parquet, write_text
+from ragrasp.plotting import pyplot, save_png
 from ragrasp.gai.config import Stage3Config
 from ragrasp.models.evaluation import per_type_table, table3
 from ragrasp.sim.intervals import metric_intervals, paired_difference
@@ -125,24 +126,18 @@ def write_fig5(rows: list[dict], out_dir: str | os.PathLike) -> tuple[Path, Path
     rows: {step, method, gsr, gsr_lo, gsr_hi, n_grasps}."""
     out_dir = Path(out_dir)
     pq_path = write_parquet(pa.Table.from_pylist(rows), out_dir / "fig5.parquet")
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for method in dict.fromkeys(r["method"] for r in rows):
-        pts = sorted((r for r in rows if r["method"] == method), key=lambda r: r["step"])
-        steps = [r["step"] for r in pts]
-        ax.plot(steps, [r["gsr"] for r in pts], "o-", label=method)
-        ax.fill_between(steps, [r["gsr_lo"] for r in pts], [r["gsr_hi"] for r in pts], alpha=0.2)
-    ax.set_xlabel("training iteration")
-    ax.set_ylabel("grasp success rate (%)")
-    ax.set_title("Success over training, with and without GAI")
-    ax.legend()
-    fig.tight_layout()
-    png = out_dir / "fig5.png"
-    with atomic_path(png) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    plt.close(fig)
+    with pyplot() as plt:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for method in dict.fromkeys(r["method"] for r in rows):
+            pts = sorted((r for r in rows if r["method"] == method), key=lambda r: r["step"])
+            steps = [r["step"] for r in pts]
+            ax.plot(steps, [r["gsr"] for r in pts], "o-", label=method)
+            ax.fill_between(steps, [r["gsr_lo"] for r in pts], [r["gsr_hi"] for r in pts], alpha=0.2)
+        ax.set_xlabel("training iteration")
+        ax.set_ylabel("grasp success rate (%)")
+        ax.set_title("Success over training, with and without GAI")
+        ax.legend()
+        fig.tight_layout()
+        png = out_dir / "fig5.png"
+        save_png(plt, fig, png, dpi=100)
     return png, pq_path

@@ -17,34 +17,30 @@ import numpy as np
 
 from ragrasp.atomic import atomic_path
 from ragrasp.objects.asset import ObjectAsset
+from ragrasp.plotting import pyplot, save_png
 
 __all__ = ["GalleryItem", "object_thumbnail", "render_gallery"]
 
 
 def object_thumbnail(asset: ObjectAsset, path: Path, size_px: int = 160) -> Path:
     """A shaded drawing of the object's surface mesh (fixed 3/4 view, equal axes)."""
-    import matplotlib
+    with pyplot() as plt:
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-    mesh = asset.surface_mesh
-    tris = mesh.vertices[mesh.faces]
-    light = np.array([0.4, -0.5, 0.77])
-    shade = 0.35 + 0.65 * np.clip(mesh.face_normals @ (light / np.linalg.norm(light)), 0, 1)
-    fig = plt.figure(figsize=(size_px / 80, size_px / 80), dpi=80)
-    ax = fig.add_subplot(projection="3d")
-    ax.add_collection3d(Poly3DCollection(tris, facecolors=np.c_[0.55 * shade, 0.35 * shade, 0.2 * shade], linewidths=0))
-    r = float(np.abs(mesh.vertices).max())
-    ax.set_xlim(-r, r), ax.set_ylim(-r, r), ax.set_zlim(-r, r)
-    ax.set_box_aspect((1, 1, 1))
-    ax.view_init(elev=25, azim=-60)
-    ax.set_axis_off()
-    fig.subplots_adjust(0, 0, 1, 1)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+        mesh = asset.surface_mesh
+        tris = mesh.vertices[mesh.faces]
+        light = np.array([0.4, -0.5, 0.77])
+        shade = 0.35 + 0.65 * np.clip(mesh.face_normals @ (light / np.linalg.norm(light)), 0, 1)
+        fig = plt.figure(figsize=(size_px / 80, size_px / 80), dpi=80)
+        ax = fig.add_subplot(projection="3d")
+        ax.add_collection3d(Poly3DCollection(tris, facecolors=np.c_[0.55 * shade, 0.35 * shade, 0.2 * shade], linewidths=0))
+        r = float(np.abs(mesh.vertices).max())
+        ax.set_xlim(-r, r), ax.set_ylim(-r, r), ax.set_zlim(-r, r)
+        ax.set_box_aspect((1, 1, 1))
+        ax.view_init(elev=25, azim=-60)
+        ax.set_axis_off()
+        fig.subplots_adjust(0, 0, 1, 1)
+        save_png(plt, fig, path)
     return path
 
 
