@@ -1,4 +1,4 @@
-"""The numbers in README.md and docs/results/history.md, rendered from committed report files.
+"""The numbers in README.md, docs/results/history.md and docs/performance.md, rendered from committed files.
 
 Why: figures typed by hand into prose drift from the reports they quote. Here the README's results
 table is rendered from the committed demo report (``docs/results/demo/table4.parquet``,
@@ -6,10 +6,14 @@ table is rendered from the committed demo report (``docs/results/demo/table4.par
 ``docs/results/history.jsonl`` (one line per committed report: date, run commit, setting, headline
 figures, each read from a report file in git history when the line was written). The rendered text
 sits between ``<!-- docs_sync:NAME -->`` and ``<!-- /docs_sync:NAME -->`` markers; everything else in
-those files is prose and is left alone.
+those files is prose and is left alone. The benchmark figures of docs/performance.md come from
+``docs/results/benchmarks.jsonl`` (one line per recorded measurement; ``ragrasp.reports.benchmarks``).
 
-    python -m ragrasp.reports.docs_sync            # rewrite the marked blocks from the report files
-    python -m ragrasp.reports.docs_sync --check    # exit 1 naming every block that is out of date
+    python -m ragrasp.reports.docs_sync            # rewrite the marked blocks from the committed files
+    python -m ragrasp.reports.docs_sync --check    # exit 1 naming every file whose blocks are out of date
+    python -m ragrasp.reports.docs_sync --record stage1 --command "python -m ragrasp.bench.stage1 ..." \
+        --conditions "quiet machine" --target "speedup>=1.7" < bench_output.txt
+                                                   # append the benchmark's last JSON line, re-render
 
 ``tests/test_docs.py`` runs the check, so a committed report and the docs that quote it cannot part.
 """
@@ -26,8 +30,9 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from ragrasp.atomic import write_text
+from ragrasp.reports import benchmarks
 
-__all__ = ["BLOCKS", "check", "main", "readme_results", "history_table", "sync"]
+__all__ = ["BLOCKS", "check", "main", "readme_results", "history_table", "record", "sync"]
 
 ROOT = Path(__file__).resolve().parents[2]
 DEMO = Path("docs/results/demo")
@@ -102,10 +107,15 @@ def history_table(root: Path = ROOT) -> str:
     return "\n".join(lines)
 
 
+def _bench_block(render: Callable[[list[dict]], str]) -> Callable[[Path], str]:
+    return lambda root: render(benchmarks.load(root))
+
+
 #: block name -> (file, renderer)
 BLOCKS: dict[str, tuple[Path, Callable[[Path], str]]] = {
     "results": (Path("README.md"), readme_results),
     "history": (Path("docs/results/history.md"), history_table),
+    **{name: (Path("docs/performance.md"), _bench_block(r)) for name, r in benchmarks.RENDERERS.items()},
 }
 
 
@@ -118,7 +128,11 @@ def _render(root: Path) -> dict[Path, tuple[str, str]]:
     out: dict[Path, tuple[str, str]] = {}
     for name, (rel, render) in BLOCKS.items():
         path = root / rel
+        if not path.exists():
+            raise ValueError(f"{rel}: missing (it holds the <!-- docs_sync:{name} --> block)")
         old, new = out.get(path, (path.read_text(), path.read_text()))
+        if len(_pattern(name).findall(new)) > 1:
+            raise ValueError(f"{rel}: more than one <!-- docs_sync:{name} --> block")
         if not _pattern(name).search(new):
             raise ValueError(f"{rel}: no <!-- docs_sync:{name} --> ... <!-- /docs_sync:{name} --> block")
         body = render(root)
@@ -142,11 +156,56 @@ def sync(root: Path = ROOT) -> list[str]:
     return changed
 
 
+def _target(text: str) -> tuple[str, str]:
+    """'speedup>=1.7' -> ('speedup', '>= 1.7')."""
+    m = re.fullmatch(r"\s*([A-Za-z_][\w]*)\s*(>=|<=|>|<)\s*(\S+)\s*", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"expected FIGURE<op>NUMBER (op one of >= <= > <), got {text!r}")
+    return m.group(1), f"{m.group(2)} {m.group(3)}"
+
+
+def record(bench_id: str, command: str, conditions: str, output: str, root: Path = ROOT,
+           targets: dict[str, str] | None = None) -> list[str]:  # fmt: skip
+    """Append a benchmark's JSON output line to benchmarks.jsonl as a dated record at HEAD, then re-render.
+
+    Everything is checked before anything is written: the id, the targets, the output, and that the
+    docs render with the new record; a failure leaves benchmarks.jsonl and the docs as they were."""
+    rec = benchmarks.new_record(bench_id, command, conditions, output, root, targets)
+    _render(root)  # the committed docs render before the record goes in (markers present, file readable)
+    path = root / benchmarks.BENCHMARKS
+    old = path.read_text()
+    benchmarks.append(rec, root)
+    try:
+        return [str(benchmarks.BENCHMARKS), *sync(root)]
+    except KeyError as exc:  # a record the page cannot show (a figure it needs is missing) is not kept
+        write_text(old, path)
+        raise ValueError(f"--record {bench_id}: the benchmark output has no figure {exc} (docs/performance.md "
+                         "shows it); nothing recorded") from None
+    except Exception:
+        write_text(old, path)
+        raise
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="change nothing; exit 1 if a block is out of date")
+    ap.add_argument("--record", metavar="ID", help="append the last JSON line on stdin (a benchmark's output) to "
+                    f"{benchmarks.BENCHMARKS} as benchmark ID, dated, at the current commit; then re-render. "
+                    f"IDs: {', '.join(benchmarks.IDS)}")  # fmt: skip
+    ap.add_argument("--command", help="with --record: the benchmark command that was run, as typed")
+    ap.add_argument("--conditions", help="with --record: the machine's state, e.g. 'quiet machine, load 0.4'")
+    ap.add_argument("--target", type=_target, action="append", default=[], metavar="FIGURE<op>NUMBER",
+                    help="with --record: a target to judge, e.g. 'speedup>=1.7' (repeatable)")
     a = ap.parse_args(argv)
+    if a.record is None and (a.command or a.conditions or a.target):
+        ap.error("--command, --conditions and --target go with --record")
+    if a.record is not None and (a.check or not a.command or not a.conditions):
+        ap.error("--record needs --command and --conditions (and not --check)")
     try:
+        if a.record is not None:
+            changed = record(a.record, a.command, a.conditions, sys.stdin.read(), targets=dict(a.target))
+            print("recorded; rewrote: " + ", ".join(changed))
+            return 0
         stale = check() if a.check else sync()
     except (OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)

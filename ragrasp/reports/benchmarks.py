@@ -1,0 +1,446 @@
+"""The benchmark figures of docs/performance.md, rendered from ``docs/results/benchmarks.jsonl``.
+
+Why: benchmark figures typed into prose drift and lose the conditions they were measured under.
+Each line of ``benchmarks.jsonl`` is one measurement as it was recorded (``id`` names the benchmark,
+``date`` / ``time``, ``commit`` it ran at or ``recorded_in`` the commit that first wrote it down,
+``command``, ``conditions``, ``figures`` as the benchmark printed them, optional ``targets`` such as
+``{"speedup": ">= 1.7"}``). The renderers here turn them into the page's tables and sentences, and
+say "met" / "not met" by comparing the figures with the recorded targets, so no verdict is typed.
+
+Numbers are read as :class:`decimal.Decimal`, so a figure is shown with the digits it was recorded
+with (``0.90`` stays ``0.90``). :func:`new_record` builds a line from a benchmark's JSON output.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import operator
+import subprocess
+from collections.abc import Callable
+from decimal import Decimal
+from pathlib import Path
+
+__all__ = ["BENCHMARKS", "RENDERERS", "load", "new_record", "append"]
+
+BENCHMARKS = Path("docs/results/benchmarks.jsonl")
+REQUIRED = ("id", "date", "command", "conditions", "figures")
+_OPS: dict[str, Callable[[Decimal, Decimal], bool]] = {">=": operator.ge, "<=": operator.le, ">": operator.gt,
+                                                       "<": operator.lt}  # fmt: skip
+_MONTHS = "Jan Feb Mar Apr May Jun Jul Aug Sep Oct Nov Dec".split()
+
+
+def load(root: Path) -> list[dict]:
+    """Every record, in file order; a malformed line is a ValueError naming file, line and field."""
+    path = root / BENCHMARKS
+    out = []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line, parse_float=_Figure.parse)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{BENCHMARKS}:{n}: not JSON ({exc.msg})") from exc
+        missing = [k for k in REQUIRED if k not in rec]
+        if missing or not isinstance(rec.get("figures"), dict):
+            raise ValueError(f"{BENCHMARKS}:{n}: expected fields {', '.join(REQUIRED)} (figures an object); "
+                             f"missing {', '.join(missing) or 'figures object'}")  # fmt: skip
+        for key, target in rec.get("targets", {}).items():
+            _parse_target(target, f"{BENCHMARKS}:{n}: targets.{key}")
+        out.append(rec)
+    return out
+
+
+class _Figure(Decimal):
+    """A recorded number that remembers how it was written (``2e-5`` is shown as ``2e-5``, not 0.00002)."""
+
+    text: str
+
+    @classmethod
+    def parse(cls, text: str) -> "_Figure":
+        fig = cls(text)
+        fig.text = text
+        return fig
+
+
+def _parse_target(text: str, where: str) -> tuple[str, Decimal]:
+    parts = str(text).split()
+    if len(parts) != 2 or parts[0] not in _OPS:
+        raise ValueError(f"{where}: expected '<op> <number>' with op one of {' '.join(_OPS)}, got {text!r}")
+    try:
+        return parts[0], Decimal(parts[1])
+    except ArithmeticError as exc:
+        raise ValueError(f"{where}: {parts[1]!r} is not a number") from exc
+
+
+# ---------------------------------------------------------------- formatting
+
+
+def num(v) -> str:
+    """A figure as recorded: thousands separators on integers, exponents in lower case, ranges a–b."""
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return f"{v:,}" if abs(v) >= 1000 else str(v)
+    if isinstance(v, _Figure):
+        return v.text
+    if isinstance(v, Decimal):
+        return str(v).replace("E", "e")
+    if isinstance(v, list) and len(v) == 2:
+        return f"{num(v[0])}–{num(v[1])}"
+    return str(v)
+
+
+def pct(v) -> str:
+    """A recorded fraction as a percentage (0.968 -> 96.8, 1.0 -> 100)."""
+    if isinstance(v, list):
+        return "–".join(pct(x) for x in v)
+    s = f"{Decimal(v) * 100:f}"
+    return s.rstrip("0").rstrip(".") if "." in s else s
+
+
+def when(rec: dict, commit: bool = True) -> str:
+    """'Dec 16 20:32, commit 4e78ae1' / 'Dec 13, recorded in 2d85bec' (the commit that wrote it down)."""
+    d = dt.date.fromisoformat(rec["date"])
+    text = f"{_MONTHS[d.month - 1]} {d.day}" + (f" {rec['time']}" if rec.get("time") else "")
+    return text + (f", {where(rec)}" if commit and where(rec) else "")
+
+
+def where(rec: dict) -> str:
+    """The commit a measurement ran at, else the commit that recorded it."""
+    if rec.get("commit"):
+        return f"commit `{rec['commit']}`" + (" (uncommitted changes)" if rec.get("dirty") else "")
+    return f"recorded in `{rec['recorded_in']}`" if rec.get("recorded_in") else ""
+
+
+def verdicts(rec: dict, labels: dict[str, str] | None = None) -> str:
+    """'target ≥ 1.7: met' for every recorded target; a target whose figure is absent: 'not recorded'."""
+    out = []
+    for key, target in rec.get("targets", {}).items():
+        op, value = _parse_target(target, key)
+        name = (labels or {}).get(key, f"`{key}`")
+        shown = op.replace(">=", "≥").replace("<=", "≤")
+        fig = rec["figures"].get(key)
+        if fig is None:
+            out.append(f"{name} {shown} {num(value)}: not recorded")
+        else:
+            ok = _OPS[op](Decimal(str(fig)), value)
+            out.append(f"{name} {shown} {num(value)}: {num(fig)}, **{'met' if ok else 'not met'}**")
+    return "; ".join(out)
+
+
+def _of(records: list[dict], bench: str) -> list[dict]:
+    return [r for r in records if r["id"] == bench]
+
+
+def _figures(rec: dict, spec: tuple[tuple[str, str], ...]) -> str:
+    """The figures a spec names, in its order, each in its template (absent figures are left out)."""
+    f = rec["figures"]
+    return ", ".join(t.format(num(f[k])) for k, t in spec if k in f)
+
+
+def _bullets(records: list[dict], spec: tuple[tuple[str, str], ...], labels: dict[str, str] | None = None,
+             command: bool = True) -> str:  # fmt: skip
+    lines = []
+    for r in records:
+        head = f"{when(r)}, {r['conditions']}" + (f", `{r['command']}`" if command else "")
+        tail = verdicts(r, labels)
+        lines.append(f"- {head}: {_figures(r, spec)}" + (f" (target {tail})" if tail else "") + ".")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- one renderer per block
+
+
+EVAL_COLS = (("ceiling_steps_per_s", "ceiling steps/s"), ("tests_per_s_1w", "tests/s 1w"),
+             ("tests_per_s_2w", "tests/s 2w"), ("ceiling_fraction", "ceiling fraction"),
+             ("speedup_2w", "2w speed-up"), ("speedup_vs_naive", "vs naive"),
+             ("verdicts_identical", "verdicts identical"))  # fmt: skip
+
+
+def evaluator(records: list[dict]) -> str:
+    """One table row per evaluator run, then each target with the runs that met it."""
+    runs = _of(records, "evaluator")
+    lines = ["| run (machine) | commit | " + " | ".join(c for _, c in EVAL_COLS) + " |", "|---" * (len(EVAL_COLS) + 2) + "|"]
+    for r in runs:
+        lines.append(f"| {when(r, commit=False)} ({r['conditions']}) | {where(r)} | "
+                     + " | ".join(num(r["figures"].get(k, "–")) for k, _ in EVAL_COLS) + " |")  # fmt: skip
+    labels = dict(EVAL_COLS)
+    targets = []
+    for key, target in (runs[-1].get("targets", {}) if runs else {}).items():
+        op, value = _parse_target(target, key)
+        vals = [Decimal(str(r["figures"][key])) for r in runs if key in r["figures"]]
+        met = sum(_OPS[op](v, value) for v in vals)
+        shown = op.replace(">=", "≥").replace("<=", "≤")
+        targets.append(f"{labels[key]} {shown} {num(value)}: met in {met} of {len(vals)} runs "
+                       f"({num(min(vals))}–{num(max(vals))})")  # fmt: skip
+    steps = [r["figures"]["ceiling_steps_per_s"] for r in runs]
+    lines += ["", "Targets: " + "; ".join(targets) + f". The grasped scene steps at {num(min(steps))}–{num(max(steps))} "
+              "steps/s (noslip 2, elliptic cone)."]  # fmt: skip
+    return "\n".join(lines)
+
+
+STAGE1 = (("scenes", "{} scenes"), ("grasps", "{} grasps"), ("seconds_1", "1 worker {} s"), ("seconds_2", "2 workers {} s"),
+          ("speedup", "**speed-up {}×**"), ("identical", "both passes identical: {}"),
+          ("matches_run", "equal to the run's D^succ and ledger: {}"))  # fmt: skip
+
+
+def stage1(records: list[dict]) -> str:
+    return _bullets(_of(records, "stage1"), STAGE1, {"speedup": "speed-up"})
+
+
+def gai_chain(records: list[dict]) -> str:
+    lines = []
+    for r in _of(records, "gai_chain"):
+        f = r["figures"]
+        text = f"- {when(r)}, {r['conditions']}: **{num(f['first_run_minutes'])} min for the whole pipeline**"
+        if "minutes_without_stage2" in f:
+            text += f", {num(f['minutes_without_stage2'])} min without Stage II"
+        if "stage_minutes" in f:
+            text += "; per stage (min): " + ", ".join(f"{k} {num(v)}" for k, v in f["stage_minutes"].items())
+        tail = verdicts(r, {"first_run_minutes": "whole pipeline"})
+        lines.append(text + (f" (target {tail})" if tail else "") + ".")
+    return "\n".join(lines)
+
+
+def sampler(records: list[dict]) -> str:
+    lines = []
+    for r in _of(records, "sampler"):
+        f = r["figures"]
+        lines.append(f"- {when(r)}, `{r['command']}`, {r['conditions']}: **{num(f['grasps_per_s'])} candidate grasps/s** "
+                     f"(demo-size flow, {num(f['flow_layers'])} layers, K = {num(f['K'])}, including encoding, likelihood "
+                     f"ranking and heads; {num(f['spec_grasps_per_s'])}/s at the spec size of {num(f['spec_flow_layers'])} "
+                     f"layers, K = {num(f['spec_K'])}); float64 inverse round trip ≤ {num(f['roundtrip_float64_rad'])} rad.")  # fmt: skip
+    for r in _of(records, "sampler_roundtrip"):
+        f = r["figures"]
+        lines.append(f"- {when(r)}, inverse solved until each angle's last Newton correction is "
+                     f"≤ {num(f['inverse_tol_float64_rad'])} rad (float64) / {num(f['inverse_tol_float32_rad'])} rad "
+                     f"(float32); {r['conditions']}: round trip {num(f['roundtrip_float64_rad'])} rad / "
+                     f"{num(f['roundtrip_float64_m'])} m in float64, {num(f['roundtrip_float32_rad'])} rad / "
+                     f"{num(f['roundtrip_float32_m'])} m in float32.")  # fmt: skip
+    return "\n".join(lines)
+
+
+def completion(records: list[dict]) -> str:
+    lines = []
+    for r in _of(records, "completion"):
+        f = r["figures"]
+        lines.append(f"- {when(r)}, `{r['command']}` ({r['conditions']}, ~{num(f['wall_minutes'])} min): held-out "
+                     f"Chamfer distance {num(f['held_out_chamfer_mm'])} mm vs {num(f['baseline_partial_chamfer_mm'])} mm "
+                     f"for the raw partial cloud; same-object retrieval rate ({num(f['n_queries'])} held-out views, gallery "
+                     f"{num(f['gallery_size'])}, chance {num(f['retrieval_chance_rate'])}): "
+                     f"{num(f['retrieval_same_object_rate_with_completion'])} with completion vs "
+                     f"{num(f['retrieval_same_object_rate_without'])} without; "
+                     f"{num(f['retrieval_rate_with_merged_partial_and_completion'])} when observed and completed points "
+                     "are merged.")  # fmt: skip
+    return "\n".join(lines)
+
+
+def _type_name(tid: str) -> str:
+    from ragrasp.dataset.schema import TYPE_NAMES  # lazily: only the synthesis blocks name types
+
+    return f"{tid} {TYPE_NAMES[int(tid)].replace('_', ' ')}" if int(tid) in TYPE_NAMES else tid
+
+
+SYNTH_LABELS = {"scenes_with_grasp_fraction": "scenes with a grasp", "types_with_100": "types with ≥ 100",
+                "validated_per_s": "validated/s"}  # fmt: skip
+
+
+def _frac_targets(rec: dict) -> str:
+    """Targets of a synthesis record; fractions shown as fractions (0.968 ≥ 0.70)."""
+    return verdicts(rec, SYNTH_LABELS)
+
+
+def synthesis(records: list[dict]) -> str:
+    lines = []
+    for r in _of(records, "synthesis"):
+        f = r["figures"]
+        per = sorted(f["per_type"].items(), key=lambda kv: -kv[1])
+        lines.append(f"- {when(r)}, `{r['command']}` ({r['conditions']}; {num(f['wall_minutes'])} min): "
+                     f"**{num(f['validated'])} validated grasps**, {pct(f['scenes_with_grasp_fraction'])} % of scenes with "
+                     f"at least one, {num(f['types_with_100'])} types with ≥ 100 validated grasps, "
+                     f"{num(f['validated_per_s'])} validated grasps/s (targets: {_frac_targets(r)}). Per type: "
+                     + ", ".join(f"{_type_name(t)} {num(n)}" for t, n in per) + ".")  # fmt: skip
+    return "\n".join(lines)
+
+
+def synthesis_labels(records: list[dict]) -> str:
+    runs = _of(records, "synthesis_labels")
+    if not runs:
+        return ""
+    types = list(runs[0]["figures"]["per_type"])
+    first, last = runs[0], runs[-1]
+    lines = [f"`{last['command']}` ({last['conditions'].split('; ', 1)[-1]}), {when(first)} → {when(last)}: validated "
+             f"grasps went from {num(first['figures']['validated'])} to {num(last['figures']['validated'])}, scenes with "
+             f"a grasp from {pct(first['figures']['scenes_with_grasp_fraction'])} % to "
+             f"{pct(last['figures']['scenes_with_grasp_fraction'])} %. Per type:", "",
+             "| type | " + " | ".join(types) + " |", "|---" * (len(types) + 1) + "|"]  # fmt: skip
+    for r in runs:
+        lines.append(f"| {r.get('label', r['date'])} | " + " | ".join(num(r["figures"]["per_type"].get(t, "–")) for t in types) + " |")
+    return "\n".join(lines)
+
+
+def synthesis_diagnosis(records: list[dict]) -> str:
+    """Where the label rules cost yield, and why some types rarely validate (figures of the diagnosis)."""
+    lines = []
+    after = [r for r in _of(records, "synthesis_labels") if "wrap_label_rejections_palm_unloaded" in r["figures"]]
+    for r in after[-1:]:
+        lines.append(f"Most of the loss happens at the new label stage. Wraps lose it because the palm carries no load at "
+                     f"the squeezed state ({num(r['figures']['wrap_label_rejections_palm_unloaded'])} attempts).")  # fmt: skip
+    for r in _of(records, "synthesis_diagnosis"):
+        f = r["figures"]
+        ap = f["aperture_radius_mm"]
+        lines.append(f"Fit diagnosis ({when(r)}; {r['conditions']}): Precision Sphere, Tripod and Quadpod pass the "
+                     f"distance, normal and skeleton filters, but their init QP errors are {num(f['init_qp_error'])} "
+                     f"(tolerance {num(f['qp_tolerance'])}); their authored apertures (nominal radii up to "
+                     + " / ".join(num(ap[k]) for k in ap) + f" mm) are smaller than most of these objects (radius "
+                     f"~{num(f['object_radius_mm'])} mm). Tip Pinch's two variants ("
+                     + " / ".join(num(v) for v in f["tip_pinch_variants_mm"]) + f" mm) sink {num(f['tip_pinch_sink_mm'])} mm "
+                     f"into cylinders. Small Diameter has one {num(f['small_diameter_variant_mm'])} mm variant.")  # fmt: skip
+    return "\n\n".join(lines)
+
+
+GRASP = (("help_s", "`help_s` {}"), ("arg_error_s", "`arg_error_s` {}"), ("startup_s", "`startup_s` {}"),
+         ("load_s", "`load_s` {}"), ("first_object_s", "`first_object_s` {}"), ("per_object_s", "`per_object_s` {}"),
+         ("output_s", "`output_s` {}"), ("total_s", "**`total_s` {}**"), ("serve_start_s", "`serve_start_s` {}"),
+         ("serve_per_object_s", "**`serve_per_object_s` {}**"))  # fmt: skip
+
+
+def grasp(records: list[dict]) -> str:
+    lines = [_bullets(_of(records, "grasp"), GRASP, command=False)]
+    for r in _of(records, "grasp_importtime"):
+        f = r["figures"]
+        lines.append(f"- Where {r['conditions']} spends its start-up (`{r['command']}`, {when(r)}): {num(f['cpu_s'])} s CPU; "
+                     + ", ".join(f"{k} {num(v)} s" for k, v in f["import_s"].items()) + ".")  # fmt: skip
+    for r in _of(records, "cli_help"):
+        f = r["figures"]
+        lines.append(f"- `{r['command']}` ({when(r)}, {r['conditions']}): {num(f['wall_s'][0])} s wall "
+                     f"({num(f['user_s'][0])} s user) → {num(f['wall_s'][1])} s wall ({num(f['user_s'][1])} s user).")  # fmt: skip
+    return "\n".join(lines)
+
+
+def funnel(records: list[dict]) -> str:
+    runs = _of(records, "synthesis_funnel")
+    if not runs:
+        return ""
+    r = runs[-1]
+    f = r["figures"]
+    stages = f["stages"]
+    lines = [f"`{r['command']}` ({when(r)}, {r['conditions']}): {num(f['validated'])} validated of "
+             f"{num(f['attempts'])} attempts. Each cell: share of wall time (%) spent in that stage / share of that "
+             "type's attempts rejected there (%).", "",
+             "| type | attempts | validated | " + " | ".join(stages) + " |", "|---" * (len(stages) + 3) + "|"]  # fmt: skip
+    for name, row in f["funnel"].items():
+        lines.append(f"| {name.replace('_', ' ')} | {num(row['attempts'])} | {num(row['validated'])} | "
+                     + " | ".join(f"{num(row[s][0])} / {num(row[s][1])}" for s in stages) + " |")  # fmt: skip
+    total = f["funnel"].get("all")
+    if total:
+        slowest = max(stages, key=lambda s: total[s][0])
+        harshest = max(stages, key=lambda s: total[s][1])
+        lines += ["", f"Over all types the {slowest} stage takes the largest share of the time "
+                  f"({num(total[slowest][0])} %) and rejects {num(total[slowest][1])} % of attempts; the {harshest} "
+                  f"stage rejects the most ({num(total[harshest][1])} %)."]  # fmt: skip
+    for b in _of(records, "synthesis_blas"):
+        g = b["figures"]
+        lines += ["", f"BLAS threads ({when(b)}; {b['command']}, {b['conditions']}): {num(g['wall_s_2_threads'])} s wall / "
+                  f"{num(g['cpu_s_2_threads'])} CPU s with 2 BLAS threads vs {num(g['wall_s_1_thread'])} s / "
+                  f"{num(g['cpu_s_1_thread'])} CPU s with 1 ({num(g['wall_speedup'])}× wall)."]  # fmt: skip
+    for p in _of(records, "synthesis_paired"):
+        g = p["figures"]
+        lines += ["", f"The paired bench above ({when(p)}; {p['conditions']}): baseline {num(g['baseline_validated'])} "
+                  f"validated in {num(g['baseline_wall_s'])} s ({num(g['baseline_cpu_s'])} CPU s), current "
+                  f"{num(g['validated'])} in {num(g['wall_s'])} s ({num(g['cpu_s'])} CPU s, {num(g['cpu_change_pct'])} %), "
+                  f"outputs identical: {num(g['identical_to_baseline'])}."]  # fmt: skip
+    lines += ["", "Targets of #23 on the funnel run: " + verdicts(r, {"validated_per_s": "validated/s",
+              "types_with_100": "templated types with ≥ 100 validated", "dask_speedup_2w": "Dask 2-worker speed-up"}) + "."]  # fmt: skip
+    return "\n".join(lines)
+
+
+def measured(records: list[dict]) -> str:
+    lines = []
+    for r in _of(records, "grasp_early"):
+        f = r["figures"]
+        lines.append(f"- `{r['command']}` ({when(r)}, {r['conditions']}): run load {num(f['load_s'])} s (once), per object "
+                     f"{num(f['first_object_s'])} s for the first call and {num(f['later_object_s'])} s after (median "
+                     f"{num(f['per_object_s'])} s; target {verdicts(r, {'per_object_s': 'per object'})}); writing Parquet "
+                     f"+ DGB layout + contact sheet + summary adds {num(f['output_s'])} s (first call end to end "
+                     f"{num(f['first_call_end_to_end_s'])} s after imports).")  # fmt: skip
+    for r in _of(records, "runners"):
+        f = r["figures"]
+        lines.append(f"- `{r['command']}` ({when(r)}, {r['conditions']}): process pool (2 workers) {num(f['process_s'])} s, "
+                     f"local Dask cluster (2 single-threaded worker processes, started by the runner) {num(f['dask_s'])} s: "
+                     f"ratio Dask / process = {num(f['dask_over_process'])}, results identical: {num(f['identical'])}.")  # fmt: skip
+    for r in _of(records, "html_report"):
+        f = r["figures"]
+        lines.append(f"- {r['command']} ({when(r)}, {r['conditions']}): {num(f['images'])} images, {num(f['tables'])} "
+                     f"tables, built in ~{num(f['build_s'])} s; the Chromium check takes ~{num(f['chromium_check_s'])} s.")  # fmt: skip
+    return "\n".join(lines)
+
+
+#: block name in docs/performance.md -> renderer of the records
+RENDERERS: dict[str, Callable[[list[dict]], str]] = {
+    "bench_evaluator": evaluator, "bench_stage1": stage1, "bench_gai_chain": gai_chain, "bench_sampler": sampler,
+    "bench_completion": completion, "bench_synthesis": synthesis, "bench_synthesis_labels": synthesis_labels,
+    "bench_synthesis_diagnosis": synthesis_diagnosis,
+    "bench_grasp": grasp, "bench_funnel": funnel, "bench_measured": measured,
+}  # fmt: skip
+#: benchmark ids some renderer shows (``--record`` accepts only these, so a new record always appears)
+IDS = ("evaluator", "stage1", "gai_chain", "sampler", "sampler_roundtrip", "completion", "synthesis", "synthesis_labels",
+       "synthesis_diagnosis", "grasp", "grasp_importtime", "cli_help", "synthesis_funnel", "synthesis_blas", "synthesis_paired", "grasp_early",
+       "runners", "html_report")  # fmt: skip
+
+
+# ---------------------------------------------------------------- recording a new measurement
+
+
+def last_json_line(text: str, source: str = "stdin") -> dict:
+    """The last line of a benchmark's output that is a JSON object (benchmarks print their summary last)."""
+    for line in reversed(text.splitlines()):
+        line = line.strip()
+        if line.startswith("{"):
+            try:
+                obj = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(obj, dict):
+                return obj
+    raise ValueError(f"{source}: no line is a JSON object (expected a benchmark's output, its summary as the last JSON line)")
+
+
+def _commit(root: Path) -> tuple[str, bool]:
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+
+    try:
+        return git("rev-parse", "--short", "HEAD"), bool(git("status", "--porcelain", "--untracked-files=no"))
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise ValueError(f"{root}: cannot read the current commit with git ({exc})") from exc
+
+
+def new_record(bench_id: str, command: str, conditions: str, output: str, root: Path,
+               targets: dict[str, str] | None = None, now: dt.datetime | None = None) -> dict:  # fmt: skip
+    """A benchmarks.jsonl record from a benchmark's stdout: its last JSON line, today's date, HEAD's commit."""
+    if bench_id not in IDS:
+        raise ValueError(f"--record: unknown benchmark id {bench_id!r}; expected one of {', '.join(IDS)}")
+    for key, t in (targets or {}).items():
+        _parse_target(t, f"--target {key}")
+    figures = last_json_line(output)
+    commit, dirty = _commit(root)
+    now = now or dt.datetime.now(dt.timezone.utc)
+    rec = {"id": bench_id, "date": now.date().isoformat(), "time": now.strftime("%H:%M"), "commit": commit}
+    if dirty:
+        rec["dirty"] = True
+    rec.update({"command": command, "conditions": conditions, "figures": figures})
+    if targets:
+        rec["targets"] = targets
+    return rec
+
+
+def append(rec: dict, root: Path) -> Path:
+    """Append one record to benchmarks.jsonl atomically (the whole file is rewritten through a rename)."""
+    from ragrasp.atomic import write_text
+
+    path = root / BENCHMARKS
+    old = path.read_text() if path.exists() else ""
+    line = json.dumps(rec, ensure_ascii=False)
+    return write_text(old + ("" if not old or old.endswith("\n") else "\n") + line + "\n", path)
