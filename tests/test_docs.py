@@ -12,6 +12,8 @@ What runs and what is only checked (the README's commands):
   against the tiny run ``.ci/run`` made (``mug.obj`` is written there first, as a user would bring one).
 """
 
+import datetime as dt
+import json
 import os
 import re
 import shlex
@@ -24,7 +26,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from ragrasp.reports import docs_sync
+from ragrasp.reports import benchmarks, docs_sync
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -66,10 +68,7 @@ def test_committed_docs_are_in_sync_with_the_committed_reports():
 
 def test_docs_sync_notices_a_changed_report(tmp_path):
     """The check has power: a report whose GSR moved makes the README's block stale, and sync repairs it."""
-    for rel in ("README.md", "docs/results"):
-        src, dst = ROOT / rel, tmp_path / rel
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        (shutil.copytree if src.is_dir() else shutil.copy)(src, dst)
+    _copy_docs(tmp_path)
     path = tmp_path / "docs/results/demo/table4.parquet"
     t = pq.read_table(path)
     gsr = t.column("gsr").to_pylist()
@@ -77,6 +76,73 @@ def test_docs_sync_notices_a_changed_report(tmp_path):
     assert docs_sync.check(tmp_path) == ["README.md"]
     assert docs_sync.sync(tmp_path) == ["README.md"] and docs_sync.check(tmp_path) == []
     assert f"| Base | {gsr[0] + 1.0:.1f} [" in (tmp_path / "README.md").read_text()
+
+
+def _copy_docs(tmp_path: Path) -> Path:
+    """README.md and docs/ copied to a scratch root (the committed files are never touched)."""
+    for rel in ("README.md", "docs"):
+        src, dst = ROOT / rel, tmp_path / rel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        (shutil.copytree if src.is_dir() else shutil.copy)(src, dst)
+    return tmp_path
+
+
+def test_performance_page_figures_come_from_benchmarks_jsonl():
+    """Every block of the page is registered (so --check covers it), and no figure block is typed by hand."""
+    page = (ROOT / "docs/performance.md").read_text()
+    names = set(re.findall(r"<!-- docs_sync:(\w+) -->", page))
+    assert names == set(benchmarks.RENDERERS) and len(names) >= 10
+    assert {p for p, _ in docs_sync.BLOCKS.values()} >= {Path("docs/performance.md")}
+    records = benchmarks.load(ROOT)
+    assert {r["id"] for r in records} <= set(benchmarks.IDS)
+    assert "| Dec 13 20:19 (quiet, per-worker scene cache) | recorded in `2d85bec` | 14,025 | 3.93 | 7.74 | 0.90 |" in page
+
+
+def test_docs_sync_notices_a_changed_benchmark_figure(tmp_path):
+    """A figure changed in benchmarks.jsonl makes the page stale; sync re-renders it, with the target verdict."""
+    root = _copy_docs(tmp_path)
+    path = root / benchmarks.BENCHMARKS
+    text = path.read_text()
+    assert '"speedup": 1.73,' in text
+    path.write_text(text.replace('"speedup": 1.73,', '"speedup": 1.63,', 1))
+    assert docs_sync.check(root) == ["docs/performance.md"]
+    assert docs_sync.main(["--check", "--root", str(root)]) == 1
+    assert docs_sync.sync(root) == ["docs/performance.md"] and docs_sync.check(root) == []
+    page = (root / "docs/performance.md").read_text()
+    assert "**speed-up 1.63×**" in page and "speed-up ≥ 1.7: 1.63, **not met**" in page
+    assert "speed-up ≥ 1.7: 1.73, **met**" not in page
+
+
+def test_record_appends_a_dated_record_at_head_and_rerenders(tmp_path):
+    root = _copy_docs(tmp_path)
+    subprocess.run(["git", "init", "-q"], cwd=root, check=True)
+    subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "x", "--allow-empty"],
+                   cwd=root, check=True)  # fmt: skip
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True).stdout.strip()
+    before = (root / benchmarks.BENCHMARKS).read_text()
+    out = ('progress line\n{"scenes": 12, "grasps": 720, "seconds_1": 70.0, "seconds_2": 35.5, "speedup": 1.972, '
+           '"identical": true, "matches_run": true, "run": "storage/runs/gai"}\ndone\n')  # fmt: skip
+    changed = docs_sync.record("stage1", "python -m ragrasp.bench.stage1 --profile gai --scenes 12", "quiet test machine",
+                               out, root, targets={"speedup": ">= 1.7"})  # fmt: skip
+    assert changed == ["docs/results/benchmarks.jsonl", "docs/performance.md"]
+    after = (root / benchmarks.BENCHMARKS).read_text()
+    assert after.startswith(before) and len(after.splitlines()) == len(before.splitlines()) + 1
+    rec = json.loads(after.splitlines()[-1])
+    assert rec["id"] == "stage1" and rec["commit"] == head and rec["figures"]["speedup"] == 1.972
+    assert dt.date.fromisoformat(rec["date"]) == dt.datetime.now(dt.timezone.utc).date()
+    page = (root / "docs/performance.md").read_text()
+    assert f"commit `{head}`, quiet test machine" in page and "speed-up ≥ 1.7: 1.972, **met**" in page
+    assert docs_sync.check(root) == []
+    # bad input: nothing written, one-line error, exit 2
+    for argv, stdin in ((["--record", "stage1", "--command", "c", "--conditions", "q"], "no json here\n"),
+                        (["--record", "nope", "--command", "c", "--conditions", "q"], out),
+                        (["--record", "synthesis", "--command", "c", "--conditions", "q"], '{"validated": 5}\n'),
+                        (["--record", "stage1", "--command", "c", "--conditions", "q", "--target", "speedup=>1"], out)):
+        res = subprocess.run([sys.executable, "-m", "ragrasp.reports.docs_sync", *argv, "--root", str(root)],
+                             input=stdin, capture_output=True, text=True)  # fmt: skip
+        assert res.returncode == 2 and "error:" in res.stderr.strip().splitlines()[-1], (argv, res.stderr)
+        assert (root / benchmarks.BENCHMARKS).read_text() == after, argv
+    assert (ROOT / benchmarks.BENCHMARKS).read_text() != after  # the committed file was never touched
 
 
 def test_readme_is_a_front_page_and_its_links_resolve():

@@ -196,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--conditions", help="with --record: the machine's state, e.g. 'quiet machine, load 0.4'")
     ap.add_argument("--target", type=_target, action="append", default=[], metavar="FIGURE<op>NUMBER",
                     help="with --record: a target to judge, e.g. 'speedup>=1.7' (repeatable)")
+    ap.add_argument("--root", type=Path, default=ROOT, help="the checkout whose docs to render (default: this one)")
     a = ap.parse_args(argv)
     if a.record is None and (a.command or a.conditions or a.target):
         ap.error("--command, --conditions and --target go with --record")
@@ -203,10 +204,10 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--record needs --command and --conditions (and not --check)")
     try:
         if a.record is not None:
-            changed = record(a.record, a.command, a.conditions, sys.stdin.read(), targets=dict(a.target))
+            changed = record(a.record, a.command, a.conditions, sys.stdin.read(), a.root, dict(a.target))
             print("recorded; rewrote: " + ", ".join(changed))
             return 0
-        stale = check() if a.check else sync()
+        stale = check(a.root) if a.check else sync(a.root)
     except (OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
