@@ -136,13 +136,35 @@ def test_record_appends_a_dated_record_at_head_and_rerenders(tmp_path):
     # bad input: nothing written, one-line error, exit 2
     for argv, stdin in ((["--record", "stage1", "--command", "c", "--conditions", "q"], "no json here\n"),
                         (["--record", "nope", "--command", "c", "--conditions", "q"], out),
-                        (["--record", "synthesis", "--command", "c", "--conditions", "q"], '{"validated": 5}\n'),
+                        (["--record", "synthesis", "--command", "c", "--conditions", "q"], '[1, 2]\n'),
                         (["--record", "stage1", "--command", "c", "--conditions", "q", "--target", "speedup=>1"], out)):
         res = subprocess.run([sys.executable, "-m", "ragrasp.reports.docs_sync", *argv, "--root", str(root)],
                              input=stdin, capture_output=True, text=True)  # fmt: skip
         assert res.returncode == 2 and "error:" in res.stderr.strip().splitlines()[-1], (argv, res.stderr)
         assert (root / benchmarks.BENCHMARKS).read_text() == after, argv
     assert (ROOT / benchmarks.BENCHMARKS).read_text() != after  # the committed file was never touched
+
+
+def test_record_shows_a_benchmarks_own_output_form(tmp_path):
+    """A record in the form the benchmark prints is shown: the funnel table from ``ragrasp.bench.synthesis``'s
+    shares, and every printed number where the section's sentence names figures the output lacks."""
+    root = _copy_docs(tmp_path)
+    subprocess.run(["git", "init", "-q"], cwd=root, check=True)
+    subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "x", "--allow-empty"],
+                   cwd=root, check=True)  # fmt: skip
+    stage = lambda share, rej, rej_share: {"seconds_share": share, "rejected": rej, "rejected_share": rej_share}  # noqa: E731
+    out = {"validated": 1, "validated_per_s": 0.5, "types_with_100": 0,
+           "stage_seconds_share": {"fit": 0.25, "label": 0.75}, "stage_rejection_share": {"fit": 0.25, "label": 0.5},
+           "funnel": {"1": {"attempts": 4, "validated": 1, "seconds": 2.0,
+                            "stages": {"fit": stage(0.25, 1, 0.25), "label": stage(0.75, 2, 0.5)}}}}  # fmt: skip
+    docs_sync.record("synthesis_funnel", "python -m ragrasp.bench.synthesis --limit 1", "test", json.dumps(out) + "\n",
+                     root, targets={"validated_per_s": ">= 2"})  # fmt: skip
+    docs_sync.record("sampler", "python -m ragrasp.bench.sampler", "test", '{"grasps_per_s": 999.5, "preset": "demo"}\n', root)
+    page = (root / "docs/performance.md").read_text()
+    assert "| 1 Large Diameter | 4 | 1 | 25.0 / 25 | 75.0 / 50 |" in page
+    assert "| all | 4 | 1 | 25.0 / 25 | 75.0 / 50 |" in page and "validated/s ≥ 2: 0.5, **not met**" in page
+    assert "`python -m ragrasp.bench.sampler`: `grasps_per_s` 999.5." in page
+    assert docs_sync.check(root) == []
 
 
 def test_readme_is_a_front_page_and_its_links_resolve():

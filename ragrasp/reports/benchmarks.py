@@ -149,6 +149,29 @@ def _bullets(records: list[dict], spec: tuple[tuple[str, str], ...], labels: dic
     return "\n".join(lines)
 
 
+def _scalar(v) -> bool:
+    return isinstance(v, (bool, int, Decimal)) or (isinstance(v, list) and len(v) == 2
+                                                   and all(isinstance(x, (int, Decimal)) for x in v))  # fmt: skip
+
+
+def generic(rec: dict) -> str:
+    """A record the section's sentence cannot show (a newer benchmark's figures): every number it printed."""
+    figs = ", ".join(f"`{k}` {num(v)}" for k, v in rec["figures"].items() if _scalar(v))
+    tail = verdicts(rec)
+    return f"- {when(rec)}, {rec['conditions']}, `{rec['command']}`: {figs}" + (f" (target {tail})" if tail else "") + "."
+
+
+def _each(records: list[dict], bench: str, sentence: Callable[[dict], str]) -> list[str]:
+    """``sentence(r)`` per record of ``bench``; where a figure it names is absent, the generic line."""
+    out = []
+    for r in _of(records, bench):
+        try:
+            out.append(sentence(r))
+        except KeyError:
+            out.append(generic(r))
+    return out
+
+
 # ---------------------------------------------------------------- one renderer per block
 
 
@@ -190,8 +213,7 @@ def stage1(records: list[dict]) -> str:
 
 
 def gai_chain(records: list[dict]) -> str:
-    lines = []
-    for r in _of(records, "gai_chain"):
+    def sentence(r: dict) -> str:
         f = r["figures"]
         text = f"- {when(r)}, {r['conditions']}: **{num(f['first_run_minutes'])} min for the whole pipeline**"
         if "minutes_without_stage2" in f:
@@ -199,33 +221,34 @@ def gai_chain(records: list[dict]) -> str:
         if "stage_minutes" in f:
             text += "; per stage (min): " + ", ".join(f"{k} {num(v)}" for k, v in f["stage_minutes"].items())
         tail = verdicts(r, {"first_run_minutes": "whole pipeline"})
-        lines.append(text + (f" (target {tail})" if tail else "") + ".")
-    return "\n".join(lines)
+        return text + (f" (target {tail})" if tail else "") + "."
+
+    return "\n".join(_each(records, "gai_chain", sentence))
 
 
 def sampler(records: list[dict]) -> str:
-    lines = []
-    for r in _of(records, "sampler"):
+    def throughput(r: dict) -> str:
         f = r["figures"]
-        lines.append(f"- {when(r)}, `{r['command']}`, {r['conditions']}: **{num(f['grasps_per_s'])} candidate grasps/s** "
+        return (f"- {when(r)}, `{r['command']}`, {r['conditions']}: **{num(f['grasps_per_s'])} candidate grasps/s** "
                      f"(demo-size flow, {num(f['flow_layers'])} layers, K = {num(f['K'])}, including encoding, likelihood "
                      f"ranking and heads; {num(f['spec_grasps_per_s'])}/s at the spec size of {num(f['spec_flow_layers'])} "
                      f"layers, K = {num(f['spec_K'])}); float64 inverse round trip ≤ {num(f['roundtrip_float64_rad'])} rad.")  # fmt: skip
-    for r in _of(records, "sampler_roundtrip"):
+
+    def roundtrip(r: dict) -> str:
         f = r["figures"]
-        lines.append(f"- {when(r)}, inverse solved until each angle's last Newton correction is "
+        return (f"- {when(r)}, inverse solved until each angle's last Newton correction is "
                      f"≤ {num(f['inverse_tol_float64_rad'])} rad (float64) / {num(f['inverse_tol_float32_rad'])} rad "
                      f"(float32); {r['conditions']}: round trip {num(f['roundtrip_float64_rad'])} rad / "
                      f"{num(f['roundtrip_float64_m'])} m in float64, {num(f['roundtrip_float32_rad'])} rad / "
                      f"{num(f['roundtrip_float32_m'])} m in float32.")  # fmt: skip
-    return "\n".join(lines)
+
+    return "\n".join(_each(records, "sampler", throughput) + _each(records, "sampler_roundtrip", roundtrip))
 
 
 def completion(records: list[dict]) -> str:
-    lines = []
-    for r in _of(records, "completion"):
+    def sentence(r: dict) -> str:
         f = r["figures"]
-        lines.append(f"- {when(r)}, `{r['command']}` ({r['conditions']}, ~{num(f['wall_minutes'])} min): held-out "
+        return (f"- {when(r)}, `{r['command']}` ({r['conditions']}, ~{num(f['wall_minutes'])} min): held-out "
                      f"Chamfer distance {num(f['held_out_chamfer_mm'])} mm vs {num(f['baseline_partial_chamfer_mm'])} mm "
                      f"for the raw partial cloud; same-object retrieval rate ({num(f['n_queries'])} held-out views, gallery "
                      f"{num(f['gallery_size'])}, chance {num(f['retrieval_chance_rate'])}): "
@@ -233,7 +256,8 @@ def completion(records: list[dict]) -> str:
                      f"{num(f['retrieval_same_object_rate_without'])} without; "
                      f"{num(f['retrieval_rate_with_merged_partial_and_completion'])} when observed and completed points "
                      "are merged.")  # fmt: skip
-    return "\n".join(lines)
+
+    return "\n".join(_each(records, "completion", sentence))
 
 
 def _type_name(tid: str) -> str:
@@ -252,16 +276,17 @@ def _frac_targets(rec: dict) -> str:
 
 
 def synthesis(records: list[dict]) -> str:
-    lines = []
-    for r in _of(records, "synthesis"):
+    def sentence(r: dict) -> str:
         f = r["figures"]
         per = sorted(f["per_type"].items(), key=lambda kv: -kv[1])
-        lines.append(f"- {when(r)}, `{r['command']}` ({r['conditions']}; {num(f['wall_minutes'])} min): "
+        wall = f"; {num(f['wall_minutes'])} min" if "wall_minutes" in f else (f"; {num(f['wall_s'])} s" if "wall_s" in f else "")
+        return (f"- {when(r)}, `{r['command']}` ({r['conditions']}{wall}): "
                      f"**{num(f['validated'])} validated grasps**, {pct(f['scenes_with_grasp_fraction'])} % of scenes with "
                      f"at least one, {num(f['types_with_100'])} types with ≥ 100 validated grasps, "
                      f"{num(f['validated_per_s'])} validated grasps/s (targets: {_frac_targets(r)}). Per type: "
                      + ", ".join(f"{_type_name(t)} {num(n)}" for t, n in per) + ".")  # fmt: skip
-    return "\n".join(lines)
+
+    return "\n".join(_each(records, "synthesis", sentence))
 
 
 def synthesis_labels(records: list[dict]) -> str:
@@ -308,73 +333,103 @@ GRASP = (("help_s", "`help_s` {}"), ("arg_error_s", "`arg_error_s` {}"), ("start
 
 def grasp(records: list[dict]) -> str:
     lines = [_bullets(_of(records, "grasp"), GRASP, command=False)]
-    for r in _of(records, "grasp_importtime"):
+
+    def importtime(r: dict) -> str:
         f = r["figures"]
-        lines.append(f"- Where {r['conditions']} spends its start-up (`{r['command']}`, {when(r)}): {num(f['cpu_s'])} s CPU; "
+        return (f"- Where {r['conditions']} spends its start-up (`{r['command']}`, {when(r)}): {num(f['cpu_s'])} s CPU; "
                      + ", ".join(f"{k} {num(v)} s" for k, v in f["import_s"].items()) + ".")  # fmt: skip
-    for r in _of(records, "cli_help"):
+
+    def cli_help(r: dict) -> str:
         f = r["figures"]
-        lines.append(f"- `{r['command']}` ({when(r)}, {r['conditions']}): {num(f['wall_s'][0])} s wall "
+        return (f"- `{r['command']}` ({when(r)}, {r['conditions']}): {num(f['wall_s'][0])} s wall "
                      f"({num(f['user_s'][0])} s user) → {num(f['wall_s'][1])} s wall ({num(f['user_s'][1])} s user).")  # fmt: skip
-    return "\n".join(lines)
+
+    return "\n".join(lines + _each(records, "grasp_importtime", importtime) + _each(records, "cli_help", cli_help))
+
+
+def _funnel_rows(f: dict) -> tuple[list[str], dict[str, dict]]:
+    """(stages, {row name: {attempts, validated, stage: [time %, rejected %]}}) from either form of a record:
+    as typed from a page (percent pairs, an ``all`` row) or as ``ragrasp.bench.synthesis`` prints it
+    (``funnel`` per type id with shares, ``stage_seconds_share`` / ``stage_rejection_share`` over all)."""
+    if "stages" in f:
+        return list(f["stages"]), dict(f["funnel"])
+    stages = list(f["stage_seconds_share"])
+
+    def pct1(x) -> str:
+        return f"{100 * float(x):.1f}"
+
+    rows = {_type_name(t): {"attempts": r["attempts"], "validated": r["validated"],
+                            **{s: [pct1(r["stages"][s]["seconds_share"]), f"{100 * float(r['stages'][s]['rejected_share']):.0f}"]
+                               for s in stages}}
+            for t, r in f["funnel"].items()}  # fmt: skip
+    rows["all"] = {"attempts": sum(r["attempts"] for r in f["funnel"].values()),
+                   "validated": sum(r["validated"] for r in f["funnel"].values()),
+                   **{s: [pct1(f["stage_seconds_share"][s]), f"{100 * float(f['stage_rejection_share'][s]):.0f}"]
+                      for s in stages}}  # fmt: skip
+    return stages, rows
 
 
 def funnel(records: list[dict]) -> str:
-    runs = _of(records, "synthesis_funnel")
-    if not runs:
-        return ""
-    r = runs[-1]
-    f = r["figures"]
-    stages = f["stages"]
-    lines = [f"`{r['command']}` ({when(r)}, {r['conditions']}): {num(f['validated'])} validated of "
-             f"{num(f['attempts'])} attempts. Each cell: share of wall time (%) spent in that stage / share of that "
-             "type's attempts rejected there (%).", "",
-             "| type | attempts | validated | " + " | ".join(stages) + " |", "|---" * (len(stages) + 3) + "|"]  # fmt: skip
-    for name, row in f["funnel"].items():
-        lines.append(f"| {name.replace('_', ' ')} | {num(row['attempts'])} | {num(row['validated'])} | "
-                     + " | ".join(f"{num(row[s][0])} / {num(row[s][1])}" for s in stages) + " |")  # fmt: skip
-    total = f["funnel"].get("all")
-    if total:
-        slowest = max(stages, key=lambda s: total[s][0])
-        harshest = max(stages, key=lambda s: total[s][1])
-        lines += ["", f"Over all types the {slowest} stage takes the largest share of the time "
-                  f"({num(total[slowest][0])} %) and rejects {num(total[slowest][1])} % of attempts; the {harshest} "
-                  f"stage rejects the most ({num(total[harshest][1])} %)."]  # fmt: skip
+    lines: list[str] = []
+    for r in _of(records, "synthesis_funnel"):
+        try:
+            stages, rows = _funnel_rows(r["figures"])
+        except KeyError:
+            lines += [generic(r), ""]
+            continue
+        total = rows.get("all", {})
+        lines += [f"`{r['command']}` ({when(r)}, {r['conditions']}): {num(total.get('validated', '–'))} validated of "
+                  f"{num(total.get('attempts', '–'))} attempts. Each cell: share of wall time (%) spent in that stage / "
+                  "share of that type's attempts rejected there (%).", "",
+                  "| type | attempts | validated | " + " | ".join(stages) + " |", "|---" * (len(stages) + 3) + "|"]  # fmt: skip
+        for name, row in rows.items():
+            lines.append(f"| {name.replace('_', ' ')} | {num(row['attempts'])} | {num(row['validated'])} | "
+                         + " | ".join(f"{num(row[s][0])} / {num(row[s][1])}" for s in stages) + " |")  # fmt: skip
+        if total:
+            slowest = max(stages, key=lambda s: Decimal(str(total[s][0])))
+            harshest = max(stages, key=lambda s: Decimal(str(total[s][1])))
+            lines += ["", f"Over all types the {slowest} stage takes the largest share of the time "
+                      f"({num(total[slowest][0])} %) and rejects {num(total[slowest][1])} % of attempts; the {harshest} "
+                      f"stage rejects the most ({num(total[harshest][1])} %)."]  # fmt: skip
+        lines += ["", "Targets of #23 on this run: " + verdicts(r, {"validated_per_s": "validated/s",
+                  "types_with_100": "templated types with ≥ 100 validated", "dask_speedup_2w": "Dask 2-worker speed-up"})
+                  + ".", ""]  # fmt: skip
     for b in _of(records, "synthesis_blas"):
         g = b["figures"]
-        lines += ["", f"BLAS threads ({when(b)}; {b['command']}, {b['conditions']}): {num(g['wall_s_2_threads'])} s wall / "
+        lines += [f"BLAS threads ({when(b)}; {b['command']}, {b['conditions']}): {num(g['wall_s_2_threads'])} s wall / "
                   f"{num(g['cpu_s_2_threads'])} CPU s with 2 BLAS threads vs {num(g['wall_s_1_thread'])} s / "
                   f"{num(g['cpu_s_1_thread'])} CPU s with 1 ({num(g['wall_speedup'])}× wall)."]  # fmt: skip
     for p in _of(records, "synthesis_paired"):
         g = p["figures"]
-        lines += ["", f"The paired bench above ({when(p)}; {p['conditions']}): baseline {num(g['baseline_validated'])} "
+        lines += ["", f"The paired bench ({when(p)}; {p['conditions']}): baseline {num(g['baseline_validated'])} "
                   f"validated in {num(g['baseline_wall_s'])} s ({num(g['baseline_cpu_s'])} CPU s), current "
                   f"{num(g['validated'])} in {num(g['wall_s'])} s ({num(g['cpu_s'])} CPU s, {num(g['cpu_change_pct'])} %), "
                   f"outputs identical: {num(g['identical_to_baseline'])}."]  # fmt: skip
-    lines += ["", "Targets of #23 on the funnel run: " + verdicts(r, {"validated_per_s": "validated/s",
-              "types_with_100": "templated types with ≥ 100 validated", "dask_speedup_2w": "Dask 2-worker speed-up"}) + "."]  # fmt: skip
-    return "\n".join(lines)
+    return "\n".join(lines).strip()
 
 
 def measured(records: list[dict]) -> str:
-    lines = []
-    for r in _of(records, "grasp_early"):
+    def grasp_early(r: dict) -> str:
         f = r["figures"]
-        lines.append(f"- `{r['command']}` ({when(r)}, {r['conditions']}): run load {num(f['load_s'])} s (once), per object "
+        return (f"- `{r['command']}` ({when(r)}, {r['conditions']}): run load {num(f['load_s'])} s (once), per object "
                      f"{num(f['first_object_s'])} s for the first call and {num(f['later_object_s'])} s after (median "
                      f"{num(f['per_object_s'])} s; target {verdicts(r, {'per_object_s': 'per object'})}); writing Parquet "
                      f"+ DGB layout + contact sheet + summary adds {num(f['output_s'])} s (first call end to end "
                      f"{num(f['first_call_end_to_end_s'])} s after imports).")  # fmt: skip
-    for r in _of(records, "runners"):
+
+    def runners(r: dict) -> str:
         f = r["figures"]
-        lines.append(f"- `{r['command']}` ({when(r)}, {r['conditions']}): process pool (2 workers) {num(f['process_s'])} s, "
+        return (f"- `{r['command']}` ({when(r)}, {r['conditions']}): process pool (2 workers) {num(f['process_s'])} s, "
                      f"local Dask cluster (2 single-threaded worker processes, started by the runner) {num(f['dask_s'])} s: "
                      f"ratio Dask / process = {num(f['dask_over_process'])}, results identical: {num(f['identical'])}.")  # fmt: skip
-    for r in _of(records, "html_report"):
+
+    def html_report(r: dict) -> str:
         f = r["figures"]
-        lines.append(f"- {r['command']} ({when(r)}, {r['conditions']}): {num(f['images'])} images, {num(f['tables'])} "
+        return (f"- {r['command']} ({when(r)}, {r['conditions']}): {num(f['images'])} images, {num(f['tables'])} "
                      f"tables, built in ~{num(f['build_s'])} s; the Chromium check takes ~{num(f['chromium_check_s'])} s.")  # fmt: skip
-    return "\n".join(lines)
+
+    return "\n".join(_each(records, "grasp_early", grasp_early) + _each(records, "runners", runners)
+                     + _each(records, "html_report", html_report))  # fmt: skip
 
 
 #: block name in docs/performance.md -> renderer of the records
