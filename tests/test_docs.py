@@ -93,8 +93,7 @@ def test_performance_page_figures_come_from_benchmarks_jsonl():
     names = set(re.findall(r"<!-- docs_sync:(\w+) -->", page))
     assert names == set(benchmarks.RENDERERS) and len(names) >= 10
     assert {p for p, _ in docs_sync.BLOCKS.values()} >= {Path("docs/performance.md")}
-    records = benchmarks.load(ROOT)
-    assert {r["id"] for r in records} <= set(benchmarks.IDS)
+    assert len(benchmarks.load(ROOT)) >= 25
     assert "| Dec 13 20:19 (quiet, per-worker scene cache) | recorded in `2d85bec` | 14,025 | 3.93 | 7.74 | 0.90 |" in page
 
 
@@ -165,6 +164,20 @@ def test_record_shows_a_benchmarks_own_output_form(tmp_path):
     assert "| all | 4 | 1 | 25.0 / 25 | 75.0 / 50 |" in page and "validated/s ≥ 2: 0.5, **not met**" in page
     assert "`python -m ragrasp.bench.sampler`: `grasps_per_s` 999.5." in page
     assert docs_sync.check(root) == []
+
+
+def test_every_recordable_benchmark_shows_any_record(tmp_path):
+    """--record accepts only ids the page shows: a record with figures no sentence expects still appears."""
+    root = _copy_docs(tmp_path)
+    path = root / benchmarks.BENCHMARKS
+    for i, bench in enumerate(benchmarks.IDS):
+        rec = {"id": bench, "date": "2027-01-02", "commit": "abc1234", "command": f"cmd-{bench}", "conditions": "c",
+               "figures": {"unusual_figure": 12345 + i}}  # fmt: skip
+        path.write_text(path.read_text() + json.dumps(rec) + "\n")
+    docs_sync.sync(root)
+    page = (root / "docs/performance.md").read_text()
+    for i, bench in enumerate(benchmarks.IDS):
+        assert f"`unusual_figure` {12345 + i:,}" in page, bench
 
 
 def test_readme_is_a_front_page_and_its_links_resolve():

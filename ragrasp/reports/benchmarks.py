@@ -143,6 +143,9 @@ def _bullets(records: list[dict], spec: tuple[tuple[str, str], ...], labels: dic
              command: bool = True) -> str:  # fmt: skip
     lines = []
     for r in records:
+        if not any(k in r["figures"] for k, _ in spec):
+            lines.append(generic(r))
+            continue
         head = f"{when(r)}, {r['conditions']}" + (f", `{r['command']}`" if command else "")
         tail = verdicts(r, labels)
         lines.append(f"- {head}: {_figures(r, spec)}" + (f" (target {tail})" if tail else "") + ".")
@@ -183,7 +186,8 @@ EVAL_COLS = (("ceiling_steps_per_s", "ceiling steps/s"), ("tests_per_s_1w", "tes
 
 def evaluator(records: list[dict]) -> str:
     """One table row per evaluator run, then each target with the runs that met it."""
-    runs = _of(records, "evaluator")
+    runs = [r for r in _of(records, "evaluator") if any(k in r["figures"] for k, _ in EVAL_COLS)]
+    others = [generic(r) for r in _of(records, "evaluator") if r not in runs]
     lines = ["| run (machine) | commit | " + " | ".join(c for _, c in EVAL_COLS) + " |", "|---" * (len(EVAL_COLS) + 2) + "|"]
     for r in runs:
         lines.append(f"| {when(r, commit=False)} ({r['conditions']}) | {where(r)} | "
@@ -193,13 +197,18 @@ def evaluator(records: list[dict]) -> str:
     for key, target in (runs[-1].get("targets", {}) if runs else {}).items():
         op, value = _parse_target(target, key)
         vals = [Decimal(str(r["figures"][key])) for r in runs if key in r["figures"]]
-        met = sum(_OPS[op](v, value) for v in vals)
         shown = op.replace(">=", "≥").replace("<=", "≤")
-        targets.append(f"{labels[key]} {shown} {num(value)}: met in {met} of {len(vals)} runs "
-                       f"({num(min(vals))}–{num(max(vals))})")  # fmt: skip
-    steps = [r["figures"]["ceiling_steps_per_s"] for r in runs]
-    lines += ["", "Targets: " + "; ".join(targets) + f". The grasped scene steps at {num(min(steps))}–{num(max(steps))} "
-              "steps/s (noslip 2, elliptic cone)."]  # fmt: skip
+        if vals:
+            met = sum(_OPS[op](v, value) for v in vals)
+            targets.append(f"{labels.get(key, key)} {shown} {num(value)}: met in {met} of {len(vals)} runs "
+                           f"({num(min(vals))}–{num(max(vals))})")  # fmt: skip
+    steps = [r["figures"]["ceiling_steps_per_s"] for r in runs if "ceiling_steps_per_s" in r["figures"]]
+    if targets:
+        lines += ["", "Targets: " + "; ".join(targets) + "."]
+    if steps:
+        lines += ["", f"The grasped scene steps at {num(min(steps))}–{num(max(steps))} steps/s (noslip 2, elliptic cone)."]
+    if others:
+        lines += ["", *others]
     return "\n".join(lines)
 
 
@@ -270,11 +279,6 @@ SYNTH_LABELS = {"scenes_with_grasp_fraction": "scenes with a grasp", "types_with
                 "validated_per_s": "validated/s"}  # fmt: skip
 
 
-def _frac_targets(rec: dict) -> str:
-    """Targets of a synthesis record; fractions shown as fractions (0.968 ≥ 0.70)."""
-    return verdicts(rec, SYNTH_LABELS)
-
-
 def synthesis(records: list[dict]) -> str:
     def sentence(r: dict) -> str:
         f = r["figures"]
@@ -283,7 +287,7 @@ def synthesis(records: list[dict]) -> str:
         return (f"- {when(r)}, `{r['command']}` ({r['conditions']}{wall}): "
                      f"**{num(f['validated'])} validated grasps**, {pct(f['scenes_with_grasp_fraction'])} % of scenes with "
                      f"at least one, {num(f['types_with_100'])} types with ≥ 100 validated grasps, "
-                     f"{num(f['validated_per_s'])} validated grasps/s (targets: {_frac_targets(r)}). Per type: "
+                     f"{num(f['validated_per_s'])} validated grasps/s (targets: {verdicts(r, SYNTH_LABELS)}). Per type: "
                      + ", ".join(f"{_type_name(t)} {num(n)}" for t, n in per) + ".")  # fmt: skip
 
     return "\n".join(_each(records, "synthesis", sentence))
@@ -332,7 +336,7 @@ GRASP = (("help_s", "`help_s` {}"), ("arg_error_s", "`arg_error_s` {}"), ("start
 
 
 def grasp(records: list[dict]) -> str:
-    lines = [_bullets(_of(records, "grasp"), GRASP, command=False)]
+    lines = [_bullets(_of(records, "grasp"), GRASP, command=False)] if _of(records, "grasp") else []
 
     def importtime(r: dict) -> str:
         f = r["figures"]
@@ -439,10 +443,11 @@ RENDERERS: dict[str, Callable[[list[dict]], str]] = {
     "bench_synthesis_diagnosis": synthesis_diagnosis,
     "bench_grasp": grasp, "bench_funnel": funnel, "bench_measured": measured,
 }  # fmt: skip
-#: benchmark ids some renderer shows (``--record`` accepts only these, so a new record always appears)
-IDS = ("evaluator", "stage1", "gai_chain", "sampler", "sampler_roundtrip", "completion", "synthesis", "synthesis_labels",
-       "synthesis_diagnosis", "grasp", "grasp_importtime", "cli_help", "synthesis_funnel", "synthesis_blas", "synthesis_paired", "grasp_early",
-       "runners", "html_report")  # fmt: skip
+#: the benchmarks ``--record`` takes (each prints its summary as its last JSON line; module in brackets):
+#: evaluator (ragrasp.bench.evaluator), stage1 (bench.stage1), gai_chain (bench.gai), sampler (bench.sampler),
+#: completion (bench.completion), synthesis and synthesis_funnel (bench.synthesis), grasp (bench.grasp),
+#: runners (flows.runners_bench). The other ids in the file are one-off studies recorded by hand.
+IDS = ("evaluator", "stage1", "gai_chain", "sampler", "completion", "synthesis", "synthesis_funnel", "grasp", "runners")
 
 
 # ---------------------------------------------------------------- recording a new measurement
