@@ -168,8 +168,9 @@ def record(bench_id: str, command: str, conditions: str, output: str, root: Path
            targets: dict[str, str] | None = None) -> list[str]:  # fmt: skip
     """Append a benchmark's JSON output line to benchmarks.jsonl as a dated record at HEAD, then re-render.
 
-    Everything is checked before anything is written: the id, the targets, the output, and that the
-    docs render with the new record; a failure leaves benchmarks.jsonl and the docs as they were."""
+    The id, the targets, the output and the committed docs are checked before anything is written; if
+    the docs then cannot render with the new record, benchmarks.jsonl is put back as it was (the docs
+    are written only after every block rendered), so a failure records nothing."""
     rec = benchmarks.new_record(bench_id, command, conditions, output, root, targets)
     _render(root)  # the committed docs render before the record goes in (markers present, file readable)
     path = root / benchmarks.BENCHMARKS
