@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import os
+import subprocess
 from functools import lru_cache
 from pathlib import Path
 
@@ -171,3 +173,19 @@ def latest_mtime_ns(path: Path) -> int:
             except FileNotFoundError:  # removed while walking
                 continue
     return latest
+
+
+def git_head(root: str | os.PathLike, short: int | bool = False) -> tuple[str, bool] | None:
+    """(HEAD commit, whether tracked files have uncommitted changes) of the checkout at ``root``, or None
+    where git or the checkout is missing. ``short``: True for git's own abbreviation, n for n digits.
+    One reader for every record that names the code it came from (run timings, test ledger, benchmarks)."""
+    abbrev = [] if short is False else ["--short"] if short is True else [f"--short={short}"]
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=10,
+                              check=True).stdout.strip()  # fmt: skip
+
+    try:
+        return git("rev-parse", *abbrev, "HEAD"), bool(git("status", "--porcelain", "--untracked-files=no"))
+    except (OSError, subprocess.SubprocessError):
+        return None

@@ -26,7 +26,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from ragrasp.reports import benchmarks, docs_sync
+from ragrasp.reports import benchmark_records, benchmarks, docs_sync
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -93,14 +93,14 @@ def test_performance_page_figures_come_from_benchmarks_jsonl():
     names = set(re.findall(r"<!-- docs_sync:(\w+) -->", page))
     assert names == set(benchmarks.RENDERERS) and len(names) >= 10
     assert {p for p, _ in docs_sync.BLOCKS.values()} >= {Path("docs/performance.md")}
-    assert len(benchmarks.load(ROOT)) >= 25
+    assert len(benchmark_records.load(ROOT)) >= 25
     assert "| Dec 13 20:19 (quiet, per-worker scene cache) | recorded in `2d85bec` | 14,025 | 3.93 | 7.74 | 0.90 |" in page
 
 
 def test_docs_sync_notices_a_changed_benchmark_figure(tmp_path):
     """A figure changed in benchmarks.jsonl makes the page stale; sync re-renders it, with the target verdict."""
     root = _copy_docs(tmp_path)
-    path = root / benchmarks.BENCHMARKS
+    path = root / benchmark_records.BENCHMARKS
     text = path.read_text()
     assert '"speedup": 1.73,' in text
     path.write_text(text.replace('"speedup": 1.73,', '"speedup": 1.63,', 1))
@@ -118,13 +118,13 @@ def test_record_appends_a_dated_record_at_head_and_rerenders(tmp_path):
     subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "x", "--allow-empty"],
                    cwd=root, check=True)  # fmt: skip
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True).stdout.strip()
-    before = (root / benchmarks.BENCHMARKS).read_text()
+    before = (root / benchmark_records.BENCHMARKS).read_text()
     out = ('progress line\n{"scenes": 12, "grasps": 720, "seconds_1": 70.0, "seconds_2": 35.5, "speedup": 1.972, '
            '"identical": true, "matches_run": true, "run": "storage/runs/gai"}\ndone\n')  # fmt: skip
     changed = docs_sync.record("stage1", "python -m ragrasp.bench.stage1 --profile gai --scenes 12", "quiet test machine",
                                out, root, targets={"speedup": ">= 1.7"})  # fmt: skip
     assert changed == ["docs/results/benchmarks.jsonl", "docs/performance.md"]
-    after = (root / benchmarks.BENCHMARKS).read_text()
+    after = (root / benchmark_records.BENCHMARKS).read_text()
     assert after.startswith(before) and len(after.splitlines()) == len(before.splitlines()) + 1
     rec = json.loads(after.splitlines()[-1])
     assert rec["id"] == "stage1" and rec["commit"] == head and rec["figures"]["speedup"] == 1.972
@@ -140,8 +140,8 @@ def test_record_appends_a_dated_record_at_head_and_rerenders(tmp_path):
         res = subprocess.run([sys.executable, "-m", "ragrasp.reports.docs_sync", *argv, "--root", str(root)],
                              input=stdin, capture_output=True, text=True)  # fmt: skip
         assert res.returncode == 2 and "error:" in res.stderr.strip().splitlines()[-1], (argv, res.stderr)
-        assert (root / benchmarks.BENCHMARKS).read_text() == after, argv
-    assert (ROOT / benchmarks.BENCHMARKS).read_text() != after  # the committed file was never touched
+        assert (root / benchmark_records.BENCHMARKS).read_text() == after, argv
+    assert (ROOT / benchmark_records.BENCHMARKS).read_text() != after  # the committed file was never touched
 
 
 def test_record_shows_a_benchmarks_own_output_form(tmp_path):
@@ -169,14 +169,14 @@ def test_record_shows_a_benchmarks_own_output_form(tmp_path):
 def test_every_recordable_benchmark_shows_any_record(tmp_path):
     """--record accepts only ids the page shows: a record with figures no sentence expects still appears."""
     root = _copy_docs(tmp_path)
-    path = root / benchmarks.BENCHMARKS
-    for i, bench in enumerate(benchmarks.IDS):
+    path = root / benchmark_records.BENCHMARKS
+    for i, bench in enumerate(benchmark_records.IDS):
         rec = {"id": bench, "date": "2027-01-02", "commit": "abc1234", "command": f"cmd-{bench}", "conditions": "c",
                "figures": {"unusual_figure": 12345 + i}}  # fmt: skip
         path.write_text(path.read_text() + json.dumps(rec) + "\n")
     docs_sync.sync(root)
     page = (root / "docs/performance.md").read_text()
-    for i, bench in enumerate(benchmarks.IDS):
+    for i, bench in enumerate(benchmark_records.IDS):
         assert f"`unusual_figure` {12345 + i:,}" in page, bench
 
 

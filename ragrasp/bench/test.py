@@ -123,13 +123,9 @@ def append_ledger(path: Path, entry: dict) -> int:
 
 
 def _git_commit() -> tuple[str | None, bool | None]:
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PROJECT_ROOT, capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=PROJECT_ROOT,
-                               capture_output=True, text=True, check=True)  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        return None, None
-    return head.stdout.strip(), bool(dirty.stdout.strip())
+    from ragrasp.provenance import git_head
+
+    return git_head(PROJECT_ROOT) or (None, None)
 
 
 def _f(x) -> float | None:

@@ -21,7 +21,7 @@ from pydantic import (
 )
 
 from ragrasp.validation import validate_config
-from ragrasp.objects.procedural import ALL_KINDS
+from ragrasp.objects.procedural import ALL_KINDS, check_kinds
 
 _KINDS = ALL_KINDS
 
@@ -78,7 +78,7 @@ class ObjectSource(BaseModel):
     @field_validator("kinds")
     @classmethod
     def _known_kinds(cls, v: tuple[str, ...]) -> tuple[str, ...]:
-        return _check_kinds(v)
+        return check_kinds(v)
 
     @field_validator("id_prefix")
     @classmethod
@@ -103,15 +103,6 @@ class ObjectSource(BaseModel):
                 "pybullet_random_urdfs": "pybullet_random_urdfs",
                 "pybullet_data_meshes": f"pybullet_data_meshes {list(self.files)[:3]}"}[self.source]  # fmt: skip
         return what + (f" (id_prefix {self.id_prefix!r})" if self.id_prefix else "")
-
-
-def _check_kinds(v: tuple[str, ...]) -> tuple[str, ...]:
-    if not v:
-        raise ValueError("kinds must not be empty")
-    unknown = [k for k in v if k not in _KINDS]
-    if unknown:
-        raise ValueError(f"unknown kind(s) {unknown}; valid kinds: {list(_KINDS)}")
-    return v
 
 
 class ObjectSetConfig(BaseModel):
@@ -188,7 +179,7 @@ class ObjectSetConfig(BaseModel):
     @field_validator("kinds")
     @classmethod
     def _known_kinds(cls, v: tuple[str, ...]) -> tuple[str, ...]:
-        return _check_kinds(v)
+        return check_kinds(v)
 
     @field_validator("scales")
     @classmethod

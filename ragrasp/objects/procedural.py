@@ -216,10 +216,10 @@ def check_kinds(kinds: tuple[str, ...] | list[str]) -> tuple[str, ...]:
     """Validated kinds tuple; ConfigError names the unknown kind and the valid ones."""
     kinds = tuple(kinds)
     if not kinds:
-        raise ConfigError("procedural kinds must not be empty")
+        raise ConfigError("kinds must not be empty")
     unknown = [k for k in kinds if k not in _SAMPLERS]
     if unknown:
-        raise ConfigError(f"unknown procedural kind(s) {unknown}; valid kinds: {list(ALL_KINDS)}")
+        raise ConfigError(f"unknown kind(s) {unknown}; valid kinds (procedural): {list(ALL_KINDS)}")
     return kinds
 
 

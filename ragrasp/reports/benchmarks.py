@@ -1,76 +1,22 @@
 """The benchmark figures of docs/performance.md, rendered from ``docs/results/benchmarks.jsonl``.
 
-Why: benchmark figures typed into prose drift and lose the conditions they were measured under.
-Each line of ``benchmarks.jsonl`` is one measurement as it was recorded (``id`` names the benchmark,
-``date`` / ``time``, ``commit`` it ran at or ``recorded_in`` the commit that first wrote it down,
-``command``, ``conditions``, ``figures`` as the benchmark printed them, optional ``targets`` such as
-``{"speedup": ">= 1.7"}``). The renderers here turn them into the page's tables and sentences, and
-say "met" / "not met" by comparing the figures with the recorded targets, so no verdict is typed.
-
-Numbers are read as :class:`decimal.Decimal`, so a figure is shown with the digits it was recorded
-with (``0.90`` stays ``0.90``). :func:`new_record` builds a line from a benchmark's JSON output.
+Why: benchmark figures typed into prose drift and lose the conditions they were measured under. The
+renderers here turn the records (`ragrasp.reports.benchmark_records`) into the page's tables and
+sentences, and say "met" / "not met" by comparing the figures with the recorded targets, so no
+verdict is typed. A figure is shown with the digits it was recorded with.
 """
 
 from __future__ import annotations
 
 import datetime as dt
-import json
-import operator
-import subprocess
 from collections.abc import Callable
 from decimal import Decimal
-from pathlib import Path
 
-__all__ = ["BENCHMARKS", "RENDERERS", "load", "new_record", "append"]
+from ragrasp.reports.benchmark_records import OPS, Figure, parse_target
 
-BENCHMARKS = Path("docs/results/benchmarks.jsonl")
-REQUIRED = ("id", "date", "command", "conditions", "figures")
-_OPS: dict[str, Callable[[Decimal, Decimal], bool]] = {">=": operator.ge, "<=": operator.le, ">": operator.gt,
-                                                       "<": operator.lt}  # fmt: skip
+__all__ = ["RENDERERS"]
+
 _MONTHS = "Jan Feb Mar Apr May Jun Jul Aug Sep Oct Nov Dec".split()
-
-
-def load(root: Path) -> list[dict]:
-    """Every record, in file order; a malformed line is a ValueError naming file, line and field."""
-    path = root / BENCHMARKS
-    out = []
-    for n, line in enumerate(path.read_text().splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            rec = json.loads(line, parse_float=_Figure.parse)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{BENCHMARKS}:{n}: not JSON ({exc.msg})") from exc
-        missing = [k for k in REQUIRED if k not in rec]
-        if missing or not isinstance(rec.get("figures"), dict):
-            raise ValueError(f"{BENCHMARKS}:{n}: expected fields {', '.join(REQUIRED)} (figures an object); "
-                             f"missing {', '.join(missing) or 'figures object'}")  # fmt: skip
-        for key, target in rec.get("targets", {}).items():
-            _parse_target(target, f"{BENCHMARKS}:{n}: targets.{key}")
-        out.append(rec)
-    return out
-
-
-class _Figure(Decimal):
-    """A recorded number that remembers how it was written (``2e-5`` is shown as ``2e-5``, not 0.00002)."""
-
-    text: str
-
-    @classmethod
-    def parse(cls, text: str) -> "_Figure":
-        fig = cls(text)
-        fig.text = text
-        return fig
-
-
-def _parse_target(text: str, where: str) -> tuple[str, Decimal]:
-    parts = str(text).split()
-    if len(parts) != 2 or parts[0] not in _OPS:
-        raise ValueError(f"{where}: expected '<op> <number>' with op one of {' '.join(_OPS)}, got {text!r}")
-    try:
-        return parts[0], Decimal(parts[1])
-    except ArithmeticError as exc:
-        raise ValueError(f"{where}: {parts[1]!r} is not a number") from exc
 
 
 # ---------------------------------------------------------------- formatting
@@ -82,7 +28,7 @@ def num(v) -> str:
         return "yes" if v else "no"
     if isinstance(v, int):
         return f"{v:,}" if abs(v) >= 1000 else str(v)
-    if isinstance(v, _Figure):
+    if isinstance(v, Figure):
         return v.text
     if isinstance(v, Decimal):
         return str(v).replace("E", "e")
@@ -117,14 +63,14 @@ def verdicts(rec: dict, labels: dict[str, str] | None = None) -> str:
     """'target ≥ 1.7: met' for every recorded target; a target whose figure is absent: 'not recorded'."""
     out = []
     for key, target in rec.get("targets", {}).items():
-        op, value = _parse_target(target, key)
+        op, value = parse_target(target, key)
         name = (labels or {}).get(key, f"`{key}`")
         shown = op.replace(">=", "≥").replace("<=", "≤")
         fig = rec["figures"].get(key)
         if fig is None:
             out.append(f"{name} {shown} {num(value)}: not recorded")
         else:
-            ok = _OPS[op](Decimal(str(fig)), value)
+            ok = OPS[op](Decimal(str(fig)), value)
             out.append(f"{name} {shown} {num(value)}: {num(fig)}, **{'met' if ok else 'not met'}**")
     return "; ".join(out)
 
@@ -195,11 +141,11 @@ def evaluator(records: list[dict]) -> str:
     labels = dict(EVAL_COLS)
     targets = []
     for key, target in (runs[-1].get("targets", {}) if runs else {}).items():
-        op, value = _parse_target(target, key)
+        op, value = parse_target(target, key)
         vals = [Decimal(str(r["figures"][key])) for r in runs if key in r["figures"]]
         shown = op.replace(">=", "≥").replace("<=", "≤")
         if vals:
-            met = sum(_OPS[op](v, value) for v in vals)
+            met = sum(OPS[op](v, value) for v in vals)
             targets.append(f"{labels.get(key, key)} {shown} {num(value)}: met in {met} of {len(vals)} runs "
                            f"({num(min(vals))}–{num(max(vals))})")  # fmt: skip
     steps = [r["figures"]["ceiling_steps_per_s"] for r in runs if "ceiling_steps_per_s" in r["figures"]]
@@ -443,64 +389,3 @@ RENDERERS: dict[str, Callable[[list[dict]], str]] = {
     "bench_synthesis_diagnosis": synthesis_diagnosis,
     "bench_grasp": grasp, "bench_funnel": funnel, "bench_measured": measured,
 }  # fmt: skip
-#: the benchmarks ``--record`` takes (each prints its summary as its last JSON line; module in brackets):
-#: evaluator (ragrasp.bench.evaluator), stage1 (bench.stage1), gai_chain (bench.gai), sampler (bench.sampler),
-#: completion (bench.completion), synthesis and synthesis_funnel (bench.synthesis), grasp (bench.grasp),
-#: runners (flows.runners_bench). The other ids in the file are one-off studies recorded by hand.
-IDS = ("evaluator", "stage1", "gai_chain", "sampler", "completion", "synthesis", "synthesis_funnel", "grasp", "runners")
-
-
-# ---------------------------------------------------------------- recording a new measurement
-
-
-def last_json_line(text: str, source: str = "stdin") -> dict:
-    """The last line of a benchmark's output that is a JSON object (benchmarks print their summary last)."""
-    for line in reversed(text.splitlines()):
-        line = line.strip()
-        if line.startswith("{"):
-            try:
-                obj = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if isinstance(obj, dict):
-                return obj
-    raise ValueError(f"{source}: no line is a JSON object (expected a benchmark's output, its summary as the last JSON line)")
-
-
-def _commit(root: Path) -> tuple[str, bool]:
-    def git(*args: str) -> str:
-        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-
-    try:
-        return git("rev-parse", "--short", "HEAD"), bool(git("status", "--porcelain", "--untracked-files=no"))
-    except (OSError, subprocess.CalledProcessError) as exc:
-        raise ValueError(f"{root}: cannot read the current commit with git ({exc})") from exc
-
-
-def new_record(bench_id: str, command: str, conditions: str, output: str, root: Path,
-               targets: dict[str, str] | None = None, now: dt.datetime | None = None) -> dict:  # fmt: skip
-    """A benchmarks.jsonl record from a benchmark's stdout: its last JSON line, today's date, HEAD's commit."""
-    if bench_id not in IDS:
-        raise ValueError(f"--record: unknown benchmark id {bench_id!r}; expected one of {', '.join(IDS)}")
-    for key, t in (targets or {}).items():
-        _parse_target(t, f"--target {key}")
-    figures = last_json_line(output)
-    commit, dirty = _commit(root)
-    now = now or dt.datetime.now(dt.timezone.utc)
-    rec = {"id": bench_id, "date": now.date().isoformat(), "time": now.strftime("%H:%M"), "commit": commit}
-    if dirty:
-        rec["dirty"] = True
-    rec.update({"command": command, "conditions": conditions, "figures": figures})
-    if targets:
-        rec["targets"] = targets
-    return rec
-
-
-def append(rec: dict, root: Path) -> Path:
-    """Append one record to benchmarks.jsonl atomically (the whole file is rewritten through a rename)."""
-    from ragrasp.atomic import write_text
-
-    path = root / BENCHMARKS
-    old = path.read_text() if path.exists() else ""
-    line = json.dumps(rec, ensure_ascii=False)
-    return write_text(old + ("" if not old or old.endswith("\n") else "\n") + line + "\n", path)

@@ -7,7 +7,7 @@ table is rendered from the committed demo report (``docs/results/demo/table4.par
 figures, each read from a report file in git history when the line was written). The rendered text
 sits between ``<!-- docs_sync:NAME -->`` and ``<!-- /docs_sync:NAME -->`` markers; everything else in
 those files is prose and is left alone. The benchmark figures of docs/performance.md come from
-``docs/results/benchmarks.jsonl`` (one line per recorded measurement; ``ragrasp.reports.benchmarks``).
+``docs/results/benchmarks.jsonl`` (one line per recorded measurement; ``ragrasp.reports.benchmark_records``, rendered by ``ragrasp.reports.benchmarks``).
 
     python -m ragrasp.reports.docs_sync            # rewrite the marked blocks from the committed files
     python -m ragrasp.reports.docs_sync --check    # exit 1 naming every file whose blocks are out of date
@@ -30,7 +30,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from ragrasp.atomic import write_text
-from ragrasp.reports import benchmarks
+from ragrasp.reports import benchmark_records, benchmarks
 
 __all__ = ["BLOCKS", "check", "main", "readme_results", "history_table", "record", "sync"]
 
@@ -108,7 +108,7 @@ def history_table(root: Path = ROOT) -> str:
 
 
 def _bench_block(render: Callable[[list[dict]], str]) -> Callable[[Path], str]:
-    return lambda root: render(benchmarks.load(root))
+    return lambda root: render(benchmark_records.load(root))
 
 
 #: block name -> (file, renderer)
@@ -171,13 +171,13 @@ def record(bench_id: str, command: str, conditions: str, output: str, root: Path
     The id, the targets, the output and the committed docs are checked before anything is written; if
     the docs then cannot render with the new record, benchmarks.jsonl is put back as it was (the docs
     are written only after every block rendered), so a failure records nothing."""
-    rec = benchmarks.new_record(bench_id, command, conditions, output, root, targets)
+    rec = benchmark_records.new_record(bench_id, command, conditions, output, root, targets)
     _render(root)  # the committed docs render before the record goes in (markers present, file readable)
-    path = root / benchmarks.BENCHMARKS
+    path = root / benchmark_records.BENCHMARKS
     old = path.read_text()
-    benchmarks.append(rec, root)
+    benchmark_records.append(rec, root)
     try:
-        return [str(benchmarks.BENCHMARKS), *sync(root)]
+        return [str(benchmark_records.BENCHMARKS), *sync(root)]
     except KeyError as exc:  # a record the page cannot show (a figure it needs is missing) is not kept
         write_text(old, path)
         raise ValueError(f"--record {bench_id}: the benchmark output has no figure {exc} (docs/performance.md "
@@ -191,8 +191,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="change nothing; exit 1 if a block is out of date")
     ap.add_argument("--record", metavar="ID", help="append the last JSON line on stdin (a benchmark's output) to "
-                    f"{benchmarks.BENCHMARKS} as benchmark ID, dated, at the current commit; then re-render. "
-                    f"IDs: {', '.join(benchmarks.IDS)}")  # fmt: skip
+                    f"{benchmark_records.BENCHMARKS} as benchmark ID, dated, at the current commit; then re-render. "
+                    f"IDs: {', '.join(benchmark_records.IDS)}")  # fmt: skip
     ap.add_argument("--command", help="with --record: the benchmark command that was run, as typed")
     ap.add_argument("--conditions", help="with --record: the machine's state, e.g. 'quiet machine, load 0.4'")
     ap.add_argument("--target", type=_target, action="append", default=[], metavar="FIGURE<op>NUMBER",

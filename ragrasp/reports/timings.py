@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import time
 import uuid
 from contextlib import contextmanager
@@ -34,15 +33,10 @@ FILE = "timings.json"
 
 def git_commit(path: str | os.PathLike | None = None) -> str:
     """The checkout's HEAD commit (+ '-dirty' with uncommitted changes), or 'unknown'."""
-    cwd = Path(path or Path(__file__).resolve().parents[2])
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=cwd, capture_output=True, text=True,
-                              timeout=10, check=True).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd, capture_output=True,
-                               text=True, timeout=10).stdout.strip()  # fmt: skip
-        return head + ("-dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
+    from ragrasp.provenance import git_head
+
+    head = git_head(Path(path or Path(__file__).resolve().parents[2]), short=12)
+    return "unknown" if head is None else head[0] + ("-dirty" if head[1] else "")
 
 
 def read_timings(run_dir: str | os.PathLike) -> list[dict]:
