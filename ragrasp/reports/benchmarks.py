@@ -341,6 +341,13 @@ def funnel(records: list[dict]) -> str:
             lines += ["", f"Over all types the {slowest} stage takes the largest share of the time "
                       f"({num(total[slowest][0])} %) and rejects {num(total[slowest][1])} % of attempts; the {harshest} "
                       f"stage rejects the most ({num(total[harshest][1])} %)."]  # fmt: skip
+        g = r["figures"]
+        if "baseline_validated_per_s" in g:  # the benchmark's own paired pass (bench.synthesis output)
+            lines += ["", f"Paired with the previous code path on the same scenes: baseline "
+                      f"{num(g['baseline_validated_per_s'])} validated/s ({num(g['baseline_wall_s'])} s wall, "
+                      f"{num(g['baseline_cpu_s'])} CPU s), current {num(g['validated_per_s'])} validated/s "
+                      f"({num(g['wall_s'])} s, {num(g['cpu_s'])} CPU s): {num(g['speedup'])}×, outputs identical: "
+                      f"{num(g['identical_to_baseline'])}."]  # fmt: skip
         lines += ["", "Targets of #23 on this run: " + verdicts(r, {"validated_per_s": "validated/s",
                   "types_with_100": "templated types with ≥ 100 validated", "dask_speedup_2w": "Dask 2-worker speed-up"})
                   + ".", ""]  # fmt: skip
