@@ -21,7 +21,7 @@ from ragrasp.models.train_settings import PresetName, TrainOverrides
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.profiles import builtin_profiles, find_profile
 from ragrasp.sim.protocol import EvalProtocol
-from ragrasp.synthesis.config import SynthesisConfig
+from ragrasp.synthesis.config import TEMPLATED_TYPES, SynthesisConfig
 from ragrasp.validation import Versioned, deep_merge, validate_config
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
@@ -74,13 +74,11 @@ class SynthesisStageConfig(BaseModel):
         fail deep inside the first synthesis task (or, listed next to good ones, just yield nothing)."""
         if v is None:
             return v
-        from ragrasp.synthesis.templates import AUTHORED_TYPES
-
         if not v:
-            raise ValueError(f"must not be empty (leave it out for every templated type {sorted(AUTHORED_TYPES)})")
-        bad = [t for t in v if t not in AUTHORED_TYPES]
+            raise ValueError(f"must not be empty (leave it out for every templated type {sorted(TEMPLATED_TYPES)})")
+        bad = [t for t in v if t not in TEMPLATED_TYPES]
         if bad:
-            raise ValueError(f"no grasp template for type(s) {bad}; templated types: {sorted(AUTHORED_TYPES)}")
+            raise ValueError(f"no grasp template for type(s) {bad}; templated types: {sorted(TEMPLATED_TYPES)}")
         if len(set(v)) != len(v):
             raise ValueError(f"type ids repeat: {list(v)}")
         return v

@@ -48,8 +48,7 @@ def test_yaml_file_and_hash(tmp_path, tiny_profile_yaml):
 
 
 def test_profile_reaches_the_synthesizer_settings():
-    from ragrasp.synthesis.config import SynthesisConfig
-    from ragrasp.synthesis.fit import FitConfig
+    from ragrasp.synthesis.config import FitConfig, SynthesisConfig
 
     prof = load_profile("tiny")
     assert prof.synthesis.synthesizer == SynthesisConfig()  # the default changes nothing

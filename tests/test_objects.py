@@ -26,7 +26,7 @@ from ragrasp.objects import config as config_mod
 from ragrasp.objects import decompose as dec
 from ragrasp.objects.manifest import MANIFEST_SCHEMA
 from ragrasp.objects.mesh_folder import load_mesh_parts, parse_obj_groups
-from ragrasp.objects.procedural import MESH_SHAPES, PRIMITIVE_SHAPES
+from ragrasp.objects.kinds import MESH_SHAPES, PRIMITIVE_SHAPES
 from ragrasp.sim.object_spec import add_object_body
 
 N_DEFAULT = 2 * len(ALL_KINDS)

@@ -8,7 +8,8 @@ from ragrasp.hand.kinematics import joint_limits
 from ragrasp.objects.asset import ConvexPart, ObjectAsset, Primitive
 from ragrasp.sim.evaluator import evaluate_grasp_set, lookup_from
 from ragrasp.sim.scene import GraspScene
-from ragrasp.synthesis.fit import FitConfig, fit_loss, fit_type, gauss_newton, initial_poses
+from ragrasp.synthesis.config import FitConfig
+from ragrasp.synthesis.fit import fit_loss, fit_type, gauss_newton, initial_poses
 from ragrasp.synthesis.labels import query_contacts, satisfies_groups
 from ragrasp.synthesis.qp import solve_contact_qp
 from ragrasp.synthesis.sdf import ConvexMeshSDF, ObjectSDF, PrimitiveSDF, sample_surface

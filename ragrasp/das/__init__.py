@@ -29,48 +29,15 @@ pipeline wires this library in, never the other way round). It reads ``ragrasp.r
 ``ragrasp.dataset.schema`` (type ids) and ``ragrasp.atomic``.
 """
 
-from ragrasp.das.data import DasTrainingData, SuccessTable, build_training_data, retrieved_rates
-from ragrasp.das.model import SelectorConfig, TypeSelectorNet
-from ragrasp.das.select import (
-    DasSelector,
-    OracleSelector,
-    RandomSelector,
-    SingleLabelSelector,
-    TABLE2_TAUS,
-    TypeSelector,
-    candidate_mask,
-    retrieved_inputs,
-    saturation_logit,
-    select_types,
-    standard_selectors,
-)
-from ragrasp.das.tables import fig6_table, table2, table2_markdown, types_per_object, write_fig6, write_table2
-from ragrasp.das.train import load_selector, train_selector
+from ragrasp.lazy import lazy_exports
 
-__all__ = [
-    "DasSelector",
-    "DasTrainingData",
-    "OracleSelector",
-    "RandomSelector",
-    "SelectorConfig",
-    "SingleLabelSelector",
-    "SuccessTable",
-    "TABLE2_TAUS",
-    "TypeSelector",
-    "TypeSelectorNet",
-    "build_training_data",
-    "candidate_mask",
-    "fig6_table",
-    "load_selector",
-    "retrieved_inputs",
-    "retrieved_rates",
-    "saturation_logit",
-    "select_types",
-    "standard_selectors",
-    "table2",
-    "table2_markdown",
-    "train_selector",
-    "types_per_object",
-    "write_fig6",
-    "write_table2",
-]
+_WHERE = {
+    "DasTrainingData": "data", "SuccessTable": "data", "build_training_data": "data", "retrieved_rates": "data",
+    "SelectorConfig": "model", "TypeSelectorNet": "model", "DasSelector": "select", "OracleSelector": "select",
+    "RandomSelector": "select", "SingleLabelSelector": "select", "TABLE2_TAUS": "select", "TypeSelector": "select",
+    "candidate_mask": "select", "retrieved_inputs": "select", "saturation_logit": "select", "select_types": "select",
+    "standard_selectors": "select", "fig6_table": "tables", "table2": "tables", "table2_markdown": "tables",
+    "types_per_object": "tables", "write_fig6": "tables", "write_table2": "tables", "load_selector": "train",
+    "train_selector": "train",
+}  # fmt: skip
+__getattr__, __dir__, __all__ = lazy_exports(__name__, _WHERE)

@@ -19,36 +19,17 @@ Modules, one job each:
 - `make_fixture`: the offline peer-format fixture of the `tiny_import` profile (meshes + DGB files).
 """
 
-from ragrasp.dataset.exporters import export_dgb, export_shard_dgb
-from ragrasp.dataset.importers import (
-    ImportReport,
-    RecordFormatError,
-    Revalidation,
-    import_bodex,
-    import_dataset,
-    import_dexonomy,
-    import_dgb,
-    revalidate,
-)
-from ragrasp.dataset.manifest import build_manifest, read_manifest, type_success_rates
-from ragrasp.dataset.schema import SCHEMA_VERSION, TYPE_NAMES, parse_type, type_folder, type_name
-from ragrasp.dataset.shard import Rejections, ShardData, make_shard, with_evaluation
-from ragrasp.dataset.store import is_complete, iter_shards, list_shards, read_shard, shard_dir, write_shard
-from ragrasp.dataset.zarr_io import read_shard_dir
+from ragrasp.lazy import lazy_exports
 
-def __getattr__(name: str):
-    """`GraspDataset` is imported lazily: it pulls in torch, which store-only users do not need."""
-    if name == "GraspDataset":
-        from ragrasp.dataset.torch_dataset import GraspDataset
-
-        return GraspDataset
-    raise AttributeError(f"module 'ragrasp.dataset' has no attribute {name!r}")
-
-
-__all__ = [
-    "SCHEMA_VERSION", "TYPE_NAMES", "GraspDataset", "ImportReport", "RecordFormatError", "Rejections",
-    "Revalidation", "ShardData", "build_manifest", "export_dgb", "export_shard_dgb", "import_bodex",
-    "import_dataset", "import_dexonomy", "import_dgb", "is_complete", "iter_shards", "list_shards", "make_shard",
-    "parse_type", "read_manifest", "read_shard", "read_shard_dir", "revalidate", "shard_dir", "type_folder",
-    "type_name", "type_success_rates", "with_evaluation", "write_shard",
-]  # fmt: skip
+_WHERE = {
+    "export_dgb": "exporters", "export_shard_dgb": "exporters", "ImportReport": "importers",
+    "RecordFormatError": "importers", "Revalidation": "importers", "import_bodex": "importers",
+    "import_dataset": "importers", "import_dexonomy": "importers", "import_dgb": "importers",
+    "revalidate": "importers", "build_manifest": "manifest", "read_manifest": "manifest",
+    "type_success_rates": "manifest", "SCHEMA_VERSION": "schema", "TYPE_NAMES": "schema", "parse_type": "schema",
+    "type_folder": "schema", "type_name": "schema", "Rejections": "shard", "ShardData": "shard",
+    "make_shard": "shard", "with_evaluation": "shard", "is_complete": "store", "iter_shards": "store",
+    "list_shards": "store", "read_shard": "store", "shard_dir": "store", "write_shard": "store",
+    "read_shard_dir": "zarr_io", "GraspDataset": "torch_dataset",
+}  # fmt: skip
+__getattr__, __dir__, __all__ = lazy_exports(__name__, _WHERE)

@@ -23,7 +23,7 @@ from collections.abc import Iterable
 from ragrasp.errors import ImportSourceError
 from ragrasp.objects.asset import scene_id as make_scene_id
 from ragrasp.objects.config import ObjectSetConfig
-from ragrasp.objects.mesh_folder import MESH_SUFFIXES
+from ragrasp.objects.ids import MESH_SUFFIXES
 
 __all__ = ["check_scenes", "object_scenes"]
 

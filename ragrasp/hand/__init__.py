@@ -1,12 +1,11 @@
 """The floating Shadow Hand: model building, pose conventions, kinematics."""
 
-from ragrasp.hand.builder import HAND_BASE, add_floating_hand, hand_only_spec
-from ragrasp.hand.constants import DGB_JOINT_NAMES, JOINT_NAMES, POSE_DIM
-from ragrasp.hand.kinematics import forward_kinematics, joint_limits, within_limits
-from ragrasp.hand.params import HandParams
-from ragrasp.hand.pose import joints_to_ctrl, validate_poses
+from ragrasp.lazy import lazy_exports
 
-__all__ = [
-    "DGB_JOINT_NAMES", "HAND_BASE", "JOINT_NAMES", "POSE_DIM", "HandParams", "add_floating_hand",
-    "forward_kinematics", "hand_only_spec", "joint_limits", "joints_to_ctrl", "validate_poses", "within_limits",
-]  # fmt: skip
+_WHERE = {
+    "HAND_BASE": "builder", "add_floating_hand": "builder", "hand_only_spec": "builder",
+    "DGB_JOINT_NAMES": "constants", "JOINT_NAMES": "constants", "POSE_DIM": "constants",
+    "forward_kinematics": "kinematics", "joint_limits": "kinematics", "within_limits": "kinematics",
+    "HandParams": "params", "joints_to_ctrl": "pose", "validate_poses": "pose",
+}  # fmt: skip
+__getattr__, __dir__, __all__ = lazy_exports(__name__, _WHERE)

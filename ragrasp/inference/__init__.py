@@ -18,7 +18,7 @@ importable from the package; each loads its module on first use (PEP 562), so `r
 the argument checks of `ragrasp.inference.cli` never import torch (only `pipeline` does).
 """
 
-from importlib import import_module
+from ragrasp.lazy import lazy_exports
 
 _WHERE = {
     "InputError": "errors", "UserObject": "inputs", "check_object_args": "inputs", "check_table": "inputs",
@@ -28,10 +28,4 @@ _WHERE = {
     "summary_text": "outputs", "write_outputs": "outputs", "GraspResult": "pipeline", "LoadedRun": "pipeline",
     "grasp_object": "pipeline", "load_trained": "pipeline",
 }  # fmt: skip
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    if name in _WHERE:
-        return getattr(import_module(f"ragrasp.inference.{_WHERE[name]}"), name)
-    raise AttributeError(f"module 'ragrasp.inference' has no attribute {name!r}")
+__getattr__, __dir__, __all__ = lazy_exports(__name__, _WHERE)

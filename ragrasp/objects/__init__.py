@@ -1,30 +1,12 @@
 """Object library: procedural shapes, mesh folders, pybullet random_urdfs; normalisation and manifest."""
 
-from ragrasp.objects.asset import ConvexPart, ObjectAsset, Primitive, scene_id
-from ragrasp.objects.config import CoacdParams, ObjectSetConfig
-from ragrasp.objects.library import ObjectSet, build_object_set, raw_objects
-from ragrasp.objects.manifest import read_manifest, write_manifest
-from ragrasp.objects.normalize import DEFAULT_SCALES, BadObject, RawObject, RawPart, normalize_object
-from ragrasp.objects.procedural import ALL_KINDS, DEFAULT_KINDS, procedural_objects
+from ragrasp.lazy import lazy_exports
 
-__all__ = [
-    "ALL_KINDS",
-    "DEFAULT_KINDS",
-    "DEFAULT_SCALES",
-    "BadObject",
-    "CoacdParams",
-    "ConvexPart",
-    "ObjectAsset",
-    "ObjectSet",
-    "ObjectSetConfig",
-    "Primitive",
-    "RawObject",
-    "RawPart",
-    "build_object_set",
-    "normalize_object",
-    "procedural_objects",
-    "raw_objects",
-    "read_manifest",
-    "scene_id",
-    "write_manifest",
-]
+_WHERE = {
+    "ConvexPart": "asset", "ObjectAsset": "asset", "Primitive": "asset", "scene_id": "asset",
+    "CoacdParams": "config", "ObjectSetConfig": "config", "ObjectSet": "library", "build_object_set": "library",
+    "raw_objects": "library", "read_manifest": "manifest", "write_manifest": "manifest", "BadObject": "normalize",
+    "DEFAULT_SCALES": "normalize", "RawObject": "normalize", "RawPart": "normalize", "normalize_object": "normalize",
+    "ALL_KINDS": "kinds", "DEFAULT_KINDS": "kinds", "procedural_objects": "procedural",
+}  # fmt: skip
+__getattr__, __dir__, __all__ = lazy_exports(__name__, _WHERE)

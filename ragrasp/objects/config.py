@@ -21,7 +21,7 @@ from pydantic import (
 )
 
 from ragrasp.validation import validate_config
-from ragrasp.objects.procedural import ALL_KINDS, check_kinds
+from ragrasp.objects.kinds import ALL_KINDS, check_kinds
 
 _KINDS = ALL_KINDS
 

@@ -5,39 +5,82 @@ whose ids meet the run's (their views would share the point-cloud store and the 
 meaningless), and two sources of one set must not name objects alike; both need the ids cheaply, at
 config load, and must agree exactly with the ids `ragrasp.objects.library.raw_objects` produces.
 Procedural and random_urdfs ids are pure functions of the config; mesh-folder ids need the folder
-listing (``files_too``), pybullet_data meshes the file names only.
+listing (``files_too``), pybullet_data meshes the file names only. The id rules of mesh files live
+here too (`mesh_object_id`, `mesh_folder_ids`), not beside the mesh loader, so that reading a profile
+imports no trimesh.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
+from pathlib import Path, PurePosixPath
 
 from ragrasp.errors import ConfigError
 # ObjectSetConfig / ObjectSource (ragrasp.objects.config) appear in annotations only and are not imported:
 # objects.config calls into this module from its validators, so an import back would be a cycle.
 
-__all__ = ["check_unique_ids", "object_ids", "origins", "source_ids", "disjointness_problem"]
+__all__ = ["MESH_SUFFIXES", "N_RANDOM_URDFS", "check_unique_ids", "disjointness_problem", "mesh_files", "mesh_folder_ids",
+           "mesh_object_id", "object_ids", "origins", "source_ids"]  # fmt: skip
+
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")  # what a mesh folder lists
+N_RANDOM_URDFS = 1000  # pybullet_data/random_urdfs/000 ... 999
+
+
+def mesh_object_id(rel: Path) -> str:
+    """'sub/dir/mug.obj' -> 'sub__dir__mug'; '/' is reserved for scene ids."""
+    stem = "__".join(rel.with_suffix("").parts)
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", stem)
+
+
+def mesh_files(mesh_dir: str | Path, limit: int | None = None) -> list[Path]:
+    """Mesh files under `mesh_dir` (recursive), sorted for determinism, at most `limit`."""
+    root = Path(mesh_dir)
+    if not root.is_dir():
+        raise ConfigError(f"mesh_dir {str(root)!r} is not a directory")
+    files = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
+    return files if limit is None else files[:limit]
+
+
+def mesh_folder_ids(root: Path, files: list[Path]) -> list[str]:
+    """Object ids of mesh files, unique or a ConfigError naming the two files that collide.
+
+    'a.obj' next to 'a.stl' (one name, two formats) become 'a' and 'a_stl'. Names that differ only
+    in characters an id cannot hold ('a b.obj', 'a+b.obj' -> 'a_b') are refused: one would
+    silently hide the other, and a renamed file is better than an id nobody recognises.
+    """
+    owner: dict[str, Path] = {}
+    out = []
+    for path in files:
+        rel = path.relative_to(root)
+        oid = mesh_object_id(rel)
+        if oid in owner and owner[oid].with_suffix("") == rel.with_suffix(""):
+            oid = f"{oid}_{path.suffix.lower().lstrip('.')}"
+        if oid in owner:
+            raise ConfigError(f"mesh_dir {str(root)!r}: {str(owner[oid])!r} and {str(rel)!r} both map to object id "
+                              f"{oid!r} (ids keep letters, digits, '_', '.', '-'); rename one of them")  # fmt: skip
+        owner[oid] = rel
+        out.append(oid)
+    return out
+
+
 
 
 def source_ids(src: ObjectSource, *, files_too: bool = True) -> list[str] | None:
     """The ids one source yields (prefix applied) in its order; None for a mesh folder when
     ``files_too`` is false (its ids need a directory listing)."""
-    from ragrasp.objects.mesh_folder import _object_id, mesh_files, object_ids as folder_ids
-    from ragrasp.objects.pybullet_set import N_RANDOM_URDFS
-    from pathlib import PurePosixPath
-
     if src.source == "procedural":
         raw = [f"{src.kinds[i % len(src.kinds)]}_{i:03d}" for i in range(src.n_objects)]
     elif src.source == "pybullet_random_urdfs":
         n = N_RANDOM_URDFS if src.limit is None else min(src.limit, N_RANDOM_URDFS)
         raw = [f"random_urdf_{i:03d}" for i in range(n)]
     elif src.source == "pybullet_data_meshes":
-        raw = [_object_id(PurePosixPath(f)) for f in src.files]
+        raw = [mesh_object_id(PurePosixPath(f)) for f in src.files]
     elif not files_too:
         return None
     else:
         files = mesh_files(src.mesh_dir, src.limit)
-        raw = folder_ids(src.mesh_dir, files)
+        raw = mesh_folder_ids(src.mesh_dir, files)
     return [src.id_prefix + i for i in raw]
 
 
@@ -76,10 +119,6 @@ def origins(cfg: ObjectSetConfig) -> dict[tuple, str]:
     yet is a training object; the origin -- (kind, seed, index) of a procedural shape, the index of a
     random_urdfs blob, the file of a pybullet_data mesh, the resolved file of a mesh folder -- is what
     must be disjoint."""
-    from pathlib import Path, PurePosixPath
-
-    from ragrasp.objects.mesh_folder import mesh_files
-
     out: dict[tuple, str] = {}
     exclude = set(cfg.exclude)
     for src in cfg.source_list():

@@ -18,10 +18,10 @@ import numpy as np
 import trimesh
 
 from ragrasp.errors import ConfigError, ObjectError
+from ragrasp.objects.ids import mesh_files, mesh_folder_ids
 from ragrasp.objects.normalize import BadObject, RawObject, RawPart, check_mesh
 
 SOURCE = "mesh_folder"
-MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
 
 
 def parse_obj_groups(text: str, *, split_on: tuple[str, ...] = ("o",)) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -123,48 +123,11 @@ def _check_not_truncated(text: str, groups: list[tuple[str, np.ndarray, np.ndarr
                           "closed)")  # fmt: skip
 
 
-def _object_id(rel: Path) -> str:
-    """'sub/dir/mug.obj' -> 'sub__dir__mug'; '/' is reserved for scene ids."""
-    stem = "__".join(rel.with_suffix("").parts)
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", stem)
-
-
-def mesh_files(mesh_dir: str | Path, limit: int | None = None) -> list[Path]:
-    """Mesh files under `mesh_dir` (recursive), sorted for determinism, at most `limit`."""
-    root = Path(mesh_dir)
-    if not root.is_dir():
-        raise ConfigError(f"mesh_dir {str(root)!r} is not a directory")
-    files = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
-    return files if limit is None else files[:limit]
-
-
-def object_ids(root: Path, files: list[Path]) -> list[str]:
-    """Object ids of mesh files, unique or a ConfigError naming the two files that collide.
-
-    'a.obj' next to 'a.stl' (one name, two formats) become 'a' and 'a_stl'. Names that differ only
-    in characters an id cannot hold ('a b.obj', 'a+b.obj' -> 'a_b') are refused: one would
-    silently hide the other, and a renamed file is better than an id nobody recognises.
-    """
-    owner: dict[str, Path] = {}
-    out = []
-    for path in files:
-        rel = path.relative_to(root)
-        oid = _object_id(rel)
-        if oid in owner and owner[oid].with_suffix("") == rel.with_suffix(""):
-            oid = f"{oid}_{path.suffix.lower().lstrip('.')}"
-        if oid in owner:
-            raise ConfigError(f"mesh_dir {str(root)!r}: {str(owner[oid])!r} and {str(rel)!r} both map to object id "
-                              f"{oid!r} (ids keep letters, digits, '_', '.', '-'); rename one of them")  # fmt: skip
-        owner[oid] = rel
-        out.append(oid)
-    return out
-
-
 def mesh_folder_objects(mesh_dir: str | Path, limit: int | None = None) -> Iterator[RawObject | BadObject]:
-    """One RawObject (or BadObject) per mesh file; ids from relative paths, unique (see `object_ids`)."""
+    """One RawObject (or BadObject) per mesh file; ids from relative paths, unique (see `ragrasp.objects.ids.mesh_folder_ids`)."""
     root = Path(mesh_dir)
     files = mesh_files(root, limit)
-    for path, oid in zip(files, object_ids(root, files)):
+    for path, oid in zip(files, mesh_folder_ids(root, files)):
         try:
             parts = load_mesh_parts(path)
         except ObjectError as e:

@@ -25,13 +25,9 @@ import trimesh
 
 from ragrasp.errors import ConfigError
 from ragrasp.objects.asset import Primitive
+from ragrasp.objects.kinds import ALL_KINDS, DEFAULT_KINDS, check_kinds
 from ragrasp.objects.normalize import RawObject, RawPart
 
-PRIMITIVE_SHAPES = ("box", "cylinder", "sphere", "capsule", "ellipsoid")
-MESH_SHAPES = ("rounded_box", "superquadric", "convex_hull")
-COMPOUND_SHAPES = ("mallet",)
-ALL_KINDS: tuple[str, ...] = PRIMITIVE_SHAPES + MESH_SHAPES + COMPOUND_SHAPES
-DEFAULT_KINDS: tuple[str, ...] = ALL_KINDS
 SOURCE = "procedural"
 
 N_LON = 64  # multiple of 4: ring vertices on the +-x and +-y axes
@@ -210,17 +206,6 @@ _SAMPLERS = {
     "mallet": _mallet,
 }
 assert set(_SAMPLERS) == set(ALL_KINDS)
-
-
-def check_kinds(kinds: tuple[str, ...] | list[str]) -> tuple[str, ...]:
-    """Validated kinds tuple; ConfigError names the unknown kind and the valid ones."""
-    kinds = tuple(kinds)
-    if not kinds:
-        raise ConfigError("kinds must not be empty")
-    unknown = [k for k in kinds if k not in _SAMPLERS]
-    if unknown:
-        raise ConfigError(f"unknown kind(s) {unknown}; valid kinds (procedural): {list(ALL_KINDS)}")
-    return kinds
 
 
 def procedural_object(index: int, seed: int, kind: str) -> RawObject:

@@ -13,12 +13,12 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from ragrasp.errors import AssetNotFoundError, ObjectError
+from ragrasp.objects.ids import N_RANDOM_URDFS, mesh_object_id
 from ragrasp.objects.mesh_folder import parse_obj_groups
 from ragrasp.objects.normalize import BadObject, RawObject, RawPart, check_mesh
 
 SOURCE = "pybullet_random_urdfs"
 URDF_SCALE = 0.015  # <mesh scale="0.015 0.015 0.015"> in every random_urdfs/NNN/NNN.urdf
-N_RANDOM_URDFS = 1000
 KIND = "random_urdf"
 
 
@@ -88,13 +88,13 @@ def pybullet_data_meshes(files: tuple[str, ...] | list[str], root: str | Path | 
     Why named files and not a folder: pybullet_data's top level mixes meshes with robots, planes and
     terrain, so a profile picks the graspable ones by name. Units vary per file; normalisation
     rescales every object to the profile's scales anyway."""
-    from ragrasp.objects.mesh_folder import _object_id, load_mesh_parts
+    from ragrasp.objects.mesh_folder import load_mesh_parts
 
     root = Path(root) if root is not None else pybullet_data_dir(DATA_MESHES)
     for name in files:
         rel = Path(name)
         path = root / rel
-        oid = _object_id(rel)
+        oid = mesh_object_id(rel)
         if rel.is_absolute() or ".." in rel.parts:
             yield BadObject(oid, DATA_MESHES, f"{name}: not a path inside pybullet_data", "mesh", str(path))
             continue

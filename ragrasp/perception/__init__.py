@@ -12,35 +12,13 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # must precede the first `import mujoco` to matter
 
-from ragrasp.perception.backends import available_backends, egl_available  # noqa: E402
-from ragrasp.perception.cameras import Camera, Intrinsics, sample_cameras  # noqa: E402
-from ragrasp.perception.partial_cloud import PartialViews, derive_seed, render_partial_views  # noqa: E402
-from ragrasp.perception.resample import center_points, resample, sample_view  # noqa: E402
-from ragrasp.perception.store import (  # noqa: E402
-    ensure_views,
-    is_complete,
-    list_scenes,
-    read_views,
-    scene_dir,
-    write_views,
-)
+from ragrasp.lazy import lazy_exports
 
-__all__ = [
-    "Camera",
-    "Intrinsics",
-    "PartialViews",
-    "available_backends",
-    "center_points",
-    "derive_seed",
-    "egl_available",
-    "ensure_views",
-    "is_complete",
-    "list_scenes",
-    "read_views",
-    "render_partial_views",
-    "resample",
-    "sample_cameras",
-    "sample_view",
-    "scene_dir",
-    "write_views",
-]
+_WHERE = {
+    "available_backends": "backends", "egl_available": "backends", "Camera": "cameras", "Intrinsics": "cameras",
+    "sample_cameras": "cameras", "PartialViews": "partial_cloud", "derive_seed": "partial_cloud",
+    "render_partial_views": "partial_cloud", "center_points": "resample",
+    "sample_view": "resample", "ensure_views": "store", "is_complete": "store", "list_scenes": "store",
+    "read_views": "store", "scene_dir": "store", "write_views": "store",
+}  # fmt: skip
+__getattr__, __dir__, __all__ = lazy_exports(__name__, _WHERE)

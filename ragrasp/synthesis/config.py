@@ -4,7 +4,9 @@ and the acceptance thresholds of the later stages.
 Why its own module: the stages (`stages.py`), the runner (`synthesizer.py`) and the profile
 (`ragrasp.config.SynthesisStageConfig.synthesizer`) all need it, and none of them may import the
 others for it. Frozen dataclasses so a config is hashable; a profile validates them from YAML through
-pydantic (unknown keys fail: `__pydantic_config__`). Imports only the sub-config modules.
+pydantic (unknown keys fail: `__pydantic_config__`). The sub-configs of fit, refine and pre-grasp live
+here too, not beside their (numpy / scipy / MuJoCo) implementations, so that reading a profile imports
+no solver: `ragrasp grasp` and `--help` pay for pydantic only.
 """
 
 from __future__ import annotations
@@ -13,11 +15,70 @@ from dataclasses import dataclass, field
 
 from pydantic import ConfigDict
 
-from ragrasp.synthesis.fit import FitConfig
-from ragrasp.synthesis.pregrasp import PregraspConfig
-from ragrasp.synthesis.refine import RefineConfig
+__all__ = ["TEMPLATED_TYPES", "FitConfig", "PregraspConfig", "RefineConfig", "SynthesisConfig"]
 
-__all__ = ["SynthesisConfig"]
+#: The type ids Stage 0 has grasp templates for, in `templates`' authoring order. Kept here so a
+#: profile's ``synthesis.types`` is checked without importing the templates (MuJoCo); `templates`
+#: refuses to import when its table and this tuple differ.
+TEMPLATED_TYPES: tuple[int, ...] = (1, 2, 3, 11, 26, 6, 7, 8, 13, 14, 27, 24, 9, 16)
+
+MAX_D2 = 1e-3  # [m^2] (3.2 cm)
+MAX_DN2 = 0.3  # ||n_obj + R m||^2 (32 deg)
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    __pydantic_config__ = ConfigDict(extra="forbid")  # profile YAML: unknown keys fail
+    n_points: int = 64  # surface points per type
+    n_rolls: int = 8
+    iterations: int = 25
+    prune_after: int = 6  # keep the best `prune_keep` fraction after this many iterations
+    prune_keep: float = 0.3
+    max_step_t: float = 0.01  # [m] per GN step
+    max_step_r: float = 0.25  # [rad] per GN step
+    damping: float = 1e-6
+    max_d2: float = MAX_D2  # every contact within 3.2 cm of the surface
+    # Dexonomy's filters are soft (they pad with failures); here the 32 deg bound applies to the
+    # mean normal error and the worst contact may be off by 60 deg, since a fixed template
+    # wrapping a box edge has normals turning through 90 deg that the springs then adapt
+    mean_dn2: float = MAX_DN2
+    max_dn2: float = 1.0
+    skeleton_tol: float = 0.01  # [m] skeleton points may sink this far beyond their radius (Dexonomy
+    # tests the bare skeleton segments, i.e. allows up to a full link radius; contacts resolve it)
+    qp_mu: float = 0.2  # Dexonomy's init QP filter: error < qp_tol at mu = [0.2, 0.001]
+    qp_mu_t: float = 0.001
+    qp_tol: float = 0.05
+    check_batch: int = 64
+
+
+@dataclass(frozen=True)
+class PregraspConfig:
+    __pydantic_config__ = ConfigDict(extra="forbid")  # profile YAML: unknown keys fail
+    margin: float = 0.04  # inflated object margin [m]
+    ramp_outer: int = 10
+    outer: int = 20
+    inner: int = 10
+    check_every: int = 2
+    clearance: float = 0.02  # required hand-object distance of the output pose [m]
+    joint_tol: float = 0.1  # [rad] joints beyond the limits by less are clipped, more is rejected
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    __pydantic_config__ = ConfigDict(extra="forbid")  # profile YAML: unknown keys fail
+    outer: int = 20
+    inner: int = 10
+    k_normal: float = 500.0  # [N/m]
+    k_tangent: float = 100.0  # [N/m]
+    margin: float = 0.001  # object margin during synthesis [m]
+    timestep: float = 0.002
+    early_tol: float = 1e-4  # [m] residual improvement below which the loop stops
+    min_outer: int = 8  # never stop before this many outer steps
+    palm_gain: float = 4.0  # spring gain multiplier for palm / lfmetacarpal contacts
+    weld_torquescale: float = 10.0
+    wrist_damping: tuple[float, float] = (100.0, 0.6)  # [N s/m], [N m s/rad] on the wrist dofs
+
+
 
 
 @dataclass(frozen=True)

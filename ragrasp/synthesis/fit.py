@@ -19,41 +19,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import ConfigDict
 from scipy.spatial.transform import Rotation
 
+from ragrasp.synthesis.config import FitConfig
 from ragrasp.synthesis.qp import solve_contact_qp
 from ragrasp.synthesis.sdf import ObjectSDF
 from ragrasp.synthesis.templates import GraspTemplate
 
 W_DIST = 1000.0
-MAX_D2 = 1e-3  # [m^2] (3.2 cm)
-MAX_DN2 = 0.3  # ||n_obj + R m||^2 (32 deg)
-
-
-@dataclass(frozen=True)
-class FitConfig:
-    __pydantic_config__ = ConfigDict(extra="forbid")  # profile YAML: unknown keys fail
-    n_points: int = 64  # surface points per type
-    n_rolls: int = 8
-    iterations: int = 25
-    prune_after: int = 6  # keep the best `prune_keep` fraction after this many iterations
-    prune_keep: float = 0.3
-    max_step_t: float = 0.01  # [m] per GN step
-    max_step_r: float = 0.25  # [rad] per GN step
-    damping: float = 1e-6
-    max_d2: float = MAX_D2  # every contact within 3.2 cm of the surface
-    # Dexonomy's filters are soft (they pad with failures); here the 32 deg bound applies to the
-    # mean normal error and the worst contact may be off by 60 deg, since a fixed template
-    # wrapping a box edge has normals turning through 90 deg that the springs then adapt
-    mean_dn2: float = MAX_DN2
-    max_dn2: float = 1.0
-    skeleton_tol: float = 0.01  # [m] skeleton points may sink this far beyond their radius (Dexonomy
-    # tests the bare skeleton segments, i.e. allows up to a full link radius; contacts resolve it)
-    qp_mu: float = 0.2  # Dexonomy's init QP filter: error < qp_tol at mu = [0.2, 0.001]
-    qp_mu_t: float = 0.001
-    qp_tol: float = 0.05
-    check_batch: int = 64
 
 
 @dataclass

@@ -17,22 +17,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import ConfigDict
 
 from ragrasp.hand.kinematics import joint_limits
+from ragrasp.synthesis.config import PregraspConfig
 from ragrasp.synthesis.refine import SynthesisScene
-
-
-@dataclass(frozen=True)
-class PregraspConfig:
-    __pydantic_config__ = ConfigDict(extra="forbid")  # profile YAML: unknown keys fail
-    margin: float = 0.04  # inflated object margin [m]
-    ramp_outer: int = 10
-    outer: int = 20
-    inner: int = 10
-    check_every: int = 2
-    clearance: float = 0.02  # required hand-object distance of the output pose [m]
-    joint_tol: float = 0.1  # [rad] joints beyond the limits by less are clipped, more is rejected
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from pydantic import ConfigDict
 from scipy.spatial.transform import Rotation
 
 from ragrasp.hand.builder import HAND_BASE, add_floating_hand
@@ -33,6 +32,7 @@ from ragrasp.hand.params import HandParams
 from ragrasp.hand.pose import CTRL_MATRIX
 from ragrasp.objects.asset import ObjectAsset
 from ragrasp.sim.object_spec import add_object_body
+from ragrasp.synthesis.config import RefineConfig
 from ragrasp.synthesis.sdf import ObjectSDF
 from ragrasp.synthesis.templates import GraspTemplate
 
@@ -41,22 +41,6 @@ SYN_ROOT = "syn_root"
 STIFF_SOLIMP = (0.9, 0.99, 0.001, 0.5, 2.0)
 STIFF_SOLREF = (0.005, 1.0)
 SOFT_WELD_SOLIMP = (0.01, 0.095, 1.0, 0.5, 2.0)
-
-
-@dataclass(frozen=True)
-class RefineConfig:
-    __pydantic_config__ = ConfigDict(extra="forbid")  # profile YAML: unknown keys fail
-    outer: int = 20
-    inner: int = 10
-    k_normal: float = 500.0  # [N/m]
-    k_tangent: float = 100.0  # [N/m]
-    margin: float = 0.001  # object margin during synthesis [m]
-    timestep: float = 0.002
-    early_tol: float = 1e-4  # [m] residual improvement below which the loop stops
-    min_outer: int = 8  # never stop before this many outer steps
-    palm_gain: float = 4.0  # spring gain multiplier for palm / lfmetacarpal contacts
-    weld_torquescale: float = 10.0
-    wrist_damping: tuple[float, float] = (100.0, 0.6)  # [N s/m], [N m s/rad] on the wrist dofs
 
 
 class SynthesisScene:

@@ -32,8 +32,8 @@ from ragrasp.sim.evaluator import evaluate_grasp_set, lookup_from
 from ragrasp.sim.grasp_set import GraspSet
 from ragrasp.sim.protocol import EvalProtocol
 from ragrasp.sim.scene import GraspScene
-from ragrasp.synthesis.config import SynthesisConfig
-from ragrasp.synthesis.fit import FitConfig, farthest_point_selection, fit_type
+from ragrasp.synthesis.config import FitConfig, SynthesisConfig
+from ragrasp.synthesis.fit import farthest_point_selection, fit_type
 from ragrasp.synthesis.labels import missing_groups, query_contacts
 from ragrasp.synthesis.ledger import Rejection
 from ragrasp.synthesis.pregrasp import inflate_pregrasp

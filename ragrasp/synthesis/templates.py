@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from ragrasp.hand.constants import JOINT_NAMES, PREFIX
+from ragrasp.synthesis.config import TEMPLATED_TYPES
 
 # ---------------------------------------------------------------------------------------------
 # the taxonomy
@@ -335,6 +336,8 @@ _VARIANTS: dict[int, list[tuple[float, tuple[float, ...]]]] = {
 #: The types synthesised by default (power, precision and intermediate).
 DEFAULT_TYPES: tuple[int, ...] = tuple(_VARIANTS)
 AUTHORED_TYPES: tuple[int, ...] = tuple(_VARIANTS)
+if AUTHORED_TYPES != TEMPLATED_TYPES:  # the profile check reads TEMPLATED_TYPES; the two must agree
+    raise ImportError(f"ragrasp.synthesis.config.TEMPLATED_TYPES {TEMPLATED_TYPES} != the templates' {AUTHORED_TYPES}")
 
 
 @lru_cache(maxsize=None)
