@@ -78,6 +78,36 @@ def test_docs_sync_notices_a_changed_report(tmp_path):
     assert f"| Base | {gsr[0] + 1.0:.1f} [" in (tmp_path / "README.md").read_text()
 
 
+def _test_figures(gai: float) -> dict:
+    """A test reader's figures line (the keys `ragrasp.bench.test.figures` writes)."""
+    f = {"gai_label": "GAI (3 retrieved + jittered fill, σ 0.25)", "paper_gai_label": "paper GAI (100 retrieved)",
+         "n_test_objects": 23, "n_test_scenes": 46, "gain_rel": gai / 20.0, "selectors": {}}
+    for k, g in (("base", 20.0), ("base_comp", 22.0), ("gt_ret", 24.0), ("gai", gai), ("paper_gai", 21.0)):
+        f[f"{k}_gsr"], f[f"{k}_gsr_ci"] = g, [g - 5.0, g + 5.0]
+    for k in ("paired", "gai_vs_comp", "gai_vs_gt_ret", "gai_vs_paper"):
+        f[f"{k}_diff"], f[f"{k}_ci_low"], f[f"{k}_ci_high"] = gai - 20.0, gai - 25.0, gai - 15.0
+    return f
+
+
+def test_readme_test_set_block_shows_the_read_count_and_each_settings_first_read(tmp_path):
+    """Three reads, two settings: the README counts 3 and shows reads 1 and 3, never read 2 (a re-read
+    of setting A that came out better must not replace A's first figures)."""
+    _copy_docs(tmp_path)
+    ledger = tmp_path / docs_sync.TEST_LEDGER
+    reads = [("A" * 12, 31.0), ("A" * 12, 47.0), ("B" * 12, 24.0)]
+    ledger.write_text("".join(json.dumps({"date": "2026-12-23T12:00:00+00:00", "commit": "abc1234", "profile": "demo",
+                                          "profile_hash": h, "figures": _test_figures(g)}) + "\n" for h, g in reads))
+    assert docs_sync.check(tmp_path) == ["README.md"]
+    docs_sync.sync(tmp_path)
+    text = (tmp_path / "README.md").read_text()
+    assert "read 3 time(s)** (2 setting(s)" in text
+    assert "| GAI (3 retrieved + jittered fill, σ 0.25) | 31.0 [26.0, 36.0] |" in text
+    assert "| GAI (3 retrieved + jittered fill, σ 0.25) | 24.0 [19.0, 29.0] |" in text
+    assert "47.0" not in text
+    assert "1.55×" in text and "met)" in text  # read 1: 31 / 20, paired interval [+6, +16] above 0
+    assert "1.20×" in text and "not met)" in text  # read 3: 24 / 20, paired interval [-1, +9]
+
+
 def _copy_docs(tmp_path: Path) -> Path:
     """README.md and docs/ copied to a scratch root (the committed files are never touched)."""
     for rel in ("README.md", "docs"):

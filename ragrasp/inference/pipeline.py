@@ -80,11 +80,11 @@ def load_trained(run: TrainedRun) -> LoadedRun:
 
 
 def _warm_up() -> None:
-    """Pay one-off lazy costs at load time, not per object: torch's first `broadcast_shapes` imports
-    sympy (seconds), the heads' joint limits compile the hand model once."""
+    """Pay one-off lazy costs at load time, not per object: the heads' joint limits compile the hand
+    model once. (The models broadcast shapes with numpy, not `torch.broadcast_shapes`, whose first
+    call imports sympy: 0.7 s of every `ragrasp grasp`; `tests/test_lazy_imports.py` checks.)"""
     from ragrasp.hand.kinematics import joint_limits
 
-    torch.broadcast_shapes((1, 2), (2,))
     joint_limits()
 
 

@@ -32,11 +32,18 @@ import pyarrow.parquet as pq
 from ragrasp.atomic import write_text
 from ragrasp.reports import benchmark_records, benchmarks
 
-__all__ = ["BLOCKS", "check", "main", "readme_results", "history_table", "record", "sync"]
+__all__ = ["BLOCKS", "check", "main", "readme_results", "readme_testset", "history_table", "record", "sync"]
 
 ROOT = Path(__file__).resolve().parents[2]
 DEMO = Path("docs/results/demo")
 HISTORY = Path("docs/results/history.jsonl")
+TEST_LEDGER = DEMO / "test_ledger.jsonl"
+#: The test reader's JSON keys of the README's test-set rows (label None: the row names its setting).
+TEST_ROWS = (("base", "Base"), ("base_comp", "+Comp"), ("gt_ret", "+Comp+Ret (Stage 0 grasps)"), ("gai", None),
+             ("paper_gai", None))  # fmt: skip
+#: Paired differences shown (JSON prefix, label).
+TEST_PAIRS = (("paired", "GAI − Base"), ("gai_vs_comp", "GAI − +Comp"), ("gai_vs_gt_ret", "GAI − dataset retrieval"),
+              ("gai_vs_paper", "GAI − paper GAI"))  # fmt: skip
 
 #: Table 4 rows shown in the README, in the paper's order, with the labels used there.
 TABLE4_ROWS = (("Base", "Base"), ("Base+Comp", "+Comp"), ("Base+Comp+Ret", "+Comp+Ret (Stage 0 grasps)"),
@@ -85,6 +92,47 @@ def readme_results(root: Path = ROOT) -> str:
     return "\n".join(lines)
 
 
+def _test_read(entry: dict, k: int, n: int) -> list[str]:
+    """One setting's first read: Table 4 rows, paired differences, the 1.3× target as the data says."""
+    f = entry["figures"]
+    lines = [f"Setting `{entry['profile_hash'][:10]}` (commit `{entry['commit']}`, {entry['date'][:10]}; read {k} of {n}): "
+             f"{f['n_test_objects']} test objects, {f['n_test_scenes']} scenes.", "",
+             "| row | GSR % [95 % CI] |", "|---|---|"]  # fmt: skip
+    for key, label in TEST_ROWS:
+        lo, hi = f[f"{key}_gsr_ci"]
+        name = label or f[f"{key}_label"]
+        lines.append(f"| {name} | {f[f'{key}_gsr']:.1f} [{lo:.1f}, {hi:.1f}] |")
+    lines += ["", "Paired per-object differences (points, 95 % interval): " + "; ".join(
+        f"{label} **{f[f'{key}_diff']:+.1f}** [{f[f'{key}_ci_low']:+.1f}, {f[f'{key}_ci_high']:+.1f}]"
+        for key, label in TEST_PAIRS) + "."]  # fmt: skip
+    met = f["gain_rel"] is not None and f["gain_rel"] >= 1.3 and f["paired_ci_low"] > 0
+    lines += ["", f"GAI / Base = {f['gain_rel']:.2f}× (target ≥ 1.3× with the paired interval above 0: "
+                  f"{'met' if met else 'not met'}); GAI − +Comp above 0: {'yes' if f['gai_vs_comp_ci_low'] > 0 else 'no'}."]
+    sel = f.get("selectors") or {}
+    if sel:
+        lines += ["", "| selector (Table 2 on the test set) | GSR % [95 % CI] | D % | types / object |", "|---|---|---|---|"]
+        lines += [f"| {m} | {r['gsr']:.1f} [{r['gsr_lo']:.1f}, {r['gsr_hi']:.1f}] | {r['d']:.1f} | {r['types_per_object']:.2f} |"
+                  for m, r in sel.items()]  # fmt: skip
+    return lines
+
+
+def readme_testset(root: Path = ROOT) -> str:
+    """The demo test set's reads: how many, and each setting's *first* read (a later read of the same
+    setting is on record in the ledger but never replaces the first in the README)."""
+    path = root / TEST_LEDGER
+    entries = [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+    if not entries:
+        return "**The demo test set has been read 0 times**: there are no test-set figures yet."
+    first: dict[str, tuple[int, dict]] = {}
+    for k, e in enumerate(entries, 1):
+        first.setdefault(e["profile_hash"], (k, e))
+    lines = [f"**The demo test set has been read {len(entries)} time(s)** ({len(first)} setting(s); "
+             f"ledger [{TEST_LEDGER}]({TEST_LEDGER})). The first read of each setting:", ""]
+    for k, e in first.values():
+        lines += _test_read(e, k, len(entries)) + [""]
+    return "\n".join(lines).rstrip()
+
+
 def _fmt(v: list | None) -> str:
     if not v:
         return "–"
@@ -114,6 +162,7 @@ def _bench_block(render: Callable[[list[dict]], str]) -> Callable[[Path], str]:
 #: block name -> (file, renderer)
 BLOCKS: dict[str, tuple[Path, Callable[[Path], str]]] = {
     "results": (Path("README.md"), readme_results),
+    "testset": (Path("README.md"), readme_testset),
     "history": (Path("docs/results/history.md"), history_table),
     **{name: (Path("docs/performance.md"), _bench_block(r)) for name, r in benchmarks.RENDERERS.items()},
 }

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from typing import Literal, NamedTuple
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -87,7 +88,8 @@ def rt_to_pose(R: Tensor, t: Tensor, joints: Tensor) -> Tensor:
     """(R (..., 3, 3), t (..., 3), joints (..., 22)) -> float64 29-vectors with unit w >= 0 quaternions."""
     R, t, joints = R.to(torch.float64), t.to(torch.float64), joints.to(torch.float64)
     q = canonical_quat(matrix_to_quat(R))
-    shape = torch.broadcast_shapes(t.shape[:-1], q.shape[:-1], joints.shape[:-1])
+    # numpy's broadcast: torch.broadcast_shapes imports sympy on first use (~0.7 s of `ragrasp grasp`)
+    shape = torch.Size(np.broadcast_shapes(t.shape[:-1], q.shape[:-1], joints.shape[:-1]))
     return torch.cat((t.expand(shape + (3,)), q.expand(shape + (4,)), joints.expand(shape + (N_JOINTS,))), dim=-1)
 
 

@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
@@ -154,7 +155,8 @@ class ConditionalSO3R3Flow(nn.Module):
                 f"expected R (*, 3, 3), t (*, {self.translation_dim}), context (*, {self.context_dim}); "
                 f"got {tuple(R.shape)}, {tuple(t.shape)}, {tuple(context.shape)}"
             )
-        batch = torch.broadcast_shapes(R.shape[:-2], t.shape[:-1], context.shape[:-1])
+        # numpy's broadcast: torch.broadcast_shapes imports sympy on first use (~0.7 s of `ragrasp grasp`)
+        batch = torch.Size(np.broadcast_shapes(R.shape[:-2], t.shape[:-1], context.shape[:-1]))
         R, t = R.expand(batch + (3, 3)), t.expand(batch + t.shape[-1:])
         context = context.reshape((1,) * (len(batch) - context.dim() + 1) + context.shape)
         if self.context_proj is not None:
