@@ -25,8 +25,8 @@ server() {
   nohup "$PREFECT" server start --host 127.0.0.1 --port "$PREFECT_PORT" --analytics-off \
     > "$LOGS/prefect-server.log" 2>&1 &
   echo $! > "$LOGS/prefect-server.pid"
-  for _ in $(seq 1 240); do healthy && { echo "server: up at $API (pid $(cat "$LOGS/prefect-server.pid"))"; return; }; sleep 0.25; done
-  echo "server: did not become healthy in 60 s; see $LOGS/prefect-server.log" >&2; tail -20 "$LOGS/prefect-server.log" >&2; exit 1
+  for _ in $(seq 1 720); do healthy && { echo "server: up at $API (pid $(cat "$LOGS/prefect-server.pid"))"; return; }; sleep 0.25; done
+  echo "server: did not become healthy in 180 s; see $LOGS/prefect-server.log" >&2; tail -20 "$LOGS/prefect-server.log" >&2; exit 1
 }
 
 deploy() {
