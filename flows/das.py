@@ -16,7 +16,8 @@ from pathlib import Path
 from prefect import flow
 
 from flows.api import start
-from flows.gai import Stage1Outputs, sample_spec, stage1_stage, stage3_stage, trained_run
+from flows.collect import Stage1Outputs, sample_spec
+from flows.gai import stage1_stage, stage3_stage, trained_run
 from flows.learning import COMP_METHOD, LearningRun
 from flows.progress import gather
 from flows.runners import add_runner_args, run_stage

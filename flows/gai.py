@@ -13,58 +13,29 @@ the +Comp nflow and its completion network.
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
 from pathlib import Path
 
 from prefect import flow
 
 from flows.api import start
+from flows.collect import Stage1Outputs, collect_stage, gai_dir, sample_spec
+from flows.flywheel import flywheel_stage
 from flows.learning import COMP_METHOD, LearningRun, learning_stage, training_views
 from flows.perception import submit_views
 from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
-from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
+from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GAI1, GT_RET
 from ragrasp.models.training import list_snapshots
 from tasks.bound import stage_tasks
-from tasks.gai import fig5_task, ledger_task, per_type_task, table4_task
-from tasks.inputs import SampleSpec
+from tasks.gai import fig5_task, per_type_task, table4_task
 from tasks.learning import report_table3
 
 
-@dataclass
-class Stage1Outputs:
-    succ_root: Path
-    ledger: Path
-    index: Path
-
-
-def gai_dir(prof: Profile) -> Path:
-    return prof.run_dir / "gai"
-
-
-def sample_spec(prof: Profile, scenes: list[str], types, pointcloud_root: Path | None = None) -> SampleSpec:
-    """``scenes`` x ``types`` (or a type plan) with the learning stage's budget (candidates, kept per
-    (scene, type)), shared by every ablation row and selector."""
-    return SampleSpec(scene_ids=tuple(scenes), types=types, pointcloud_root=pointcloud_root or prof.pointcloud_root,
-                      n=prof.learning.n_candidates, keep=prof.learning.keep)  # fmt: skip
-
-
 def stage1_stage(prof: Profile, run: LearningRun) -> Stage1Outputs:
-    """One cached, resumable collect task per training scene (+Comp flow -> evaluator -> D^succ), the
-    ledger, and the retrieval index of the training scenes."""
-    out = gai_dir(prof)
-    ckpt = run.checkpoints[COMP_METHOD]
-    succ_root = out / "dsucc"
-    t = stage_tasks(prof.root)
-    futures = [t.collect_scene.submit(ckpt, objects_cfg=prof.objects, scene_id=sid, types=run.types,
-                                      cfg=prof.stage1, pointcloud_root=prof.pointcloud_root, succ_root=succ_root,
-                                      protocol=prof.evaluation.protocol)
-               for sid in run.train_scenes]  # fmt: skip
-    index = t.build_index.submit(ckpt, run.train_scenes, prof.pointcloud_root, out / "index")
-    ledger = ledger_task(gather(futures, f"{prof.name} stage I collection", unit="scenes"), out / "stage1_ledger.parquet",
-                         prof.name)  # fmt: skip
-    return Stage1Outputs(succ_root, ledger, index.result())
+    """Round 0's Stage I: the +Comp model's collection over the training scenes into ``gai/``
+    (`flows.collect.collect_stage`)."""
+    return collect_stage(prof, run.checkpoints[COMP_METHOD], run.train_scenes, run.types, gai_dir(prof), prof.name)
 
 
 def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
@@ -83,9 +54,14 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     evals = {m: t.evaluate_samples.submit(f, run.held_out, prof.objects, prof.evaluation.protocol,
                                           out / f"results_{m.replace('+', '_').lower()}.parquet")
              for m, f in samples.items()}  # fmt: skip
+    # Stage I+ (flywheel) is wired here, after round 0's rows are submitted, so they evaluate meanwhile
+    round1 = flywheel_stage(prof, run, s1) if prof.flywheel.enabled else None
     results = {BASE: run.results["nflow"], BASE_COMP: run.results[COMP_METHOD]}
     results.update(zip(evals, gather(list(evals.values()), f"{prof.name} stage III evaluation", unit="methods")))
     fractions = {m: f.result()[1] for m, f in samples.items()}
+    if round1 is not None:
+        results.update(round1.results)
+        fractions[GAI1] = round1.retrieved_fraction
     table = table4_task(results, out, cfg, f"{prof.name} GAI ablation (paper Table 4)", prof.learning.n_candidates)
     # Table 3 gains the GAI row next to the type-unconditioned baselines
     per_type = dict(run.per_type)
@@ -94,6 +70,8 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     summary = {"table4": str(table["markdown"]), "paired": table["paired"], "retrieved_fraction": fractions,
                "rows": {r["method"]: r["gsr"] for r in table["summary"]},
                "results": {m: str(p) for m, p in results.items()}}  # fmt: skip
+    if round1 is not None:
+        summary["round1"] = {**round1.summary, "paired": table["round1_paired"]}
     if cfg.fig5:
         summary["fig5"] = fig5_stage(prof, run, s1)
     return summary

@@ -5,7 +5,8 @@
 Only `ragrasp.bench.test` should call this: every call is a read of the test set, and the benchmark
 records each one in the profile's test ledger. Everything is cached and resumable like the pipeline:
 objects -> views -> the Table 4 rows (Base, +Comp, Stage 0 dataset retrieval, GAI at the profile's
-Stage III setting, GAI at the paper's reading) -> Table 2's selectors (single-label, random, DAS at the
+Stage III setting, GAI at the paper's reading; with ``flywheel.enabled`` also Base₁ and GAI₁, the
+round-1 models of Stage I+) -> Table 2's selectors (single-label, random, DAS at the
 τ chosen on the validation split of the training objects) -> verdicts. Nothing here trains or chooses:
 the models, the retrieval index, D^succ, the selectors and their τ are the run's, reused from the cache.
 The oracle selector is not evaluated: its plan is read off the test verdicts themselves.
@@ -20,7 +21,9 @@ from pathlib import Path
 from prefect import flow
 
 from flows.api import start
-from flows.gai import sample_spec, stage1_stage, trained_run
+from flows.collect import sample_spec
+from flows.flywheel import round1_models
+from flows.gai import stage1_stage, trained_run
 from flows.learning import COMP_METHOD
 from flows.perception import chunks
 from flows.progress import gather
@@ -29,7 +32,7 @@ from ragrasp.atomic import write_text
 from ragrasp.config import Profile, load_profile
 from ragrasp.das import SelectorConfig
 from ragrasp.das.validate import can_validate
-from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET, PAPER_GAI, PAPER_STAGE3
+from ragrasp.gai.ablation import BASE, BASE1, BASE_COMP, GAI, GAI1, GT_RET, PAPER_GAI, PAPER_STAGE3
 from ragrasp.models.sampling import parse_scene_id
 from ragrasp.stage2.plans import plan_hash
 from ragrasp.validation import validate_config
@@ -69,6 +72,12 @@ def testset_stage(prof: Profile) -> dict:
                                        cfg=cfg.model_copy(update=PAPER_STAGE3), source_name="dsucc",
                                        out_root=out / "samples_paper_gai"),
     }  # fmt: skip
+    if prof.flywheel.enabled:  # Stage I+: the round-1 models and D^succ₁ (the run's, from the cache)
+        r1 = round1_models(prof, run, s1)
+        samples[BASE1] = t.random_sample.submit(r1.checkpoints["nflow"], spec=spec, cfg=cfg, mode=prof.learning.mode,
+                                                out_root=out / "samples_base1")  # fmt: skip
+        samples[GAI1] = t.gai_sample.submit(r1.checkpoints[COMP_METHOD], r1.s1.index, bank_root=r1.s1.succ_root,
+                                            spec=spec, cfg=cfg, source_name="dsucc1", out_root=out / "samples_gai1")  # fmt: skip
     evals = {m: t.evaluate_samples.submit(f, scenes, test, prof.evaluation.protocol, out / f"results_{_tag(m)}.parquet")
              for m, f in samples.items()}  # fmt: skip
     rows = dict(zip(evals, gather(list(evals.values()), f"{prof.name} test rows", unit="methods")))

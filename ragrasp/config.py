@@ -16,7 +16,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ragrasp.errors import ConfigError
-from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage2Config, Stage3Config
+from ragrasp.gai.config import CompletionStageConfig, FlywheelConfig, Stage1Config, Stage2Config, Stage3Config
 from ragrasp.models.train_settings import PresetName, TrainOverrides
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.profiles import builtin_profiles, find_profile
@@ -166,6 +166,7 @@ class Profile(Versioned, BaseModel):
     stage1: Stage1Config = Field(default_factory=Stage1Config)
     stage2: Stage2Config = Field(default_factory=Stage2Config)
     stage3: Stage3Config = Field(default_factory=Stage3Config)
+    flywheel: FlywheelConfig = Field(default_factory=FlywheelConfig)
     execution: ExecutionConfig = Field(default_factory=ExecutionConfig)
     # The test object set (`python -m ragrasp.bench.test` only): never trained on, retrieved from,
     # validated or chosen on; its ids must not meet the run's (checked below).
@@ -219,11 +220,29 @@ class Profile(Versioned, BaseModel):
             raise ValueError(problem)
         return self
 
+    @model_validator(mode="after")
+    def _flywheel_has_its_stages(self) -> "Profile":
+        """Stage I+ retrains the Base and +Comp nflows and re-runs Stages I and III: without any of
+        them it would silently do nothing (or fail deep in the pipeline), so refuse it here."""
+        if not self.flywheel.enabled:
+            return self
+        missing = [name for name, ok in (("learning.enabled", self.learning.enabled),
+                                         ("'nflow' in learning.methods", "nflow" in self.learning.methods),
+                                         ("completion.enabled", self.completion.enabled),
+                                         ("stage1.enabled", self.stage1.enabled),
+                                         ("stage3.enabled", self.stage3.enabled)) if not ok]  # fmt: skip
+        if missing:
+            raise ValueError(f"flywheel.enabled needs {', '.join(missing)} (it retrains the Base and +Comp nflows "
+                             "and re-runs Stages I and III)")  # fmt: skip
+        return self
+
     def hash_payload(self) -> dict:
         """Every setting except `execution` (where tasks run never changes what they compute); the
-        default `dataset` section and an unset `test_objects` are left out, so profiles from before
-        them keep their hash."""
+        default `dataset` / `flywheel` sections and an unset `test_objects` are left out, so profiles
+        from before them keep their hash."""
         exclude = {"execution"} | ({"dataset"} if self.dataset == DatasetConfig() else set())
+        if self.flywheel == FlywheelConfig():
+            exclude.add("flywheel")
         if self.test_objects is None:
             exclude.add("test_objects")
         return self.model_dump(mode="json", exclude=exclude)

@@ -20,8 +20,8 @@ from tasks.common import _policy, with_storage
 from tasks.dataset_import import validate_scene
 from tasks.das import operating_points_task, train_selector_task, type_plans_task
 from tasks.evaluation import evaluate_chunk, merge_results
-from tasks.gai import (collect_scene_task, evaluate_samples_task, gai_sample_task, index_task, random_sample_task,
-                       train_completion_task)  # fmt: skip
+from tasks.gai import (collect_scene_task, evaluate_samples_task, flywheel_data_task, gai_sample_task, index_task,
+                       random_sample_task, train_completion_task)  # fmt: skip
 from tasks.grasps import builtin_grasps
 from tasks.learning import evaluate, train
 from tasks.objects import build_objects
@@ -66,6 +66,7 @@ class StageTasks:
     train_completion = _Bound(train_completion_task)
     collect_scene = _Bound(collect_scene_task)
     build_index = _Bound(index_task)
+    flywheel_data = _Bound(flywheel_data_task)
     gai_sample = _Bound(gai_sample_task)
     random_sample = _Bound(random_sample_task)
     evaluate_samples = _Bound(evaluate_samples_task)

@@ -16,6 +16,7 @@ from ragrasp.gai.collect import collect_scene, ledger_table
 from ragrasp.gai.completion_stage import train_scene_completion
 from ragrasp.gai.conditioning import model_and_clouds, scene_features
 from ragrasp.gai.config import CompletionStageConfig, Stage1Config, Stage3Config
+from ragrasp.gai.flywheel import RoundData, union_store, write_round_report
 from ragrasp.gai.retrieve import GraspBank
 from ragrasp.gai.sampler import gai_sample_to_store
 from ragrasp.models.evaluation import evaluate_store, per_type_table
@@ -69,6 +70,14 @@ def index_task(checkpoint: Path, train_scenes: list[str], pointcloud_root: Path,
     return index.save(out_dir)
 
 
+@task(name="flywheel-data", **cached_options(code=GAI_CODE, reads=("dataset_root", "succ_root")))
+def flywheel_data_task(dataset_root: Path, succ_root: Path, train_scenes: list[str], val_scenes: list[str],
+                       out_root: Path) -> RoundData:  # fmt: skip
+    """Stage I+: the round-1 training store, Stage 0 ∪ D^succ of the training scenes (keyed on the
+    content of both stores, so a changed D^succ rebuilds it and changes the round-1 data key)."""
+    return union_store(dataset_root, succ_root, train_scenes, val_scenes, out_root)
+
+
 @task(name="stage3-gai-sample", **cached_options(code=GAI_CODE))
 def gai_sample_task(checkpoint: Path, index_dir: Path, *, bank_root: Path, spec: SampleSpec, cfg: Stage3Config,
                     source_name: str, out_root: Path) -> tuple[Path, float]:  # fmt: skip
@@ -120,7 +129,16 @@ def table4_task(result_paths: dict[str, Path], out_dir: Path, cfg: Stage3Config,
     out = write_ablation({m: pq.read_table(p) for m, p in result_paths.items()}, out_dir, n_boot=cfg.bootstrap,
                          seed=cfg.seed, title=title, labels=row_labels(cfg, n_candidates))  # fmt: skip
     create_markdown_artifact(key=_key(title) + "-table4", markdown=out["markdown"].read_text(), description=title)
-    return {"summary": out["summary"].to_pylist(), "paired": out["paired"], "markdown": out["markdown"]}
+    return {"summary": out["summary"].to_pylist(), "paired": out["paired"], "round1_paired": out["round1_paired"],
+            "markdown": out["markdown"]}  # fmt: skip
+
+
+@task(name="report-flywheel")
+def flywheel_report_task(data: RoundData, ledger0: Path, ledger1: Path, out_dir: Path, title: str) -> dict:
+    """Stage I+'s report: round-1 data counts and the Stage I yield of both rounds (+ an artifact)."""
+    summary = write_round_report(data, ledger0, ledger1, out_dir)
+    create_markdown_artifact(key=_key(title), markdown=(out_dir / "flywheel.md").read_text(), description=title)
+    return summary
 
 
 @task(name="report-fig5")

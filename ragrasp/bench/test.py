@@ -15,7 +15,10 @@ cached, so a second call only re-reads the verdicts), then computes, over the te
 * paired per-object GSR differences with 95 % intervals: GAI − Base, GAI − +Comp, GAI − dataset
   retrieval, GAI − paper GAI;
 * Table 2's selectors that use the run's data only: single-label, random, DAS at the "div" / "succ" τ
-  chosen on the validation split of the training objects (no oracle: it reads the test verdicts).
+  chosen on the validation split of the training objects (no oracle: it reads the test verdicts);
+* with ``flywheel.enabled`` (Stage I+): Base₁ and GAI₁ (the round-1 models, GAI₁ retrieving from
+  D^succ₁) with the paired differences GAI₁ − GAI and Base₁ − Base (``base1_gsr``, ``gai1_gsr``,
+  ``gai1_vs_gai_*``, ``base1_vs_base_*``).
 
 Every call appends one line to the ledger (default ``docs/results/<profile>/test_ledger.jsonl`` in the
 repository): date, commit, profile and test-set hashes, the settings and the figures, so the number
@@ -44,6 +47,8 @@ __all__ = ["append_ledger", "default_ledger", "figures", "ledger_lines", "main",
 #: (JSON prefix, row a, row b) of the paired per-object differences a − b.
 PAIRS = (("paired", "GAI", "Base"), ("gai_vs_comp", "GAI", "Base+Comp"), ("gai_vs_gt_ret", "GAI", "Base+Comp+Ret"),
          ("gai_vs_paper", "GAI", "paper GAI"), ("paper_gai_vs_base", "paper GAI", "Base"))  # fmt: skip
+#: With ``flywheel.enabled`` (Stage I+): does the second round help on the test set?
+ROUND1_PAIRS = (("gai1_vs_gai", "GAI1", "GAI"), ("base1_vs_base", "Base1", "Base"))
 
 
 def default_ledger(prof: Profile) -> Path:
@@ -76,7 +81,7 @@ def settings(prof: Profile, das_points: dict) -> dict:
     keep = ("n_retr", "fill", "jitter", "seed")
     return {"gai": {k: s3[k] for k in keep}, "paper_gai": {**{k: s3[k] for k in keep}, **PAPER_STAGE3},
             "n_candidates": prof.learning.n_candidates, "keep": prof.learning.keep, "bootstrap": prof.stage3.bootstrap,
-            "das_points": das_points}  # fmt: skip
+            "das_points": das_points, "flywheel": prof.flywheel.enabled}  # fmt: skip
 
 
 def ledger_lines(path: Path) -> list[dict]:
@@ -139,7 +144,8 @@ def figures(prof: Profile, manifest: dict, out_dir: Path) -> dict:
 
     from ragrasp.atomic import write_parquet, write_text
     from ragrasp.das.tables import table2, table2_markdown
-    from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET, PAPER_GAI, ablation_markdown, ablation_summary, row_labels
+    from ragrasp.gai.ablation import (BASE, BASE1, BASE_COMP, GAI, GAI1, GT_RET, PAPER_GAI, ablation_markdown,
+                                      ablation_summary, row_labels)  # fmt: skip
     from ragrasp.sim.intervals import paired_difference
 
     n_boot, seed = prof.stage3.bootstrap, prof.stage3.seed
@@ -147,10 +153,12 @@ def figures(prof: Profile, manifest: dict, out_dir: Path) -> dict:
     results = {m: pq.read_table(p) for m, p in manifest["rows"].items()}
     summary = ablation_summary(results, n_boot=n_boot, seed=seed, labels=labels)
     rows = {r["method"]: r for r in summary.to_pylist()}
-    short = {"GAI": GAI, "Base": BASE, "Base+Comp": BASE_COMP, "Base+Comp+Ret": GT_RET, "paper GAI": PAPER_GAI}
+    short = {"GAI": GAI, "Base": BASE, "Base+Comp": BASE_COMP, "Base+Comp+Ret": GT_RET, "paper GAI": PAPER_GAI,
+             "GAI1": GAI1, "Base1": BASE1}  # fmt: skip
+    round1 = BASE1 in results and GAI1 in results
     paired = {name: {"label": f"{labels[short[a]]} − {labels[short[b]]}",
                      **paired_difference(results[short[a]], results[short[b]], n_boot=max(n_boot, 2000), seed=seed)}
-              for name, a, b in PAIRS}  # fmt: skip
+              for name, a, b in (*PAIRS, *(ROUND1_PAIRS if round1 else ()))}  # fmt: skip
     write_parquet(summary, out_dir / "table4_test.parquet")
     write_parquet(pa.Table.from_pylist([{"pair": k, **v} for k, v in paired.items()]), out_dir / "table4_test_paired.parquet")
     md = ablation_markdown(summary, paired["paired"], f"{prof.name} GAI ablation on the test set (paper Table 4)",
@@ -170,7 +178,12 @@ def figures(prof: Profile, manifest: dict, out_dir: Path) -> dict:
            "paper_gai_gsr": gsr[PAPER_GAI],
            "gain_rel": _f(gsr[GAI] / gsr[BASE]) if gsr[BASE] else None, "gai_label": labels[GAI],
            "paper_gai_label": labels[PAPER_GAI]}  # fmt: skip
-    for m, key in ((BASE, "base"), (BASE_COMP, "base_comp"), (GT_RET, "gt_ret"), (GAI, "gai"), (PAPER_GAI, "paper_gai")):
+    keys = [(BASE, "base"), (BASE_COMP, "base_comp"), (GT_RET, "gt_ret"), (GAI, "gai"), (PAPER_GAI, "paper_gai")]
+    if round1:
+        out.update({"base1_gsr": gsr[BASE1], "gai1_gsr": gsr[GAI1], "base1_label": labels[BASE1],
+                    "gai1_label": labels[GAI1]})  # fmt: skip
+        keys += [(BASE1, "base1"), (GAI1, "gai1")]
+    for m, key in keys:
         out[f"{key}_gsr_ci"] = [_f(rows[m]["gsr_lo"]), _f(rows[m]["gsr_hi"])]
     for name, v in paired.items():
         out[f"{name}_diff"], out[f"{name}_ci_low"], out[f"{name}_ci_high"] = _f(v["mean"]), _f(v["lo"]), _f(v["hi"])
@@ -195,7 +208,18 @@ def _check(prof: Profile, ledger: Path) -> None:
     if not done.exists():
         raise ConfigError(f"profile {prof.name!r}: no finished run ({done} is missing); the test set is read on a "
                           f"finished run only: python -m flows.full_pipeline --profile {prof.name}")  # fmt: skip
+    if prof.flywheel.enabled and not _has_round1(done):  # else the reader would train the round-1 models itself
+        raise ConfigError(f"profile {prof.name!r}: flywheel.enabled, but the finished run has no round-1 rows in "
+                          f"{done}; run python -m flows.full_pipeline --profile {prof.name} first")  # fmt: skip
     ledger_lines(ledger)
+
+
+def _has_round1(table4: Path) -> bool:
+    import pyarrow.parquet as pq
+
+    from ragrasp.gai.ablation import BASE1, GAI1
+
+    return {BASE1, GAI1} <= set(pq.read_table(table4, columns=["method"]).column("method").to_pylist())
 
 
 def run_test_flow(profile: str, manifest: Path) -> int:

@@ -1,4 +1,5 @@
-"""Settings of the GAI stages, reachable from a profile (``completion``, ``stage1``, ``stage3`` keys)."""
+"""Settings of the GAI stages, reachable from a profile (``completion``, ``stage1``, ``stage3``,
+``flywheel`` keys)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-__all__ = ["CompletionStageConfig", "Stage1Config", "Stage2Config", "Stage3Config"]
+__all__ = ["CompletionStageConfig", "FlywheelConfig", "Stage1Config", "Stage2Config", "Stage3Config"]
 
 
 class CompletionStageConfig(BaseModel):
@@ -38,6 +39,21 @@ class Stage1Config(BaseModel):
     n_pred: int = Field(20, ge=1)
     candidates_factor: int = Field(10, ge=1)
     seed: int = 0
+
+
+class FlywheelConfig(BaseModel):
+    """Stage I+ (the data flywheel, issue #23 item 4): with ``enabled``, after Stage I the Base and
+    +Comp nflows are trained again from scratch (same configs, seed, schedule and object split) on
+    Stage 0 ∪ D^succ of the training scenes, Stage I is run once more with the round-1 +Comp model
+    (D^succ₁, its own ledger and retrieval index) and Table 4 gains the rows Base₁ and GAI₁ with their
+    paired differences to round 0. Off by default: it roughly doubles training and Stage I.
+
+    Its own section rather than a ``stage1`` key: Stage I's settings are an input of every round-0
+    collection task, so a switch among them would re-collect round 0 whenever it is flipped."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = False
 
 
 class Stage3Config(BaseModel):

@@ -47,6 +47,12 @@ stage3:
   bootstrap: 1000
 stage2:
   selector: {max_iter: 1000, val_fraction: 0.0}
+# Stage I+ (the data flywheel, issue #23 item 4): the Base and +Comp nflows retrained from scratch on
+# Stage 0 ∪ D^succ, Stage I once more with the round-1 +Comp model, and Table 4's Base₁ / GAI₁ rows with
+# their paired differences to round 0 (and the same two rows on the test set). Costs about one more
+# nflow training pair and one more Stage I.
+flywheel:
+  enabled: true
 # The test set, read only by `python -m ragrasp.bench.test --profile demo` (every read is a line of
 # docs/results/demo/test_ledger.jsonl): 18 objects of a fresh procedural seed under 'test_s1_' ids, plus
 # five real household meshes shipped in the pybullet wheel (bunny, duck, mug, teddy, soccer ball; the

@@ -242,8 +242,8 @@ def _table4(b: _Builder, lookup) -> None:
         body += ("<p>Pooled over grasp types, with 95 % bootstrap intervals over held-out objects: rates in %, "
                  "distances in mm, D = diversity in %.</p>" + b.table("table4", head))  # fmt: skip
         paired = gai / "table4_paired.parquet"
-        if paired.exists():
-            p = pq.read_table(paired).to_pylist()[0]
+        # GAI − Base first, then (flywheel runs) GAI₁ − GAI and Base₁ − Base
+        for p in pq.read_table(paired).to_pylist() if paired.exists() else []:
             body += (f"<p>Paired per-object GSR difference {html.escape(str(p['label']))}: <b>{p['mean']:+.1f} points</b> "
                      f"(95 % interval [{p['lo']:+.1f}, {p['hi']:+.1f}], {p['n_objects']} object{'s' if p['n_objects'] != 1 else ''}).</p>")  # fmt: skip
         body += "<p>Grasp success rate per type (%).</p>" + b.table("table4_per_type", per_type)

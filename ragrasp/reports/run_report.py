@@ -107,6 +107,8 @@ def write_run_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike, tit
             if (gai / f).exists():
                 _copy(gai / f, out_dir)
         lines += _origin_section(gai, out_dir)
+    if (gai / "round1" / "flywheel.md").exists():  # Stage I+: what round 1 trained on, Stage I's yield per round
+        lines += [(gai / "round1" / "flywheel.md").read_text(), ""]
     if (gai / "fig5" / "fig5.png").exists():
         lines += ["## Fig. 5: success over training iterations, with and without GAI", "",
                   f"![Fig. 5]({_copy(gai / 'fig5' / 'fig5.png', out_dir)})", "",
