@@ -148,3 +148,132 @@ def test_table4_names_the_round1_rows_and_pairs_them_with_round0(tmp_path):
     # without round-1 rows nothing changes but the pair column
     plain = write_ablation({BASE: results[BASE], GAI: results[GAI]}, tmp_path / "plain", n_boot=50, labels=labels)
     assert plain["round1_paired"] == {} and "₁" not in (tmp_path / "plain" / "table4.md").read_text()
+
+
+# ------------------------------------------------------------------------------------------------
+# the whole round, in a flow
+
+
+@pytest.mark.slow
+def test_flywheel_round_in_a_flow(prefect_harness, tiny_profile_yaml):
+    """Stage 0 -> training -> Stage I -> Stage I+ -> Stage III on 4 objects (2 held out): round 1 trains on
+    exactly Stage 0 ∪ D^succ of the training scenes (no held-out or test object), Table 4 has finite Base₁ /
+    GAI₁ rows and their paired differences, a second run is served from the cache, and the test-set reader
+    adds both rows."""
+    from prefect import flow
+    from prefect.task_runners import ThreadPoolTaskRunner
+
+    from flows.flywheel import round1_dir
+    from flows.gai import stage1_stage, stage3_stage
+    from flows.learning import COMP_METHOD, learning_stage
+    from flows.perception import submit_views
+    from flows.stage0 import synthesis_stage
+    from flows.testset import testset_stage
+    from ragrasp.bench.test import figures
+    from ragrasp.models.checkpoints import load_checkpoint
+    from ragrasp.models.sampling import parse_scene_id
+    from ragrasp.objects.ids import object_ids
+    from tasks.objects import build_objects
+    from tests.test_stage_flows import OVERRIDES
+
+    prof = load_profile(tiny_profile_yaml, {**OVERRIDES, "stage1": {"n_pred": 4, "candidates_factor": 2},
+                                            "stage3": {"bootstrap": 20, "fig5": False}, "stage2": {"enabled": False},
+                                            "flywheel": {"enabled": True}})  # fmt: skip
+
+    @flow(task_runner=ThreadPoolTaskRunner(max_workers=2))
+    def stages():
+        _, scenes = build_objects(prof.objects, prof.run_dir / "m.parquet")
+        views = submit_views(prof, scenes)
+        [f.result() for f in views]
+        synthesis_stage(prof, scenes)
+        run = learning_stage(prof, views)
+        s1 = stage1_stage(prof, run)
+        return run, s1, stage3_stage(prof, run, s1)
+
+    run, s1, s3 = stages()
+    out = round1_dir(prof)
+    held = {parse_scene_id(s)[0] for s in run.held_out}
+    test_ids = set(object_ids(prof.test_objects))
+    # D^succ: training scenes only
+    succ_objects = {parse_scene_id(s)[0] for s in list_shards(s1.succ_root)}
+    assert succ_objects and not succ_objects & (held | test_ids)
+    # the round-1 training data = Stage 0 ∪ D^succ on the training scenes, counted from the stores themselves
+    valid = lambda root, s: int(read_shard(root, s).valid_mask().sum()) if s in list_shards(root) else 0  # noqa: E731
+    n0 = sum(valid(prof.dataset_root, s) for s in run.train_scenes)
+    n1 = sum(valid(s1.succ_root, s) for s in run.train_scenes)
+    data = s3["round1"]
+    assert (data["n_stage0"], data["n_dsucc"], data["n_train"]) == (n0, n1, n0 + n1)
+
+    def trained_on(n_train: int, data_key: str) -> None:
+        """What the round-1 models actually trained on (their checkpoints' records): n_train grasps of
+        round 0's training scenes, no held-out or test object, in the run folder of that data."""
+        for method, folder in (("nflow", "nflow"), (COMP_METHOD, "nflow_comp")):
+            ckpt = out / "models" / folder / f"data-{data_key.rsplit('-', 1)[-1][:16]}" / "checkpoint.pt"
+            meta = load_checkpoint(ckpt)["data"]
+            assert meta["n_train"] == n_train, method
+            objects = {parse_scene_id(s)[0] for s in meta["train_scenes"]}
+            assert objects and not objects & (held | test_ids), method
+            assert sorted(meta["train_scenes"]) == sorted(run.train_scenes)  # round 0's split
+
+    trained_on(n0 + n1, data["data_key"])
+    # Stage I₁ ran with the round-1 +Comp model, on the training scenes only, into its own folder
+    succ1 = {parse_scene_id(s)[0] for s in list_shards(out / "dsucc")}
+    assert out / "dsucc" != s1.succ_root and not succ1 & (held | test_ids)
+    ledger1 = pq.read_table(out / "stage1_ledger.parquet")
+    assert sorted(set(ledger1.column("scene_id").to_pylist())) == sorted(run.train_scenes)
+    # Table 4: Base₁ and GAI₁ with finite GSRs, and their paired differences to round 0
+    t4 = {r["method"]: r for r in pq.read_table(prof.run_dir / "gai" / "table4.parquet").to_pylist()}
+    assert list(t4)[-2:] == [BASE1, GAI1]
+    assert len({r["n_grasps"] for r in t4.values()}) == 1  # every row, same budget
+    for m in (BASE1, GAI1):
+        assert t4[m]["label"] == row_labels(prof.stage3, prof.learning.n_candidates)[m]
+        assert np.isfinite([t4[m]["gsr"], t4[m]["gsr_lo"], t4[m]["gsr_hi"]]).all(), t4[m]
+    pairs = {p["pair"]: p for p in pq.read_table(prof.run_dir / "gai" / "table4_paired.parquet").to_pylist()}
+    assert list(pairs) == ["gai_vs_base", "gai1_vs_gai", "base1_vs_base"]
+    for p in pairs.values():
+        assert p["n_objects"] == 2 and p["lo"] <= p["mean"] <= p["hi"], p
+    assert "GAI₁" in (prof.run_dir / "gai" / "table4.md").read_text()
+
+    # a second run is served from the cache: nothing of round 1 is rebuilt, retrained, re-collected or re-evaluated
+    def round1_files() -> dict[str, int]:
+        reports = ("flywheel.md", "flywheel.json", "stage1_ledger.parquet")  # uncached reports, rewritten each run
+        return {str(p): p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name not in reports}
+
+    before = round1_files()
+    stages()
+    assert len(before) > 20 and round1_files() == before
+
+    # the test-set reader evaluates Base₁ and GAI₁ on the test objects and reports GAI₁ − GAI
+    @flow(task_runner=ThreadPoolTaskRunner(max_workers=2))
+    def read_test_set():
+        return testset_stage(prof)
+
+    manifest = read_test_set()
+    assert {BASE1, GAI1} <= set(manifest["rows"])
+    for m in (BASE1, GAI1):
+        assert set(pq.read_table(manifest["rows"][m]).column("object_id").to_pylist()) == test_ids
+    figs = figures(prof, manifest, prof.run_dir / "test")
+    assert figs["base1_gsr"] is not None and figs["gai1_gsr"] is not None and figs["gai_gsr"] is not None
+    assert figs["gai1_vs_gai_ci_low"] <= figs["gai1_vs_gai_diff"] <= figs["gai1_vs_gai_ci_high"]
+    assert {"paired_diff", "base_gsr", "paper_gai_gsr", "base1_vs_base_diff"} <= set(figs)
+
+    # A 6-step flow rarely succeeds on 4 objects, so D^succ above may be empty and the union check vacuous.
+    # Once more with a D^succ that is not: every training grasp of Stage 0 again, as model successes. The
+    # round-1 store, data key and both round-1 models must then hold exactly twice Stage 0's training grasps.
+    import dataclasses
+
+    from flows.collect import Stage1Outputs
+    from flows.flywheel import round1_models
+
+    doubled = prof.root / "dsucc_doubled"
+    for sid in run.train_scenes:
+        write_shard(doubled, dataclasses.replace(read_shard(prof.dataset_root, sid), source="model"))
+
+    @flow(task_runner=ThreadPoolTaskRunner(max_workers=2))
+    def round1_on(succ_root):
+        return round1_models(prof, run, Stage1Outputs(succ_root, s1.ledger, s1.index))
+
+    r1 = round1_on(doubled)
+    assert (r1.data.n_stage0, r1.data.n_dsucc, r1.data.n_train) == (n0, n0, 2 * n0) and n0 > 0
+    assert r1.data.data_key != data["data_key"]  # changed data, changed training cache key and run folder
+    trained_on(2 * n0, r1.data.data_key)
