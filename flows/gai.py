@@ -7,7 +7,8 @@
     prefect deployment run stage3-sample/stage3-sample -p profile=demo
 
 Both flows (re)use the training stage's cached outputs (`flows.learning.learning_stage`): the split,
-the +Comp nflow and its completion network.
+the +Comp nflow and its completion network. With ``flywheel.enabled``, Stage III first runs Stage I+
+(`flows.flywheel`: round-1 models on Stage 0 ∪ D^succ, Stage I again) and Table 4 gains Base₁ / GAI₁.
 """
 
 from __future__ import annotations

@@ -37,6 +37,9 @@ PROFILES = [
     ("absolute-path-without-yaml", lambda t: str(t / "prefect"), ["prefect", "not a .yaml file path"]),
     ("directory-named-yaml", lambda t: str(_mkdir(t / "d.yaml")), ["d.yaml", "is a directory"]),
     ("unknown-name", lambda t: "nope", ["unknown profile 'nope'", "built-in profiles", "tiny"]),
+    ("flywheel-misspelt", lambda t: str(_yaml(t, "flywheel: {enable: true}\n")), ["flywheel.enable", "['enabled']"]),
+    ("flywheel-without-stage1", lambda t: str(_yaml(t, "flywheel: {enabled: true}\nstage1: {enabled: false}\n")),
+     ["flywheel.enabled needs stage1.enabled"]),
 ]
 
 

@@ -47,3 +47,5 @@ test_objects:
   kinds: [box, cylinder, capsule, sphere]
   id_prefix: test_s1_
   scales: [0.06]  # one scale: 4 scenes keep the CI read of the test set to minutes
+flywheel:
+  enabled: true
