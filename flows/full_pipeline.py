@@ -4,7 +4,9 @@ objects -> partial point clouds -> built-in grasp set -> evaluation -> Stage 0 (
 synthesis, or with ``dataset.source: import`` the peer files imported and judged by our evaluator ->
 dataset store -> manifest) -> training (completion on the training split, nflow +
 diffusion on raw views, the +Comp nflow on completed clouds; held-out Table 3) -> Stage I (D^succ,
-attempt ledger, retrieval index) -> Stage III (GAI sampling, the Table-4 ablation, Fig. 5) -> Stage II
+attempt ledger, retrieval index) -> Stage III (GAI sampling, the Table-4 ablation, Fig. 5; with
+``flywheel.enabled`` first Stage I+: round-1 models on Stage 0 ∪ D^succ, Stage I again, Table 4's Base₁ /
+GAI₁ rows, `flows.flywheel`) -> Stage II
 (DAS and the baseline selectors, type-conditioned GAI evaluation: Table 2, Fig. 6) -> report.
 Stage II runs after Stage III because its oracle row reads Stage III's type-unconditioned verdicts.
 

@@ -47,5 +47,8 @@ test_objects:
   kinds: [box, cylinder, capsule, sphere]
   id_prefix: test_s1_
   scales: [0.06]  # one scale: 4 scenes keep the CI read of the test set to minutes
+# Stage I+ (the data flywheel): Base / +Comp nflows retrained on Stage 0 ∪ D^succ, Stage I once more, Table 4's
+# Base₁ / GAI₁ rows. On in CI's profile because it is cheap here: +21 s wall for the whole tiny pipeline from
+# empty storage (194 s -> 215 s, back to back on 2 loaded cores, Dec 23).
 flywheel:
   enabled: true
