@@ -59,8 +59,8 @@ def merge_shards(base: ShardData, extra: ShardData | None) -> ShardData:
     """``base``'s grasps followed by ``extra``'s (same scene), verdicts and metrics kept per grasp;
     rejected records are not copied (a training store holds grasps only)."""
     if extra is None:
-        return dataclasses.replace(base, rejected=Rejections(), attrs={"stage": "flywheel", "parts": {"stage0": len(base),
-                                                                                                     "dsucc": 0}})  # fmt: skip
+        attrs = {"stage": "flywheel", "parts": {"stage0": len(base), "dsucc": 0}}
+        return dataclasses.replace(base, rejected=Rejections(), attrs=attrs)
     if extra.scene_id != base.scene_id:
         raise ValueError(f"merge_shards: {extra.scene_id} is not {base.scene_id}")
     cat = lambda k: np.concatenate([getattr(base, k), getattr(extra, k)])  # noqa: E731
