@@ -207,34 +207,21 @@ def _write_dgb(res: GraspResult, folder: Path) -> None:
 def contact_sheet(res: GraspResult, path: Path, n: int = 10, size: int = 220, cols: int = 5) -> Path:
     """A grid of the top-``n`` squeeze poses on the object (one scene, one renderer), each labelled
     with rank, type, log-likelihood and (with --verify) the verdict."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    import mujoco
     from PIL import Image, ImageDraw
 
     from ragrasp.atomic import atomic_path
     from ragrasp.dataset.schema import type_name
-    from ragrasp.sim.protocol import EvalProtocol
-    from ragrasp.sim.scene import GraspScene
+    from ragrasp.sim.render import grasp_renderer
 
     n = min(n, len(res))
-    scene = GraspScene.build(res.asset, EvalProtocol())
-    m, d = scene.model, scene.data
-    m.vis.global_.offwidth, m.vis.global_.offheight = max(m.vis.global_.offwidth, size), max(m.vis.global_.offheight, size)
     rows = max(1, -(-n // cols))
     sheet = Image.new("RGB", (cols * size, rows * (size + 18)), "white")
     draw = ImageDraw.Draw(sheet)
     verdict = res.verdicts.column("success").to_pylist() if res.verdicts is not None else None
-    with mujoco.Renderer(m, height=size, width=size) as renderer:
-        option = mujoco.MjvOption()
-        option.geomgroup[:] = [1, 1, 1, 0, 0, 0]
+    with grasp_renderer(res.asset, (size, size)) as render:
         for i in range(n):
-            scene.set_pose(res.squeeze[i])
-            cam = mujoco.MjvCamera()
-            cam.lookat[:] = 0.5 * d.xpos[m.body("robot0:palm").id]
-            cam.distance, cam.azimuth, cam.elevation = 0.32, 45.0, -30.0
-            renderer.update_scene(d, camera=cam, scene_option=option)
             x, y = (i % cols) * size, (i // cols) * (size + 18)
-            sheet.paste(Image.fromarray(renderer.render()), (x, y + 18))
+            sheet.paste(Image.fromarray(render(res.squeeze[i], 45.0, -30.0)), (x, y + 18))
             label = f"#{i} {type_name(int(res.type_id[i]))[:14]} lp {res.log_prob[i]:.1f}"
             if verdict is not None:
                 label += " ok" if verdict[i] else " FAIL"

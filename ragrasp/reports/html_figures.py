@@ -1,14 +1,13 @@
 """Pictures for the HTML run report: object thumbnails and the per-type grasp gallery.
 
-Why here and not in `ragrasp.sim.render`: the gallery renders many grasps per scene, so it compiles
-each scene once and keeps one offscreen renderer for all of that scene's grasps (a fresh
-`render_grasp` per picture would rebuild the scene every time); thumbnails are matplotlib drawings
-of the normalised meshes (no GL needed). Every picture is written atomically.
+The gallery renders many grasps per scene through `ragrasp.sim.render.grasp_renderer`: each scene
+compiled once, one offscreen renderer for all of that scene's grasps (a fresh `render_grasp` per
+picture would rebuild the scene every time); thumbnails are matplotlib drawings of the normalised
+meshes (no GL needed). Every picture is written atomically.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,31 +61,19 @@ class GalleryItem:
 def render_gallery(items: Iterable[GalleryItem], lookup: Callable[[str, float], ObjectAsset], out_dir: Path,
                    size: int = 200) -> list[GalleryItem]:  # fmt: skip
     """Render every item to ``out_dir / item.file`` (one compiled scene + renderer per scene id)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    import mujoco
     from PIL import Image
 
-    from ragrasp.sim.protocol import EvalProtocol
-    from ragrasp.sim.scene import GraspScene
+    from ragrasp.sim.render import grasp_renderer
 
     by_scene: dict[str, list[GalleryItem]] = {}
     for it in items:
         by_scene.setdefault(it.scene_id, []).append(it)
     done = []
     for sid, group in by_scene.items():
-        scene = GraspScene.build(lookup(group[0].object_id, group[0].scale), EvalProtocol())
-        m, d = scene.model, scene.data
-        m.vis.global_.offwidth, m.vis.global_.offheight = max(m.vis.global_.offwidth, size), max(m.vis.global_.offheight, size)
-        with mujoco.Renderer(m, height=size, width=size) as renderer:
-            option = mujoco.MjvOption()
-            option.geomgroup[:] = [1, 1, 1, 0, 0, 0]
+        with grasp_renderer(lookup(group[0].object_id, group[0].scale), (size, size)) as render:
             for it in group:
-                scene.set_pose(np.asarray(it.pose, dtype=float))
-                cam = mujoco.MjvCamera()
-                cam.lookat[:] = 0.5 * d.xpos[m.body("robot0:palm").id]
-                cam.distance, cam.azimuth, cam.elevation = 0.32, 45.0, -30.0
-                renderer.update_scene(d, camera=cam, scene_option=option)
+                image = render(it.pose, 45.0, -30.0)
                 with atomic_path(out_dir / it.file) as tmp:
-                    Image.fromarray(renderer.render()).save(tmp, format="PNG")
+                    Image.fromarray(image).save(tmp, format="PNG")
                 done.append(it)
     return done

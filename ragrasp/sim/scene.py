@@ -61,7 +61,13 @@ class GraspScene:
     @classmethod
     def build(cls, asset: ObjectAsset, protocol: EvalProtocol | None = None) -> "GraspScene":
         protocol = protocol or EvalProtocol()
-        model = build_scene_spec(asset, protocol).compile()
+        return cls.from_spec(asset, protocol, build_scene_spec(asset, protocol))
+
+    @classmethod
+    def from_spec(cls, asset: ObjectAsset, protocol: EvalProtocol, spec: mujoco.MjSpec) -> "GraspScene":
+        """The scene of a `build_scene_spec` spec that a caller changed before compiling (pictures
+        drop unused textures: `ragrasp.sim.render.grasp_renderer`)."""
+        model = spec.compile()
         data = mujoco.MjData(model)
         obj = model.body(OBJECT_BODY).id
         hand_bodies = {model.body(PREFIX + b).id: b for b in HAND_BODIES}
