@@ -84,18 +84,24 @@ def readme_results(root: Path = ROOT) -> str:
                   f"{t4['Base+Comp+Data+Ret']['gsr'] / t4['Base']['gsr']:.2f}×.", ""]  # fmt: skip
     lines += [f"Table 2 (type-conditioned, DAS), {t2['single']['n_objects']} held-out objects:", "",
               "| selector | GSR % [95 % CI] | D % | types / object |", "|---|---|---|---|"]  # fmt: skip
-    picked = [(m, f"DAS, τ chosen on validation ({m.split('_')[1]}, τ = {m.rsplit('tau', 1)[1]})")
-              for m in t2 if m.startswith(("das_div_tau", "das_succ_tau"))]  # fmt: skip
+    picked = [(m, _selector_label(m)) for m in t2 if m.startswith(("das_div_tau", "das_succ_tau"))]
     for m, label in (*TABLE2_ROWS, *picked):
         r = t2[m]
         lines.append(f"| {label} | {_interval(r)} | {r['d']:.1f} | {r['types_per_object']:.2f} |")
     return "\n".join(lines)
 
 
+def _selector_label(method: str) -> str:
+    """Table 2's row names as the README prints them (the validation-chosen DAS points by prefix)."""
+    if method.startswith(("das_div_tau", "das_succ_tau")):
+        return f"DAS, τ chosen on validation ({method.split('_')[1]}, τ = {method.rsplit('tau', 1)[1]})"
+    return dict(TABLE2_ROWS).get(method, method)
+
+
 def _test_read(entry: dict, k: int, n: int) -> list[str]:
     """One setting's first read: Table 4 rows, paired differences, the 1.3× target as the data says."""
     f = entry["figures"]
-    lines = [f"Setting `{entry['profile_hash'][:10]}` (commit `{entry['commit']}`, {entry['date'][:10]}; read {k} of {n}): "
+    lines = [f"Setting `{entry['profile_hash'][:10]}` (commit `{(entry['commit'] or '?')[:7]}`, {entry['date'][:10]}; read {k} of {n}): "
              f"{f['n_test_objects']} test objects, {f['n_test_scenes']} scenes.", "",
              "| row | GSR % [95 % CI] |", "|---|---|"]  # fmt: skip
     for key, label in TEST_ROWS:
@@ -111,8 +117,8 @@ def _test_read(entry: dict, k: int, n: int) -> list[str]:
     sel = f.get("selectors") or {}
     if sel:
         lines += ["", "| selector (Table 2 on the test set) | GSR % [95 % CI] | D % | types / object |", "|---|---|---|---|"]
-        lines += [f"| {m} | {r['gsr']:.1f} [{r['gsr_lo']:.1f}, {r['gsr_hi']:.1f}] | {r['d']:.1f} | {r['types_per_object']:.2f} |"
-                  for m, r in sel.items()]  # fmt: skip
+        lines += [f"| {_selector_label(m)} | {r['gsr']:.1f} [{r['gsr_lo']:.1f}, {r['gsr_hi']:.1f}] | {r['d']:.1f} | "
+                  f"{r['types_per_object']:.2f} |" for m, r in sel.items()]  # fmt: skip
     return lines
 
 
