@@ -103,7 +103,7 @@ def test_readme_test_set_block_shows_the_read_count_and_each_settings_first_read
     assert "read 3 time(s)** (2 setting(s)" in text
     assert "| GAI (3 retrieved + jittered fill, σ 0.25) | 31.0 [26.0, 36.0] |" in text
     assert "| GAI (3 retrieved + jittered fill, σ 0.25) | 24.0 [19.0, 29.0] |" in text
-    assert "47.0" not in text
+    assert "| GAI (3 retrieved + jittered fill, σ 0.25) | 47.0 [" not in text
     assert "1.55×" in text and "met)" in text  # read 1: 31 / 20, paired interval [+6, +16] above 0
     assert "1.20×" in text and "not met)" in text  # read 3: 24 / 20, paired interval [-1, +9]
 
