@@ -164,33 +164,20 @@ def test_flywheel_round_in_a_flow(prefect_harness, tiny_profile_yaml):
     from prefect.task_runners import ThreadPoolTaskRunner
 
     from flows.flywheel import round1_dir
-    from flows.gai import stage1_stage, stage3_stage
-    from flows.learning import COMP_METHOD, learning_stage
-    from flows.perception import submit_views
-    from flows.stage0 import synthesis_stage
+    from flows.learning import COMP_METHOD
     from flows.testset import testset_stage
     from ragrasp.bench.test import figures
     from ragrasp.models.checkpoints import load_checkpoint
     from ragrasp.models.sampling import parse_scene_id
     from ragrasp.objects.ids import object_ids
-    from tasks.objects import build_objects
+    from tests.chain import run_to_stage3
     from tests.test_stage_flows import OVERRIDES
 
     prof = load_profile(tiny_profile_yaml, {**OVERRIDES, "stage1": {"n_pred": 4, "candidates_factor": 2},
                                             "stage3": {"bootstrap": 20, "fig5": False}, "stage2": {"enabled": False},
                                             "flywheel": {"enabled": True}})  # fmt: skip
 
-    @flow(task_runner=ThreadPoolTaskRunner(max_workers=2))
-    def stages():
-        _, scenes = build_objects(prof.objects, prof.run_dir / "m.parquet")
-        views = submit_views(prof, scenes)
-        [f.result() for f in views]
-        synthesis_stage(prof, scenes)
-        run = learning_stage(prof, views)
-        s1 = stage1_stage(prof, run)
-        return run, s1, stage3_stage(prof, run, s1)
-
-    run, s1, s3 = stages()
+    _, run, s1, s3 = run_to_stage3(prof)
     out = round1_dir(prof)
     held = {parse_scene_id(s)[0] for s in run.held_out}
     test_ids = set(object_ids(prof.test_objects))
@@ -240,7 +227,7 @@ def test_flywheel_round_in_a_flow(prefect_harness, tiny_profile_yaml):
         return {str(p): p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name not in reports}
 
     before = round1_files()
-    stages()
+    run_to_stage3(prof)
     assert len(before) > 20 and round1_files() == before
 
     # the test-set reader evaluates Base₁ and GAI₁ on the test objects and reports GAI₁ − GAI
@@ -260,8 +247,6 @@ def test_flywheel_round_in_a_flow(prefect_harness, tiny_profile_yaml):
     # A 6-step flow rarely succeeds on 4 objects, so D^succ above may be empty and the union check vacuous.
     # Once more with a D^succ that is not: every training grasp of Stage 0 again, as model successes. The
     # round-1 store, data key and both round-1 models must then hold exactly twice Stage 0's training grasps.
-    import dataclasses
-
     from flows.collect import Stage1Outputs
     from flows.flywheel import round1_models
 

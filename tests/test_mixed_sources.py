@@ -10,11 +10,9 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
-from prefect import flow
-from prefect.task_runners import ThreadPoolTaskRunner
-
 from ragrasp.config import load_profile
 from ragrasp.dataset.store import list_shards
+from tests.chain import run_to_stage3
 from tests.test_stage_flows import OVERRIDES
 
 pytest.importorskip("pybullet_data", reason="random_urdfs come with the pybullet dev extra")
@@ -31,29 +29,15 @@ MIXED_OBJECTS = """objects:
 def test_procedural_and_random_urdf_objects_train_and_retrieve_together(prefect_harness, tiny_profile_yaml):
     """The chain test's settings on 2 procedural + 2 random_urdfs objects (the tiny profile's single
     `objects` source replaced by two `sources`)."""
-    from flows.gai import stage1_stage, stage3_stage
-    from flows.learning import COMP_METHOD, learning_stage
-    from flows.perception import submit_views
-    from flows.stage0 import synthesis_stage
+    from flows.learning import COMP_METHOD
     from ragrasp.models.sampling import parse_scene_id
     from ragrasp.retrieval.index import RetrievalIndex
-    from tasks.objects import build_objects
 
     text = tiny_profile_yaml.read_text().splitlines(keepends=True)
     tiny_profile_yaml.write_text("".join(line for line in text if not line.startswith("objects:")) + MIXED_OBJECTS)
     prof = load_profile(tiny_profile_yaml, {k: v for k, v in OVERRIDES.items() if k != "objects"})
 
-    @flow(task_runner=ThreadPoolTaskRunner(max_workers=2))
-    def stages():
-        _, scenes = build_objects(prof.objects, prof.run_dir / "m.parquet")
-        views = submit_views(prof, scenes)
-        [f.result() for f in views]
-        synthesis_stage(prof, scenes)
-        run = learning_stage(prof, views)
-        s1 = stage1_stage(prof, run)
-        return scenes, run, s1, stage3_stage(prof, run, s1)
-
-    scenes, run, s1, s3 = stages()
+    scenes, run, s1, s3 = run_to_stage3(prof)
     objects = {parse_scene_id(s)[0] for s in scenes}
     assert objects == {"box_000", "capsule_001", "random_urdf_000", "random_urdf_001"}
     assert sorted(list_shards(prof.dataset_root)) == sorted(scenes)
