@@ -15,6 +15,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from ragrasp import PROJECT_ROOT
 from ragrasp.errors import ConfigError
 from ragrasp.gai.config import CompletionStageConfig, FlywheelConfig, Stage1Config, Stage2Config, Stage3Config
 from ragrasp.models.train_settings import PresetName, TrainOverrides
@@ -23,8 +24,6 @@ from ragrasp.profiles import builtin_profiles, find_profile
 from ragrasp.sim.protocol import EvalProtocol
 from ragrasp.synthesis.config import TEMPLATED_TYPES, SynthesisConfig
 from ragrasp.validation import Versioned, deep_merge, validate_config
-
-PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 
 class PerceptionConfig(BaseModel):

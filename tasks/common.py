@@ -35,7 +35,7 @@ from prefect.cache_policies import INPUTS, TASK_SOURCE, CachePolicy
 from prefect.results import ResultRecord
 from prefect.utilities.hashing import hash_objects
 
-from ragrasp.config import PROJECT_ROOT
+from ragrasp import PROJECT_ROOT
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.provenance import code_version, content_fingerprint, latest_mtime_ns
 from tasks.locks import ProcessLockManager

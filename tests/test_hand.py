@@ -127,6 +127,19 @@ def test_dgb_root_offset_round_trip():
     assert np.allclose(from_dgb_pose(identity_pose())[:3], [0, 0, PALM_OFFSET])
 
 
+def test_dgb_root_offset_is_along_the_wrists_own_z_axis_for_any_quaternion_scale():
+    """The shift is written out in numpy (no scipy import in `ragrasp grasp`): it must equal scipy's
+    rotation of +z by the normalised quaternion, unnormalised quaternions included."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(1)
+    poses = np.tile(identity_pose(), (200, 1))
+    poses[:, :3] = rng.normal(size=(200, 3))
+    poses[:, 3:7] = rng.normal(size=(200, 4)) * rng.uniform(0.2, 3.0, size=(200, 1))
+    want = poses[:, :3] + Rotation.from_quat(poses[:, 3:7], scalar_first=True).apply([0.0, 0.0, PALM_OFFSET])
+    np.testing.assert_allclose(from_dgb_pose(poses)[:, :3], want, rtol=0, atol=1e-15)
+
+
 def test_model_compiles_to_xml_and_back():
     spec = hand_only_spec()
     spec.compile()

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from ragrasp.config import PROJECT_ROOT, load_profile
+from ragrasp import PROJECT_ROOT
+from ragrasp.config import load_profile
 from ragrasp.dataset.store import list_shards, read_shard
 from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GT_RET
 from ragrasp.reports.timings import from_empty_minutes, read_timings

@@ -12,6 +12,10 @@ Prints one JSON line (seconds, wall clock):
   first object after it (one-off lazy imports included); ``per_object_s``: the median of the next
   ``--repeat`` objects (a warm process); ``output_s``: writing Parquet + DGB + contact sheet + summary;
 - ``total_s``: a fresh ``ragrasp grasp MESH -o g.parquet`` process end to end, median of ``--repeat``;
+  with ``--baseline DIR`` (a checkout of another revision, e.g. ``git worktree add /tmp/base REV``) the
+  same command of that code runs in turn with ours (A B A B ..., same run and mesh), and
+  ``baseline_total_s`` / ``total_ratio`` (median of the pairwise ours / baseline) say what changed on
+  this machine today, however loaded it is;
 - ``serve_start_s``: ``ragrasp serve`` until it listens; ``serve_per_object_s``: median wall of
   ``--repeat`` POST /grasp requests from this process (HTTP and JSON included).
 
@@ -37,7 +41,7 @@ from pathlib import Path
 
 TARGETS = {"help_s": 0.5, "arg_error_s": 0.5, "total_s": 4.0, "serve_per_object_s": 1.0}
 #: What `ragrasp grasp` imports before its work (see `ragrasp.inference.cli.run`).
-_GRASP_IMPORTS = ("torch", "ragrasp.config", "ragrasp.inference.inputs", "ragrasp.inference.outputs",
+_GRASP_IMPORTS = ("torch", "ragrasp.inference.prefetch", "ragrasp.inference.inputs", "ragrasp.inference.outputs",
                   "ragrasp.inference.request", "ragrasp.inference.pipeline", "ragrasp.inference.runs")  # fmt: skip
 _ARG_ERRORS = (["grasp"], ["grasp", "m.obj", "-o", "g.parquet", "--units", "km"], ["objects", "--profile", "nope"],
                ["pipeline", "--profile", "missing.yaml"], ["serve", "--port", "http"])  # fmt: skip
@@ -87,6 +91,19 @@ def _serve_times(run_dir: Path, mesh: Path, k: int, repeat: int, env: dict) -> t
         proc.wait(timeout=60)
 
 
+def _total_times(grasp: list[str], tmp: Path, env: dict, repeat: int, baseline: Path | None
+                 ) -> tuple[list[float], list[float]]:  # fmt: skip
+    """Walls of ``repeat`` fresh `ragrasp grasp` processes of this code and, in turn, of ``baseline``'s."""
+    ours, theirs = [], []
+    for r in range(repeat):
+        ours.append(_median_wall([*grasp, "-o", str(tmp / f"ours{r}" / "g.parquet")], env, 1))
+        if baseline is not None:
+            base_env = {**env, "PYTHONPATH": str(baseline.resolve())}
+            theirs.append(_median_wall([*grasp, "-o", str(tmp / f"base{r}" / "g.parquet")], base_env, 1,
+                                       cwd=str(baseline)))  # fmt: skip
+    return ours, theirs
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", default=None, help="run dir (default: most capable in ./storage)")
@@ -94,7 +111,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--mesh", default=None)
     ap.add_argument("--k", type=int, default=10)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline", type=Path, default=None, metavar="DIR",
+                    help="a checkout of another revision: its `ragrasp grasp` is timed in turn with ours")
     a = ap.parse_args(argv)
+    if a.baseline is not None and not (a.baseline / "ragrasp" / "cli.py").is_file():
+        ap.error(f"--baseline {a.baseline}: expected a ragrasp checkout (no ragrasp/cli.py under it)")
     load_avg = os.getloadavg()[0]
     env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -131,16 +152,18 @@ def main(argv: list[str] | None = None) -> dict:
         t1 = time.perf_counter()
         write_outputs(res, Path(tmp) / "g.parquet")
         output_s = time.perf_counter() - t1
-        out = Path(tmp) / "fresh" / "g.parquet"
-        total_s = _median_wall([py, "-m", "ragrasp.cli", "grasp", str(mesh), "--run", str(run.run_dir), "-k", str(a.k),
-                                "-o", str(out)], env, a.repeat)  # fmt: skip
+        grasp = [py, "-m", "ragrasp.cli", "grasp", str(mesh), "--run", str(run.run_dir.resolve()), "-k", str(a.k)]
+        ours, theirs = _total_times(grasp, Path(tmp), env, a.repeat, a.baseline)
         serve_start_s, serve_times = _serve_times(run.run_dir, mesh, a.k, a.repeat, env)
     row = {"bench": "grasp", "run": str(run.run_dir), "k": a.k, "n_grasps": len(res), "types": res.type_source,
            "help_s": round(help_s, 3), "arg_error_s": round(arg_error_s, 3), "startup_s": round(startup_s, 3),
            "load_s": round(loaded.seconds, 3), "first_object_s": round(times[0], 3),
            "per_object_s": round(statistics.median(times[1:]), 3), "output_s": round(output_s, 3),
-           "total_s": round(total_s, 3), "serve_start_s": round(serve_start_s, 3),
+           "total_s": round(statistics.median(ours), 3), "serve_start_s": round(serve_start_s, 3),
            "serve_per_object_s": round(statistics.median(serve_times), 3), "targets": TARGETS}  # fmt: skip
+    if theirs:
+        row.update({"baseline": str(a.baseline), "baseline_total_s": round(statistics.median(theirs), 3),
+                    "total_ratio": round(statistics.median(o / t for o, t in zip(ours, theirs)), 3)})  # fmt: skip
     row["within"] = {k: row[k] <= v for k, v in TARGETS.items()}
     row.update({"cpu": platform.processor() or platform.machine(), "n_cpus": os.cpu_count(), "load_avg": round(load_avg, 2)})
     print(json.dumps(row))

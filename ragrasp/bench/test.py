@@ -38,7 +38,8 @@ import sys
 import time
 from pathlib import Path
 
-from ragrasp.config import PROJECT_ROOT, Profile, load_profile
+from ragrasp import PROJECT_ROOT
+from ragrasp.config import Profile, load_profile
 from ragrasp.errors import ConfigError
 from ragrasp.validation import config_hash
 

@@ -110,7 +110,7 @@ class SuccessTable:
         if not isinstance(ledger, pa.Table):
             where = str(ledger)
             try:
-                ledger = pq.read_table(ledger)
+                ledger = pq.ParquetFile(ledger).read()  # one file; read_table would import pyarrow.dataset
             except FileNotFoundError:
                 raise FileNotFoundError(f"Stage I ledger {where} does not exist") from None
         missing = [c for c in LEDGER_SCHEMA if c not in ledger.column_names]

@@ -9,7 +9,6 @@ import numpy as np
 
 from ragrasp.errors import InvalidPoseError
 from ragrasp.hand.constants import ACTUATOR_TARGETS, DGB_JOINT_SIGNS, JOINT_NAMES, N_JOINTS, PALM_OFFSET, POSE_DIM
-from scipy.spatial.transform import Rotation
 
 _JOINT_INDEX = {name: i for i, name in enumerate(JOINT_NAMES)}
 
@@ -93,10 +92,15 @@ _SIGNS = np.asarray(DGB_JOINT_SIGNS, dtype=np.float64)
 
 
 def _shift_root(poses: np.ndarray, dz: float) -> np.ndarray:
+    """Move each root by ``dz`` along its own z axis: the third column of the rotation of the (normalised)
+    wxyz quaternion. Written out rather than through `scipy.spatial.transform.Rotation`, whose package
+    import (kd-trees, sparse matrices: 0.6 s) would be paid by every `ragrasp grasp` for one column."""
     arr = np.array(poses, dtype=np.float64, copy=True)
     flat = arr.reshape(-1, POSE_DIM)
-    rot = Rotation.from_quat(flat[:, 3:7], scalar_first=True)
-    flat[:, :3] += rot.apply(np.array([0.0, 0.0, dz]))
+    q = flat[:, 3:7] / np.linalg.norm(flat[:, 3:7], axis=1, keepdims=True)
+    w, x, y, z = q.T
+    z_axis = np.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)], axis=1)
+    flat[:, :3] += dz * z_axis
     return arr
 
 

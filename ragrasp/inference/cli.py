@@ -85,7 +85,7 @@ class CheckedArgs:
 
 
 def _storage(value: str | None) -> Path:
-    from ragrasp.config import PROJECT_ROOT
+    from ragrasp import PROJECT_ROOT
     from ragrasp.inference.errors import InputError
 
     if value is not None:
@@ -115,16 +115,24 @@ def check_args(args) -> CheckedArgs:
     return CheckedArgs(kind, req, paths, tuple(inputs), storage)
 
 
-def run(args) -> int:
-    """Check, read the input, find the run, compute, write; errors raise InputError (one line, nothing written)."""
-    c = check_args(args)
-    from ragrasp.inference.inputs import check_table, load_user_object
-    from ragrasp.inference.outputs import check_outputs, summary_text, write_outputs
+def _checked_object(reading, c: CheckedArgs):
+    """The user's object, refused (InputError) when ``--table`` is at or above its top."""
+    from ragrasp.inference.inputs import check_table
+
+    obj = reading.result()
+    check_table(obj, c.request.table_z)
+    return obj
+
+
+def _load_run(args, c: CheckedArgs, reading):
+    """(run, request with the run's Stage III settings, loaded run): everything that does not need the object.
+    Without a child reading the object, it is read (and checked) first, as the order of errors wants."""
+    from ragrasp.inference.outputs import check_outputs
     from ragrasp.inference.request import check_run_types
     from ragrasp.inference.runs import resolve_run, run_types, stage3_settings
 
-    obj = load_user_object(args.input, args.units, args.up, args.camera, args.size)
-    check_table(obj, c.request.table_z)
+    if not reading.in_child:
+        _checked_object(reading, c)
     run_ = resolve_run(args.run, c.storage)
     check_outputs(args.out, c.inputs, sheet=not args.no_sheet, dgb=not args.no_dgb, inside_forbidden=[run_.run_dir])
     check_run_types(c.request, run_.name, run_types(run_))
@@ -132,14 +140,47 @@ def run(args) -> int:
 
     import torch
 
-    from ragrasp.inference.pipeline import grasp_object, load_trained
+    from ragrasp.inference.pipeline import load_trained
 
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1") or 1))
-    loaded = load_trained(run_)
+    return run_, req, load_trained(run_)
+
+
+def run(args) -> int:
+    """Check, read the input, find the run, compute, write; errors raise InputError (one line, nothing written).
+
+    The object is read in a forked child while this process loads the run (`ragrasp.inference.prefetch`);
+    a bad object file is reported before a bad run, as when it was read first."""
+    c = check_args(args)
+    from ragrasp.inference.errors import InputError
+    from ragrasp.inference.prefetch import ObjectPrefetch
+
+    reading = ObjectPrefetch(args.input, args.units, args.up, args.camera, args.size)
+    try:
+        run_, req, loaded = _load_run(args, c, reading)
+        obj = _checked_object(reading, c)
+    except InputError:
+        _checked_object(reading, c)  # the object's own error, if it has one, comes first
+        raise
+    finally:
+        reading.close()
+    from ragrasp.inference.outputs import summary_text, write_outputs
+    from ragrasp.inference.pipeline import grasp_object
+
     res = grasp_object(loaded, obj, req, storage_root=run_.run_dir.parent.parent)
     res.timings = {"load run": loaded.seconds, **res.timings}
     paths = write_outputs(res, args.out, sheet=not args.no_sheet, dgb=not args.no_dgb, inputs=c.inputs,
                           inside_forbidden=[run_.run_dir])  # fmt: skip
     print(summary_text(res, paths))
     sys.stdout.flush()
+    _skip_final_collection()
     return 0
+
+
+def _skip_final_collection() -> None:
+    """The process ends after this: freeze the garbage collector's objects so the interpreter's final
+    collections do not walk torch's and MuJoCo's millions of them (0.5 s of every one-shot command,
+    measured; atexit handlers, flushes and closes still run as usual)."""
+    import gc
+
+    gc.freeze()

@@ -36,7 +36,7 @@ from ragrasp.inference.filecheck import check_complete, read_pcd_header, read_pl
 from ragrasp.inference.request import finite_number
 
 __all__ = ["CLOUD_SUFFIXES", "FLAT_RATIO", "LINE_RATIO", "MESH_SUFFIXES", "MIN_POINTS", "SIZE_RANGE", "UNITS",
-           "UserObject", "check_object_args", "check_table", "input_kind", "load_cloud", "load_mesh", "load_user_object",
+           "UserMesh", "UserObject", "check_object_args", "check_table", "input_kind", "load_cloud", "load_mesh", "load_user_object",
            "parse_camera", "parse_up"]  # fmt: skip
 
 MESH_SUFFIXES = (".obj", ".stl", ".glb", ".gltf", ".off")
@@ -55,16 +55,29 @@ DISTINCT_RESOLUTION = 1e-6
 _NUMBERS = re.compile(r"^[\s,;+\-0-9.eE]+$")
 
 
+@dataclass(frozen=True, eq=False)
+class UserMesh:
+    """The user's mesh as arrays (object frame [m], outward faces when watertight). Plain numpy, so a
+    `UserObject` read in another process (`ragrasp.inference.prefetch`) pickles without trimesh."""
+
+    vertices: np.ndarray  # (V, 3) float64
+    faces: np.ndarray  # (F, 3) int64
+
+    @property
+    def bounds(self) -> np.ndarray:
+        return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+
 @dataclass
 class UserObject:
     """The user's object in our frame: its partial cloud (N, 3) float32 [m] (None for a mesh until a
-    view is rendered), the mesh (trimesh, object frame) and its parts (`RawPart`s as the file holds
-    them, for the convex decomposition of `--verify`) when one was given, and the frame change."""
+    view is rendered), the mesh (object frame) and its parts (`RawPart`s as the file holds them, for
+    the convex decomposition of `--verify`) when one was given, and the frame change."""
 
     path: Path
     kind: str  # "mesh" | "cloud"
     points: np.ndarray | None
-    mesh: "trimesh.Trimesh | None"
+    mesh: UserMesh | None
     #: input frame -> ours: p_ours = rotation @ (units * p_input) - offset  (offset in our axes)
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -350,7 +363,8 @@ def load_mesh(path: str | Path, units: str | None = None, up: str | None = None,
     from ragrasp.objects.normalize import RawPart
 
     ours = tuple(RawPart((p.vertices * scale) @ rot.T - offset, p.faces) for p in parts)
-    return UserObject(path, "mesh", None, out, rot, offset, scale, ours, bodies, watertight)
+    mesh = UserMesh(np.asarray(out.vertices, dtype=np.float64), np.asarray(out.faces, dtype=np.int64))
+    return UserObject(path, "mesh", None, mesh, rot, offset, scale, ours, bodies, watertight)
 
 
 def check_table(obj: UserObject, table_z: float | str | None) -> None:

@@ -130,11 +130,13 @@ def view_asset(obj: UserObject, points: np.ndarray | None = None):
     """An ObjectAsset of the user's object for rendering and ray casting: the mesh itself (one part;
     ray casting and pictures do not need convex parts), or for a cloud the convex hull of ``points``
     (its completion), which is all we know of the shape."""
-    import trimesh
-
     from ragrasp.objects.asset import ConvexPart, ObjectAsset
 
-    mesh = obj.mesh if obj.mesh is not None else trimesh.convex.convex_hull(np.asarray(points, dtype=np.float64))
+    mesh = obj.mesh
+    if mesh is None:
+        import trimesh
+
+        mesh = trimesh.convex.convex_hull(np.asarray(points, dtype=np.float64))
     lo, hi = mesh.bounds
     return ObjectAsset(_object_id(obj.name), "user", 0.5 * float(np.linalg.norm(hi - lo)),
                        (ConvexPart(np.asarray(mesh.vertices), np.asarray(mesh.faces)),), 0.1,

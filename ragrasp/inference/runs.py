@@ -113,7 +113,8 @@ def run_types(run: TrainedRun) -> tuple[int, ...]:
     import pyarrow.parquet as pq
 
     try:
-        col = pq.read_table(run.ledger, columns=["type_id"]).column("type_id").to_pylist()
+        # ParquetFile, not read_table: the latter imports pyarrow.dataset (0.1 s of every `ragrasp grasp`)
+        col = pq.ParquetFile(run.ledger).read(columns=["type_id"]).column("type_id").to_pylist()
     except Exception as exc:  # noqa: BLE001 - pyarrow raises ArrowInvalid / OSError / KeyError for bad files
         raise InputError(f"{run.ledger}: unreadable Stage I ledger ({type(exc).__name__}: {exc}); expected the "
                          "Parquet file Stage I writes (re-run the pipeline for this run)") from None  # fmt: skip
@@ -142,11 +143,12 @@ def stage3_settings(run: TrainedRun) -> Stage3Settings:
     without Stage III samples gets `Stage3Config`'s defaults, and ``source`` says so."""
     from ragrasp.dataset.store import list_shards, open_shard, shard_dir
     from ragrasp.errors import StoreError
-    from ragrasp.gai.config import Stage3Config
 
     root = run.run_dir / STAGE3_SAMPLES
     sids = list_shards(root)
     if not sids:
+        from ragrasp.gai.config import Stage3Config  # pydantic: only for a run without Stage III samples
+
         d = Stage3Config()
         return Stage3Settings(d.n_retr, d.fill, d.jitter, 10, f"Stage III defaults ({root} has no GAI samples)")
     try:

@@ -261,7 +261,7 @@ def run(args) -> int:
         raise RequestError(f"--port {args.port}: expected 0..65535")
     import torch
 
-    from ragrasp.config import PROJECT_ROOT
+    from ragrasp import PROJECT_ROOT
     from ragrasp.inference.runs import resolve_run
 
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1") or 1))

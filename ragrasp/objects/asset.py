@@ -11,9 +11,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
+
+if TYPE_CHECKING:  # imported by the `mesh` properties: the arrays alone (`ragrasp grasp`) need no trimesh
+    import trimesh
 
 PRIMITIVE_KINDS = ("box", "sphere", "cylinder", "capsule", "ellipsoid")
 
@@ -48,6 +51,8 @@ class ConvexPart:
 
     @cached_property
     def mesh(self) -> trimesh.Trimesh:
+        import trimesh
+
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
     @property
@@ -82,6 +87,8 @@ class ObjectAsset:
     @cached_property
     def surface_mesh(self) -> trimesh.Trimesh:
         """All parts concatenated (not a boolean union): fine for ray casting and rendering."""
+        import trimesh
+
         return trimesh.util.concatenate([p.mesh for p in self.parts])
 
     @property

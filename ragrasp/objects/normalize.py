@@ -10,9 +10,12 @@ keeps analytic primitives (size *and* pos) consistent with their meshes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
+
+if TYPE_CHECKING:  # imported by the `mesh` properties: the arrays alone (`ragrasp grasp`) need no trimesh
+    import trimesh
 
 from ragrasp.errors import ObjectError
 from ragrasp.objects.asset import ConvexPart, ObjectAsset, Primitive
@@ -39,6 +42,8 @@ class RawPart:
 
     @property
     def mesh(self) -> trimesh.Trimesh:
+        import trimesh
+
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
 

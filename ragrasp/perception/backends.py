@@ -52,7 +52,7 @@ _NUM_SLICES = 64  # renderer tessellation of spheres/cylinders/capsules (MuJoCo 
 def _object_model(asset: ObjectAsset, *, offscreen: int = 0) -> mujoco.MjModel:
     """The object alone, static at the origin (free=False), as the simulator would build it."""
     spec = mujoco.MjSpec()
-    add_object_body(spec, asset, free=False)
+    add_object_body(spec, asset, free=False, massless_view=True)
     if offscreen:
         spec.visual.global_.offwidth = offscreen
         spec.visual.global_.offheight = offscreen

@@ -168,10 +168,14 @@ def sample_camera_pose(
 def bounding_sphere(asset: ObjectAsset) -> tuple[np.ndarray, float]:
     """(centre, radius) of a sphere containing every part of `asset` (mesh vertices and, for
     primitive parts, the analytic primitive), centred on the AABB centre, 1 % margin."""
-    mesh = asset.surface_mesh
-    lo, hi = mesh.bounds
-    centre = 0.5 * (np.asarray(lo, dtype=np.float64) + np.asarray(hi, dtype=np.float64))
-    radius = float(np.max(np.linalg.norm(np.asarray(mesh.vertices) - centre, axis=1)))
+    vertices = np.concatenate([np.asarray(p.vertices, dtype=np.float64) for p in asset.parts])
+    # the AABB of the vertices faces use (as trimesh's `bounds`), the radius over all of them; plain
+    # numpy, so rendering a view needs no trimesh (`ragrasp grasp`'s start-up)
+    used = np.concatenate([np.unique(p.faces) + off for p, off in
+                           zip(asset.parts, np.cumsum([0] + [len(p.vertices) for p in asset.parts]))])  # fmt: skip
+    lo, hi = vertices[used].min(axis=0), vertices[used].max(axis=0)
+    centre = 0.5 * (lo + hi)
+    radius = float(np.max(np.linalg.norm(vertices - centre, axis=1)))
     for part in asset.parts:
         prim = part.primitive
         if prim is None:

@@ -29,18 +29,21 @@ def add_object_body(
     free: bool = True,
     name: str = OBJECT_BODY,
     rgba: tuple[float, float, float, float] = (0.85, 0.55, 0.25, 1.0),
+    massless_view: bool = False,
 ) -> mujoco.MjsBody:
     """Append `asset` as a body of the worldbody and return it.
 
     Each part becomes one geom: the analytic primitive when the part has one, else a mesh geom
     (MuJoCo collides with its convex hull, which is the part itself). Density is set so that the
-    total mass equals `asset.mass` (the protocol fixes 0.1 kg through density).
+    total mass equals `asset.mass` (the protocol fixes 0.1 kg through density). ``massless_view`` (a
+    model only rendered or ray-cast, never stepped) keeps MuJoCo's default density: the asset's
+    volume, and with it trimesh's import, is then not needed (`ragrasp grasp`'s start-up).
     Geom names are '<name>_part<i>'; meshes '<name>_mesh<i>'.
     """
     body = spec.worldbody.add_body(name=name)
     if free:
         body.add_freejoint(name=f"{name}_free")
-    density = asset.density
+    density = 1000.0 if massless_view else asset.density
     for i, part in enumerate(asset.parts):
         geom = body.add_geom(name=f"{name}_part{i}", rgba=list(rgba), density=density)
         prim = part.primitive

@@ -49,7 +49,7 @@ def grasp_renderer(asset: ObjectAsset, size: tuple[int, int], distance: float = 
     """One scene and one offscreen renderer for many pictures of the hand around ``asset``: yields
     ``render(pose, azimuth, elevation) -> (H, W, 3) uint8``, the camera looking at the palm's midpoint
     from ``distance`` (visual meshes and the object; the collision group is hidden)."""
-    spec = build_scene_spec(asset, EvalProtocol())
+    spec = build_scene_spec(asset, EvalProtocol(), massless_view=True)
     drop_unused_textures(spec)
     scene = GraspScene.from_spec(asset, EvalProtocol(), spec)
     m, d = scene.model, scene.data

@@ -22,8 +22,9 @@ _INTEGRATORS = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler"
 _CONES = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
 
 
-def build_scene_spec(asset: ObjectAsset, protocol: EvalProtocol) -> mujoco.MjSpec:
-    """MjSpec of hand + object with the protocol's physics options (gravity off)."""
+def build_scene_spec(asset: ObjectAsset, protocol: EvalProtocol, massless_view: bool = False) -> mujoco.MjSpec:
+    """MjSpec of hand + object with the protocol's physics options (gravity off); ``massless_view`` for a
+    scene only posed and rendered, never stepped (`add_object_body`)."""
     w = mujoco.MjSpec()
     w.option.timestep = protocol.timestep
     w.option.integrator = _INTEGRATORS[protocol.integrator]
@@ -33,7 +34,7 @@ def build_scene_spec(asset: ObjectAsset, protocol: EvalProtocol) -> mujoco.MjSpe
     w.option.gravity = [0.0, 0.0, 0.0]
     w.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_GRAVITY
     add_floating_hand(w, protocol.hand)
-    body = add_object_body(w, asset)
+    body = add_object_body(w, asset, massless_view=massless_view)
     for geom in body.geoms:
         geom.friction = list(protocol.object_friction)
         geom.condim = protocol.object_condim
