@@ -41,7 +41,7 @@ from pathlib import Path
 
 TARGETS = {"help_s": 0.5, "arg_error_s": 0.5, "total_s": 4.0, "serve_per_object_s": 1.0}
 #: What `ragrasp grasp` imports before its work (see `ragrasp.inference.cli.run`).
-_GRASP_IMPORTS = ("torch", "ragrasp.inference.prefetch", "ragrasp.inference.inputs", "ragrasp.inference.outputs",
+_GRASP_IMPORTS = ("torch", "ragrasp.inference.companion", "ragrasp.inference.inputs", "ragrasp.inference.outputs",
                   "ragrasp.inference.request", "ragrasp.inference.pipeline", "ragrasp.inference.runs")  # fmt: skip
 _ARG_ERRORS = (["grasp"], ["grasp", "m.obj", "-o", "g.parquet", "--units", "km"], ["objects", "--profile", "nope"],
                ["pipeline", "--profile", "missing.yaml"], ["serve", "--port", "http"])  # fmt: skip

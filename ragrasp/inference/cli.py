@@ -115,24 +115,24 @@ def check_args(args) -> CheckedArgs:
     return CheckedArgs(kind, req, paths, tuple(inputs), storage)
 
 
-def _checked_object(reading, c: CheckedArgs):
+def _checked_object(companion, c: CheckedArgs):
     """The user's object, refused (InputError) when ``--table`` is at or above its top."""
     from ragrasp.inference.inputs import check_table
 
-    obj = reading.result()
+    obj = companion.object()
     check_table(obj, c.request.table_z)
     return obj
 
 
-def _load_run(args, c: CheckedArgs, reading):
+def _load_run(args, c: CheckedArgs, companion):
     """(run, request with the run's Stage III settings, loaded run): everything that does not need the object.
-    Without a child reading the object, it is read (and checked) first, as the order of errors wants."""
+    Without a companion process reading the object, it is read (and checked) first, as the order of errors wants."""
     from ragrasp.inference.outputs import check_outputs
     from ragrasp.inference.request import check_run_types
     from ragrasp.inference.runs import resolve_run, run_types, stage3_settings
 
-    if not reading.in_child:
-        _checked_object(reading, c)
+    if not companion.in_child:
+        _checked_object(companion, c)
     run_ = resolve_run(args.run, c.storage)
     check_outputs(args.out, c.inputs, sheet=not args.no_sheet, dgb=not args.no_dgb, inside_forbidden=[run_.run_dir])
     check_run_types(c.request, run_.name, run_types(run_))
@@ -149,28 +149,31 @@ def _load_run(args, c: CheckedArgs, reading):
 def run(args) -> int:
     """Check, read the input, find the run, compute, write; errors raise InputError (one line, nothing written).
 
-    The object is read in a forked child while this process loads the run (`ragrasp.inference.prefetch`);
-    a bad object file is reported before a bad run, as when it was read first."""
+    The object is read (and its view and the sheet's renderer readied) in a forked companion process
+    while this one loads the run (`ragrasp.inference.companion`); a bad object file is reported before a
+    bad run, as when it was read first."""
     c = check_args(args)
+    from ragrasp.inference.companion import Companion
     from ragrasp.inference.errors import InputError
-    from ragrasp.inference.prefetch import ObjectPrefetch
 
-    reading = ObjectPrefetch(args.input, args.units, args.up, args.camera, args.size)
+    companion = Companion((args.input, args.units, args.up, args.camera, args.size),
+                          (c.request.n_view_points, c.request.seed), sheet=not args.no_sheet)  # fmt: skip
     try:
-        run_, req, loaded = _load_run(args, c, reading)
-        obj = _checked_object(reading, c)
-    except InputError:
-        _checked_object(reading, c)  # the object's own error, if it has one, comes first
-        raise
-    finally:
-        reading.close()
-    from ragrasp.inference.outputs import summary_text, write_outputs
-    from ragrasp.inference.pipeline import grasp_object
+        try:
+            run_, req, loaded = _load_run(args, c, companion)
+            obj = _checked_object(companion, c)
+        except InputError:
+            _checked_object(companion, c)  # the object's own error, if it has one, comes first
+            raise
+        from ragrasp.inference.outputs import summary_text, write_outputs
+        from ragrasp.inference.pipeline import grasp_object
 
-    res = grasp_object(loaded, obj, req, storage_root=run_.run_dir.parent.parent)
-    res.timings = {"load run": loaded.seconds, **res.timings}
-    paths = write_outputs(res, args.out, sheet=not args.no_sheet, dgb=not args.no_dgb, inputs=c.inputs,
-                          inside_forbidden=[run_.run_dir])  # fmt: skip
+        res = grasp_object(loaded, obj, req, storage_root=run_.run_dir.parent.parent)
+        res.timings = {"load run": loaded.seconds, **res.timings}
+        paths = write_outputs(res, args.out, sheet=not args.no_sheet, dgb=not args.no_dgb, inputs=c.inputs,
+                              inside_forbidden=[run_.run_dir], draw_contact_sheet=companion.contact_sheet)  # fmt: skip
+    finally:
+        companion.close()
     print(summary_text(res, paths))
     sys.stdout.flush()
     _skip_final_collection()

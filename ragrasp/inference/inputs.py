@@ -58,7 +58,7 @@ _NUMBERS = re.compile(r"^[\s,;+\-0-9.eE]+$")
 @dataclass(frozen=True, eq=False)
 class UserMesh:
     """The user's mesh as arrays (object frame [m], outward faces when watertight). Plain numpy, so a
-    `UserObject` read in another process (`ragrasp.inference.prefetch`) pickles without trimesh."""
+    `UserObject` read in another process (`ragrasp.inference.companion`) pickles without trimesh."""
 
     vertices: np.ndarray  # (V, 3) float64
     faces: np.ndarray  # (F, 3) int64
@@ -85,6 +85,9 @@ class UserObject:
     parts: tuple = ()
     n_bodies: int = 1
     watertight: bool = True
+    #: a mesh's rendered partial view: the backend that drew it (None until rendered) and its seconds
+    view_backend: str | None = None
+    view_seconds: float = 0.0
 
     @property
     def name(self) -> str:

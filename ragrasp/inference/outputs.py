@@ -204,32 +204,57 @@ def _write_dgb(res: GraspResult, folder: Path) -> None:
     publish_dir(folder, build, overwrite=True, is_complete=lambda: False)
 
 
-def contact_sheet(res: GraspResult, path: Path, n: int = 10, size: int = 220, cols: int = 5) -> Path:
-    """A grid of the top-``n`` squeeze poses on the object (one scene, one renderer), each labelled
+def contact_sheet(res: GraspResult, path: Path) -> Path:
+    """A grid of the top `SHEET_N` squeeze poses on the object (one scene, one renderer), each labelled
     with rank, type, log-likelihood and (with --verify) the verdict."""
-    from PIL import Image, ImageDraw
-
-    from ragrasp.atomic import atomic_path
-    from ragrasp.dataset.schema import type_name
     from ragrasp.sim.render import grasp_renderer
 
-    n = min(n, len(res))
+    with grasp_renderer(res.asset, (SHEET_SIZE, SHEET_SIZE)) as render:
+        return draw_sheet(render, res.squeeze, sheet_labels(res), sheet_meta(res), path)
+
+
+#: The contact sheet: at most this many grasps, pictures of this many pixels square, this many per row.
+SHEET_N, SHEET_SIZE, SHEET_COLS = 10, 220, 5
+
+
+def sheet_labels(res: GraspResult) -> list[str]:
+    """One label per pictured grasp: rank, type, log-likelihood and (with --verify) the verdict."""
+    from ragrasp.dataset.schema import type_name
+
+    verdict = res.verdicts.column("success").to_pylist() if res.verdicts is not None else None
+    labels = []
+    for i in range(min(SHEET_N, len(res))):
+        label = f"#{i} {type_name(int(res.type_id[i]))[:14]} lp {res.log_prob[i]:.1f}"
+        if verdict is not None:
+            label += " ok" if verdict[i] else " FAIL"
+        labels.append(label)
+    return labels
+
+
+def sheet_meta(res: GraspResult) -> str:
+    """The PNG text chunk that marks the sheet as this command's output (see `check_outputs`)."""
+    return json.dumps({"input": str(res.obj.path), "run": str(res.run.run_dir)})
+
+
+def draw_sheet(render, squeeze: np.ndarray, labels: list[str], meta: str, path: Path) -> Path:
+    """Lay out ``render(pose, azimuth, elevation)`` pictures of ``squeeze[:len(labels)]`` and write the PNG
+    atomically. Separate from the renderer so `ragrasp grasp`'s companion process, which holds a warm
+    one, draws exactly the sheet this process would."""
+    from PIL import Image, ImageDraw
+    from PIL.PngImagePlugin import PngInfo
+
+    from ragrasp.atomic import atomic_path
+
+    n, size, cols = len(labels), SHEET_SIZE, SHEET_COLS
     rows = max(1, -(-n // cols))
     sheet = Image.new("RGB", (cols * size, rows * (size + 18)), "white")
     draw = ImageDraw.Draw(sheet)
-    verdict = res.verdicts.column("success").to_pylist() if res.verdicts is not None else None
-    with grasp_renderer(res.asset, (size, size)) as render:
-        for i in range(n):
-            x, y = (i % cols) * size, (i // cols) * (size + 18)
-            sheet.paste(Image.fromarray(render(res.squeeze[i], 45.0, -30.0)), (x, y + 18))
-            label = f"#{i} {type_name(int(res.type_id[i]))[:14]} lp {res.log_prob[i]:.1f}"
-            if verdict is not None:
-                label += " ok" if verdict[i] else " FAIL"
-            draw.text((x + 3, y + 3), label, fill="black")
-    from PIL.PngImagePlugin import PngInfo
-
+    for i, label in enumerate(labels):
+        x, y = (i % cols) * size, (i // cols) * (size + 18)
+        sheet.paste(Image.fromarray(render(squeeze[i], 45.0, -30.0)), (x, y + 18))
+        draw.text((x + 3, y + 3), label, fill="black")
     info = PngInfo()
-    info.add_text(META_KEY, json.dumps({"input": str(res.obj.path), "run": str(res.run.run_dir)}))
+    info.add_text(META_KEY, meta)
     with atomic_path(path) as tmp:
         sheet.save(tmp, format="PNG", pnginfo=info)
     return path
@@ -278,9 +303,11 @@ def summary_text(res: GraspResult, paths: dict[str, Path] | None = None) -> str:
 
 
 def write_outputs(res: GraspResult, out: str | os.PathLike, sheet: bool = True, dgb: bool = True,
-                  inputs: Iterable[str | os.PathLike] = (), inside_forbidden: Iterable[str | os.PathLike] = ()) -> dict[str, Path]:  # fmt: skip
+                  inputs: Iterable[str | os.PathLike] = (), inside_forbidden: Iterable[str | os.PathLike] = (),
+                  draw_contact_sheet=contact_sheet) -> dict[str, Path]:  # fmt: skip
     """Write everything for ``-o OUT``; returns {what: path}. The output checks run again first (the
-    files may have changed since the command started); the object file is always one of the inputs."""
+    files may have changed since the command started); the object file is always one of the inputs.
+    ``draw_contact_sheet(res, path)`` writes the sheet (`ragrasp grasp` passes its companion's)."""
     from ragrasp.atomic import write_text
 
     paths = check_outputs(out, [res.obj.path, *inputs], sheet=sheet, dgb=dgb, inside_forbidden=inside_forbidden)
@@ -289,6 +316,6 @@ def write_outputs(res: GraspResult, out: str | os.PathLike, sheet: bool = True, 
     if "dgb" in paths:
         _write_dgb(res, paths["dgb"])
     if "sheet" in paths:
-        contact_sheet(res, paths["sheet"])
+        draw_contact_sheet(res, paths["sheet"])
     write_text(summary_text(res, paths) + "\n", paths["summary"])
     return paths

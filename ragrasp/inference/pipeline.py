@@ -9,7 +9,6 @@ and asks for grasps per object, and the ≤ 5 s budget is for the per-object par
 
 from __future__ import annotations
 
-import re
 import time
 from dataclasses import dataclass, field
 from functools import partial
@@ -22,6 +21,7 @@ from ragrasp.inference.errors import InputError
 from ragrasp.inference.inputs import UserObject, check_table
 from ragrasp.inference.request import GraspRequest, check_run_types
 from ragrasp.inference.runs import TrainedRun
+from ragrasp.inference.view import object_id, render_view, view_asset
 
 __all__ = ["GraspResult", "LoadedRun", "grasp_object", "load_trained", "type_plan"]
 
@@ -122,27 +122,6 @@ class GraspResult:
         return [f"{self.obj.name}:{type_name(int(t))}:{i:02d}" for i, t in enumerate(self.type_id)]
 
 
-def _object_id(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", name) or "object"
-
-
-def view_asset(obj: UserObject, points: np.ndarray | None = None):
-    """An ObjectAsset of the user's object for rendering and ray casting: the mesh itself (one part;
-    ray casting and pictures do not need convex parts), or for a cloud the convex hull of ``points``
-    (its completion), which is all we know of the shape."""
-    from ragrasp.objects.asset import ConvexPart, ObjectAsset
-
-    mesh = obj.mesh
-    if mesh is None:
-        import trimesh
-
-        mesh = trimesh.convex.convex_hull(np.asarray(points, dtype=np.float64))
-    lo, hi = mesh.bounds
-    return ObjectAsset(_object_id(obj.name), "user", 0.5 * float(np.linalg.norm(hi - lo)),
-                       (ConvexPart(np.asarray(mesh.vertices), np.asarray(mesh.faces)),), 0.1,
-                       {"kind": obj.kind, "path": str(obj.path)})  # fmt: skip
-
-
 def physics_asset(obj: UserObject, storage_root):
     """The mesh's parts made convex (already-convex parts kept, the rest CoACD, cached, or their hull: the
     object library's `collision_parts`) for MuJoCo; several bodies and open surfaces included."""
@@ -155,7 +134,7 @@ def physics_asset(obj: UserObject, storage_root):
     raw = obj.parts or (RawPart(obj.mesh.vertices, obj.mesh.faces),)
     parts, status = collision_parts(raw, cache_dir=Path(storage_root) / "cache" / "decomposition")
     lo, hi = obj.mesh.bounds
-    return ObjectAsset(_object_id(obj.name), "user", 0.5 * float(np.linalg.norm(hi - lo)),
+    return ObjectAsset(object_id(obj.name), "user", 0.5 * float(np.linalg.norm(hi - lo)),
                        tuple(ConvexPart(p.vertices, p.faces) for p in parts), 0.1,
                        {"kind": "mesh", "path": str(obj.path), "status": status})  # fmt: skip
 
@@ -246,17 +225,14 @@ def grasp_object(loaded: LoadedRun, obj: UserObject, req: GraspRequest, storage_
     t0 = time.perf_counter()
     notes: list[str] = []
     if obj.mesh is not None:
-        from ragrasp.perception.partial_cloud import render_partial_views
-
-        asset = view_asset(obj)
-        views = render_partial_views(asset, n_views=1, n_points=req.n_view_points, seed=req.seed)
-        obj.points = views.points[0]
-        notes.append(f"partial view rendered ({views.backend}, {len(obj.points)} points)")
+        if obj.view_backend is None:  # not yet rendered (by `ragrasp grasp`'s companion process)
+            render_view(obj, req.n_view_points, req.seed)
+        notes.append(f"partial view rendered ({obj.view_backend}, {len(obj.points)} points)")
     else:
         obj.points, shift = _centre_on_completion(loaded, obj.points)
         obj.offset = obj.offset + shift
-    timings["view"] = time.perf_counter() - t0
-    sid = f"{_object_id(obj.name)}/scale{int(round(obj.half_diagonal * 1000)):03d}"
+    timings["view"] = obj.view_seconds if obj.mesh is not None else time.perf_counter() - t0
+    sid = f"{object_id(obj.name)}/scale{int(round(obj.half_diagonal * 1000)):03d}"
     own = {sid: obj.points[None]}
     store_views = partial(read_views, loaded.run.pointcloud_root)
     clouds = SceneClouds(loaded.net, lambda s: own[s] if s in own else store_views(s), loaded.n_points, req.seed)

@@ -1,8 +1,9 @@
-"""`ragrasp grasp` reads the user's object in a forked child while it loads the run
-(`ragrasp.inference.prefetch`): the parent then never imports trimesh or scipy (a second of its
-start-up), the grasps are the ones an in-process read gives, and a bad object is still reported before
-a bad run. Fresh interpreters, as a user starts the command (a pytest process has torch loaded, so
-there the object is read in-process: the path the other `ragrasp grasp` tests cover)."""
+"""`ragrasp grasp` reads the user's object, renders its view and draws the contact sheet in a forked
+companion process while it loads the run (`ragrasp.inference.companion`): the main process then never
+imports trimesh or scipy (a second of its start-up), the grasps and the sheet's pixels are the ones an
+in-process run gives, and a bad object is still reported before a bad run. Fresh interpreters, as a
+user starts the command (a pytest process has torch loaded, so there everything runs in-process: the
+path the other `ragrasp grasp` tests cover)."""
 
 from __future__ import annotations
 
@@ -18,24 +19,28 @@ import pytest
 import trimesh
 
 from ragrasp.cli import main as cli_main
-from ragrasp.inference import prefetch
+from PIL import Image
+
+from ragrasp.inference import companion
 from tests.grasp_run import build_run
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
-#: main(argv) in a fresh interpreter, then which heavy packages this (parent) process imported.
+#: main(argv) in a fresh interpreter, then which heavy packages (and whether the sheet's renderer) this
+#: main process imported.
 PARENT = """
 import json, sys
 from ragrasp.cli import main
 rc = main({argv!r})
-print(json.dumps({{"rc": rc, "loaded": sorted({{m.split(".")[0] for m in sys.modules}} & {{"trimesh", "scipy", "networkx"}})}}))
+heavy = {{m.split(".")[0] for m in sys.modules}} & {{"trimesh", "scipy", "networkx"}}
+print(json.dumps({{"rc": rc, "loaded": sorted(heavy | ({{"ragrasp.sim.render"}} & set(sys.modules)))}}))
 """
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    storage = tmp_path_factory.mktemp("prefetch") / "storage"
+    storage = tmp_path_factory.mktemp("companion") / "storage"
     build_run(storage, "plain", das=False)
     return storage / "runs" / "plain"
 
@@ -44,14 +49,14 @@ def _env() -> dict:
     return {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
 
 
-def test_a_fresh_grasp_reads_the_mesh_in_a_child_and_gives_the_in_process_grasps(run_dir, tmp_path, capsys):
+def test_a_fresh_grasp_uses_the_companion_and_gives_the_in_process_grasps_and_sheet(run_dir, tmp_path, capsys):
     trimesh.creation.box(extents=(0.05, 0.08, 0.12)).export(tmp_path / "carton.obj")
-    argv = ["grasp", str(tmp_path / "carton.obj"), "--run", str(run_dir), "-k", "4", "--seed", "3", "--no-sheet"]
+    argv = ["grasp", str(tmp_path / "carton.obj"), "--run", str(run_dir), "-k", "4", "--seed", "3", "--no-dgb"]
     proc = subprocess.run([sys.executable, "-c", PARENT.format(argv=[*argv, "-o", str(tmp_path / "child.parquet")])],
                           cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert out == {"rc": 0, "loaded": []}, out  # trimesh / scipy were the child's imports, not ours
+    assert out == {"rc": 0, "loaded": []}, out  # trimesh, scipy and the renderer were the companion's, not ours
 
     assert cli_main([*argv, "-o", str(tmp_path / "here.parquet")]) == 0  # torch is loaded here: read in-process
     capsys.readouterr()
@@ -59,6 +64,9 @@ def test_a_fresh_grasp_reads_the_mesh_in_a_child_and_gives_the_in_process_grasps
     assert child.num_rows == here.num_rows == 4
     for col in ("pregrasp", "grasp", "squeeze", "type_id", "log_prob", "record_id"):
         np.testing.assert_array_equal(np.asarray(child.column(col).to_pylist()), np.asarray(here.column(col).to_pylist()))
+    sheets = [np.asarray(Image.open(tmp_path / f"{name}_sheet.png")) for name in ("child", "here")]
+    assert sheets[0].shape == sheets[1].shape and sheets[0].std() > 0
+    np.testing.assert_array_equal(sheets[0], sheets[1])  # drawn by the companion's warm renderer, pixel for pixel
 
 
 @pytest.mark.parametrize("case", ["broken", "table"])
@@ -85,6 +93,7 @@ def test_in_a_process_with_torch_the_object_is_read_here_once(tmp_path, monkeypa
 
     calls = []
     monkeypatch.setattr(inputs, "load_user_object", lambda *a: calls.append(a) or "obj")
-    reading = prefetch.ObjectPrefetch("m.obj", None, None, None, None)
-    assert not reading.in_child  # torch is imported in this test process: no fork
-    assert reading.result() == reading.result() == "obj" and len(calls) == 1
+    here = companion.Companion(("m.obj", None, None, None, None), (4096, 0), sheet=True)
+    assert not here.in_child  # torch is imported in this test process: no fork
+    assert here.object() == here.object() == "obj" and len(calls) == 1
+    here.close()
