@@ -277,7 +277,9 @@ def synthesis_diagnosis(records: list[dict]) -> str:
 
 GRASP = (("help_s", "`help_s` {}"), ("arg_error_s", "`arg_error_s` {}"), ("startup_s", "`startup_s` {}"),
          ("load_s", "`load_s` {}"), ("first_object_s", "`first_object_s` {}"), ("per_object_s", "`per_object_s` {}"),
-         ("output_s", "`output_s` {}"), ("total_s", "**`total_s` {}**"), ("serve_start_s", "`serve_start_s` {}"),
+         ("output_s", "`output_s` {}"), ("total_s", "**`total_s` {}**"),
+         ("baseline_total_s", "the previous code's `total_s` in the same run {}"), ("total_ratio", "ratio {}"),
+         ("serve_start_s", "`serve_start_s` {}"),
          ("serve_per_object_s", "**`serve_per_object_s` {}**"))  # fmt: skip
 
 
