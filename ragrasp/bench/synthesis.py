@@ -130,7 +130,7 @@ def _dask(sids: list[str], args, init: tuple) -> dict:
     summary["dask_identical"] = all(d == digests[first] for d in digests.values())
     print(f"dask scaling {first} -> {last} workers: {summary['dask_scaling']}x; identical outputs: "
           f"{summary['dask_identical']}")  # fmt: skip
-    print(json.dumps({k: summary[k] for k in ("dask_wall_s", "dask_scaling", "dask_identical", "validated")}), flush=True)
+    print(json.dumps(summary), flush=True)  # the report's line again, now with the Dask figures: the last line
     return summary
 
 

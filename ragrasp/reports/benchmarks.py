@@ -350,8 +350,14 @@ def funnel(records: list[dict]) -> str:
                       f"{num(g['baseline_cpu_s'])} CPU s), current {num(g['validated_per_s'])} validated/s "
                       f"({num(g['wall_s'])} s, {num(g['cpu_s'])} CPU s): {num(g['speedup'])}×, outputs identical: "
                       f"{num(g['identical_to_baseline'])}."]  # fmt: skip
+        if "dask_scaling" in g:  # bench.synthesis --runner dask: loopback clusters of each worker count
+            walls = ", ".join(f"{n} worker{'s' if n != '1' else ''} {num(w)} s" for n, w in g["dask_wall_s"].items())
+            lines += ["", f"On a `distributed` cluster (scheduler and worker processes started as on a real cluster, "
+                      f"over loopback TCP): {walls}: {num(g['dask_scaling'])}× scaling, outputs identical across "
+                      f"worker counts: {num(g['dask_identical'])}."]  # fmt: skip
         lines += ["", "Targets of #23 on this run: " + verdicts(r, {"validated_per_s": "validated/s",
-                  "types_with_100": "templated types with ≥ 100 validated", "dask_speedup_2w": "Dask 2-worker speed-up"})
+                  "types_with_100": "templated types with ≥ 100 validated", "dask_speedup_2w": "Dask 2-worker speed-up",
+                  "dask_scaling": "Dask 2 workers over 1"})
                   + ".", ""]  # fmt: skip
     for b in _of(records, "synthesis_blas"):
         g = b["figures"]
