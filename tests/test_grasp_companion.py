@@ -69,6 +69,21 @@ def test_a_fresh_grasp_uses_the_companion_and_gives_the_in_process_grasps_and_sh
     np.testing.assert_array_equal(sheets[0], sheets[1])  # drawn by the companion's warm renderer, pixel for pixel
 
 
+def test_a_companion_that_dies_leaves_the_work_to_the_main_process(run_dir, tmp_path):
+    """A crash in a native library kills the companion (here: it exits at once): the object is read and
+    the sheet drawn here instead, and the command still succeeds."""
+    trimesh.creation.box(extents=(0.05, 0.08, 0.12)).export(tmp_path / "carton.obj")
+    argv = ["grasp", str(tmp_path / "carton.obj"), "--run", str(run_dir), "-k", "2", "--no-dgb", "-o", str(tmp_path / "g.parquet")]
+    code = ("import os\nimport ragrasp.inference.companion as c\n"
+            "def die(*args):\n    open('died', 'w').close()\n    os._exit(3)\n"
+            "c._read = die\n" + PARENT.format(argv=argv))  # fmt: skip
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout.strip().splitlines()[-1])["rc"] == 0
+    assert (tmp_path / "died").exists()  # the companion did run the read, and died in it
+    assert pq.read_table(tmp_path / "g.parquet").num_rows == 2 and (tmp_path / "g_sheet.png").stat().st_size > 0
+
+
 @pytest.mark.parametrize("case", ["broken", "table"])
 def test_the_objects_error_comes_before_the_runs(tmp_path, case):
     """A bad object (unreadable; a table above it) and a bad --run (a folder, not a trained run): the object's

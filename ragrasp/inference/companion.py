@@ -25,6 +25,7 @@ import multiprocessing
 import sys
 import threading
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -58,7 +59,11 @@ class Companion:
 
     def object(self):
         """The object (blocks until it is read; read once, asked for any number of times). In this
-        process, a mesh's view is left to `grasp_object`, as everywhere else."""
+        process, a mesh's view is left to `grasp_object`, as everywhere else; so it is when the companion
+        died (a crash in a native library): the object is then read here."""
+        if self._object is not None and isinstance(self._object.exception(), BrokenProcessPool):
+            self._object = None
+            self._renderer = None
         if self._object is None:
             from ragrasp.inference.inputs import load_user_object
 
@@ -77,13 +82,19 @@ class Companion:
         verify = res.request is not None and res.request.verify
         if self._renderer is None or verify or self._renderer.exception() is not None or not self._renderer.result():
             return contact_sheet(res, path)
-        return self._pool.submit(_draw, res.squeeze, sheet_labels(res), sheet_meta(res), path).result()
+        try:
+            return self._pool.submit(_draw, res.squeeze, sheet_labels(res), sheet_meta(res), path).result()
+        except BrokenProcessPool:  # the companion died while drawing: nothing of it was published
+            return contact_sheet(res, path)
 
     def close(self) -> None:
         """Stop the companion (its renderer closed with it); idempotent."""
         if self._pool is not None:
             if self._renderer is not None and self._renderer.done() and self._renderer.exception() is None:
-                self._pool.submit(_close_renderer)
+                try:
+                    self._pool.submit(_close_renderer)
+                except BrokenProcessPool:
+                    pass  # it died: nothing left to close
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
