@@ -238,6 +238,18 @@ def test_quick_start_scripts_exist_and_parse():
 def test_every_readme_command_exists_and_its_help_lists_the_flags_shown():
     cmds = _commands("Commands")
     assert len(cmds) == 5
+    _check_help(cmds)
+
+
+def test_the_readme_scale_out_commands_exist_and_their_help_lists_the_flags_shown():
+    """The cluster's commands run until stopped, so only their flags are checked (`dask scheduler` /
+    `dask worker` from the pinned `distributed`, the bench and the pipeline's `--dask-address`)."""
+    cmds = _commands("Scale-out on a Dask cluster")
+    assert len(cmds) == 4
+    _check_help(cmds)
+
+
+def _check_help(cmds: list[str]) -> None:
     for cmd in cmds:
         argv = _argv(cmd)
         assert Path(argv[0]).exists(), cmd
