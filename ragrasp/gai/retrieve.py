@@ -18,6 +18,7 @@ import numpy as np
 from ragrasp.dataset.shard import VERDICT_ARRAYS, valid_mask
 from ragrasp.dataset.store import is_complete, shard_dir
 from ragrasp.dataset.zarr_io import read_arrays
+from ragrasp.errors import StoreError
 from ragrasp.retrieval.index import RetrievalIndex
 
 __all__ = ["GraspBank", "Retrieved", "retrieve"]
@@ -47,12 +48,17 @@ class GraspBank:
     def grasps(self, scene_id: str) -> tuple[np.ndarray, np.ndarray]:
         """(squeeze (n, 29), type_id (n,)) of a scene's valid grasps; empty when it has no shard."""
         if scene_id not in self._cache:
-            if is_complete(self.root, scene_id):  # only the arrays retrieval uses: a fifth of a full read
+            try:  # only the arrays retrieval uses: a fifth of a full read, the shard opened once
                 a, _ = read_arrays(shard_dir(self.root, scene_id), ("squeeze", "type_id", *VERDICT_ARRAYS))
+            except StoreError:
+                if is_complete(self.root, scene_id):
+                    raise  # a complete shard that cannot be read is an error, not "no grasps"
+                a = None
+            if a is None:
+                self._cache[scene_id] = (np.zeros((0, 29)), np.zeros(0, np.int64))
+            else:
                 valid = valid_mask(*(a[k] for k in VERDICT_ARRAYS))
                 self._cache[scene_id] = (a["squeeze"][valid], a["type_id"][valid].astype(np.int64))
-            else:
-                self._cache[scene_id] = (np.zeros((0, 29)), np.zeros(0, np.int64))
         return self._cache[scene_id]
 
     def count(self) -> int:
