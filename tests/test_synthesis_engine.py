@@ -122,3 +122,68 @@ def test_bench_subset_spreads_over_kinds_even_when_a_stride_would_alias():
     assert {p.split("_0")[0] for p in pick} == set(kinds)  # every 6th scene would be boxes only
     assert {p.split("/")[1] for p in pick} == {"scale060", "scale100"}
     assert len(set(pick)) == 6 and sorted(spread_subset(ids, 100)) == sorted(ids)  # all of them, each once
+
+
+# ---------------------------------------------------------------------------------------------
+# the Dec 23 speed-ups: same arithmetic as the calls they replace
+
+
+def test_cross3_and_norm_are_numpys_bit_for_bit():
+    from ragrasp.synthesis.vec import cross3, norm
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(40, 1, 3)), rng.normal(size=(40, 6, 3))  # broadcasting, as in qp.contact_basis
+    assert np.array_equal(cross3(a, b), np.cross(a, b))
+    x = rng.normal(size=(50, 7, 3)) * np.logspace(-9, 3, 50)[:, None, None]
+    for axis, keep in ((-1, False), (1, True), (0, False)):
+        assert np.array_equal(norm(x, axis=axis, keepdims=keep), np.linalg.norm(x, axis=axis, keepdims=keep))
+    assert np.array_equal(norm(x[:, 0, :2], axis=1), np.linalg.norm(x[:, 0, :2], axis=1))  # a strided view
+
+
+def test_batched_closure_errors_equal_one_qp_at_a_time():
+    """The fit's init filter solves its QPs in a batch; each error must be exactly the one
+    `solve_contact_qp` gives (a changed bit could flip an init across qp_tol)."""
+    from ragrasp.synthesis.qp import closure_errors, solve_contact_qp
+
+    rng = np.random.default_rng(5)
+    pts = rng.normal(scale=0.03, size=(24, 5, 3))
+    nrm = -pts + rng.normal(scale=0.01, size=pts.shape)  # roughly into a ball: some close, some do not
+    errs = closure_errors(pts, nrm, 0.2, 0.001)
+    one = np.array([solve_contact_qp(p, n, np.zeros(3), 0.2, 0.001).error for p, n in zip(pts, nrm)])
+    assert np.array_equal(errs, one)
+    assert (errs < 0.05).any() and (errs >= 0.05).any()  # both sides of the fit's qp_tol occur
+
+
+def test_spring_wrenches_at_the_centre_of_mass_equal_forces_at_the_pads():
+    """The refine applies every spring as one `xfrc_applied` row (force, torque about the body's
+    centre of mass) instead of mj_applyFT at the pad point: the generalised forces must agree."""
+    import mujoco
+
+    from ragrasp.synthesis.refine import SynthesisScene, wrist_pose
+    from ragrasp.synthesis.templates import templates_for
+    from ragrasp.synthesis.vec import cross3
+
+    scene = SynthesisScene(box_asset((0.03, 0.03, 0.03), "cube60"))
+    m, d = scene.model, scene.data
+    tmpl = templates_for(1)[0]
+    scene.set_state(wrist_pose(np.eye(3), np.array([0.0, -0.09, 0.0]), tmpl.joints))
+    bodies = np.array([scene.body_id[c.body] for c in tmpl.contacts])
+    pts = d.xpos[bodies] + np.einsum("kij,kj->ki", d.xmat[bodies].reshape(-1, 3, 3), [c.point for c in tmpl.contacts])
+    f = np.random.default_rng(0).normal(size=pts.shape)
+    for k, b in enumerate(bodies):
+        mujoco.mj_applyFT(m, d, f[k], np.zeros(3), pts[k], int(b), d.qfrc_applied)
+    mujoco.mj_forward(m, d)
+    at_pads = d.qfrc_smooth.copy()
+    d.qfrc_applied[:] = 0.0
+    np.add.at(d.xfrc_applied, bodies, np.concatenate([f, cross3(pts - d.xipos[bodies], f)], axis=1))
+    mujoco.mj_forward(m, d)
+    assert np.allclose(d.qfrc_smooth, at_pads, rtol=1e-9, atol=1e-9)
+
+
+def test_palm_press_moves_the_wrist_along_the_palm_normal_by_gap_plus_push():
+    from ragrasp.synthesis.squeeze import palm_press
+
+    assert np.array_equal(palm_press([], [], 0.002), np.zeros(3))
+    off = palm_press([[0.0, 2.0, 0.0], [0.0, 1.0, 0.0]], [0.001, 0.003], 0.002)
+    assert np.allclose(off, [0.0, 0.004, 0.0])
+    assert np.allclose(palm_press([[1.0, 0.0, 0.0]], [-0.001], 0.002), [0.002, 0.0, 0.0])  # overlap: push only

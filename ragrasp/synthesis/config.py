@@ -97,6 +97,12 @@ class SynthesisConfig:
     qp_mu_t: float = 0.02
     qp_tol: float = 0.02
     squeeze_force: float = 20.0  # QP force scale: ~20 N total (see squeeze.py on kp = 5 and the 1 mm gap)
+    # [m] a power grasp failing its label rule gets a second squeeze with the wrist moved this far (plus
+    # the palm's gap) along the palm contacts' normal (`stages.label_stage`): no joint moves the palm, so
+    # the joint squeeze alone left it unloaded ("missing palm": 967 of 24,192 attempts on Dec 23).
+    # Chosen on procedural object seed 3 (16 scenes, types 1/26/3/2; no profile uses that seed):
+    # validated with None 24, 2 mm 77, 3 mm 73, 4 mm 75. None: no second squeeze.
+    palm_push: float | None = 0.002
     label_force: float = 0.1  # [N] a contact carries load above this normal force at the squeezed state
     # BLAS threads while one scene is synthesized; None leaves the process default (the path before
     # issue #23). Why 1: the fit's (N x 4) @ (4 x ~500) plane products are small, so OpenBLAS's

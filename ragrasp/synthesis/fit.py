@@ -22,9 +22,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ragrasp.synthesis.config import FitConfig
-from ragrasp.synthesis.qp import solve_contact_qp
+from ragrasp.synthesis.qp import closure_errors
 from ragrasp.synthesis.sdf import ObjectSDF
 from ragrasp.synthesis.templates import GraspTemplate
+from ragrasp.synthesis.vec import cross3, norm
 
 W_DIST = 1000.0
 
@@ -56,9 +57,9 @@ class FitResult:
 def _frame(n: np.ndarray) -> np.ndarray:
     """(N, 3, 3) orthonormal frames whose first column is n."""
     helper = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
-    u = np.cross(n, helper)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    w = np.cross(n, u)
+    u = cross3(n, helper)
+    u /= norm(u, axis=1, keepdims=True)
+    w = cross3(n, u)
     return np.stack([n, u, w], axis=2)
 
 
@@ -116,7 +117,7 @@ def gauss_newton(sdf: ObjectSDF, rot, t, h, m, cfg: FitConfig, iterations: int, 
         o = x.mean(axis=1, keepdims=True)
         arm = x - o
         # distance rows: sw * [ (arm x n)^T , n^T ]
-        j_d = sw * np.concatenate([np.cross(arm, nrm), nrm], axis=2)  # (N, C, 6)
+        j_d = sw * np.concatenate([cross3(arm, nrm), nrm], axis=2)  # (N, C, 6)
         r_d = sw * d  # (N, C)
         # normal rows: r = n + R m, d(Rm)/dw = -[Rm]x, so (J^T J)_ww = sum |Rm|^2 I - Rm Rm^T
         # and (J^T r)_w = sum Rm x r (closed forms of the stacked rows)
@@ -124,13 +125,13 @@ def gauss_newton(sdf: ObjectSDF, rot, t, h, m, cfg: FitConfig, iterations: int, 
         hess = np.matmul(j_dt, j_d)
         hess[:, :3, :3] += rm.shape[1] * np.eye(3) - np.matmul(np.transpose(rm, (0, 2, 1)), rm)
         grad = np.matmul(j_dt, r_d[..., None])[..., 0]
-        grad[:, :3] += np.cross(rm, r_n).sum(axis=1)
+        grad[:, :3] += cross3(rm, r_n).sum(axis=1)
         hess += (cfg.damping + 1e-3 * np.trace(hess, axis1=1, axis2=2)[:, None, None] / 6) * np.eye(6)
         step = -np.linalg.solve(hess, grad[..., None])[..., 0]
         w, dt = step[:, :3], step[:, 3:]
-        wn = np.linalg.norm(w, axis=1, keepdims=True)
+        wn = norm(w, axis=1, keepdims=True)
         w = w * np.minimum(1.0, cfg.max_step_r / np.maximum(wn, 1e-12))
-        tn = np.linalg.norm(dt, axis=1, keepdims=True)
+        tn = norm(dt, axis=1, keepdims=True)
         dt = dt * np.minimum(1.0, cfg.max_step_t / np.maximum(tn, 1e-12))
         dr = Rotation.from_rotvec(w).as_matrix()
         oc = o[:, 0, :]
@@ -202,9 +203,11 @@ def fit_type(sdf: ObjectSDF, variants: tuple[GraspTemplate, ...], points: np.nda
     for s in range(0, len(ok_loss), cfg.check_batch):
         idx = ok_loss[s : s + cfg.check_batch]
         pen[idx] = skeleton_penetration(sdf, variants, var[idx], rot[idx], t[idx])
-        for i in idx[pen[idx] <= cfg.skeleton_tol]:
-            q = sdf.query(cpts[i])
-            qpe[i] = solve_contact_qp(q.closest, -q.normal, np.zeros(3), cfg.qp_mu, cfg.qp_mu_t).error
+        free = idx[pen[idx] <= cfg.skeleton_tol]
+        if len(free):
+            q = sdf.query(cpts[free].reshape(-1, 3))
+            shape = (len(free), n_c, 3)
+            qpe[free] = closure_errors(q.closest.reshape(shape), -q.normal.reshape(shape), cfg.qp_mu, cfg.qp_mu_t)
         n_ok += int(np.sum(qpe[idx] < cfg.qp_tol))
         if n_ok >= want:
             break
@@ -236,11 +239,11 @@ def farthest_point_selection(features: np.ndarray, k: int) -> np.ndarray:
     if n <= k:
         return np.arange(n)
     chosen = [0]
-    dist = np.linalg.norm(features - features[0], axis=1)
+    dist = norm(features - features[0], axis=1)
     for _ in range(k - 1):
         i = int(np.argmax(dist))
         chosen.append(i)
-        dist = np.minimum(dist, np.linalg.norm(features - features[i], axis=1))
+        dist = np.minimum(dist, norm(features - features[i], axis=1))
     return np.array(chosen)
 
 

@@ -35,6 +35,7 @@ from ragrasp.sim.object_spec import add_object_body
 from ragrasp.synthesis.config import RefineConfig
 from ragrasp.synthesis.sdf import ObjectSDF
 from ragrasp.synthesis.templates import GraspTemplate
+from ragrasp.synthesis.vec import cross3
 
 SYN_TARGET = "syn_target"
 SYN_ROOT = "syn_root"
@@ -95,12 +96,13 @@ class SynthesisScene:
     def compliant_step(self, nstep: int = 1) -> None:
         """ctrl = current joints, finger qvel = 0, then step (the Dexonomy 'stable' hand)."""
         m, d = self.model, self.data
+        qpos, qvel, ctrl, qadr, dadr = d.qpos, d.qvel, d.ctrl, self.joint_qadr, self.joint_dadr
         for _ in range(nstep):
-            d.ctrl[:] = CTRL_MATRIX @ d.qpos[self.joint_qadr]
-            d.qvel[self.joint_dadr] = 0.0
+            ctrl[:] = CTRL_MATRIX @ qpos[qadr]
+            qvel[dadr] = 0.0
             mujoco.mj_step(m, d)
             if self.hard_limits:
-                d.qpos[self.joint_qadr] = np.clip(d.qpos[self.joint_qadr], self.joint_lo, self.joint_hi)
+                qpos[qadr] = np.clip(qpos[qadr], self.joint_lo, self.joint_hi)
 
     def contact_points(self, tmpl: GraspTemplate) -> np.ndarray:
         """World positions (C, 3) of the template's pad points at the current state."""
@@ -192,12 +194,16 @@ def _spring_loop(scene: SynthesisScene, tmpl: GraspTemplate, start: np.ndarray, 
     cfg = scene.cfg
     m, d = scene.model, scene.data
     scene.set_state(start)
-    bodies = [scene.body_id[c.body] for c in tmpl.contacts]
-    local = [np.asarray(c.point) for c in tmpl.contacts]
-    gain = [cfg.palm_gain if c.body in ("palm", "lfmetacarpal") else 1.0 for c in tmpl.contacts]
+    bodies = np.array([scene.body_id[c.body] for c in tmpl.contacts])
+    local = np.array([c.point for c in tmpl.contacts], dtype=float)[:, :, None]  # (C, 3, 1)
+    gain = np.array([cfg.palm_gain if c.body in ("palm", "lfmetacarpal") else 1.0 for c in tmpl.contacts])[:, None]
     prev = np.inf
     res = np.zeros(len(bodies))
     k = 0
+    # every spring at once: a force f at pad point x on body b is the force f plus the torque
+    # (x - com_b) x f at b's centre of mass, i.e. rows of `xfrc_applied` (the inner loop runs ~10^5
+    # times per scene; one Python-level mj_applyFT per spring was most of the refine's own time)
+    xpos, xmat, xipos, xfrc = d.xpos, d.xmat, d.xipos, d.xfrc_applied
     for k in range(1, outer + 1):
         x = scene.contact_points(tmpl)
         q = scene.sdf.query(x)
@@ -208,15 +214,14 @@ def _spring_loop(scene: SynthesisScene, tmpl: GraspTemplate, start: np.ndarray, 
             break
         prev = score
         for _ in range(cfg.inner):
-            d.qfrc_applied[:] = 0.0
-            for b, p, y, nn, gk in zip(bodies, local, target, n, gain):
-                xw = d.xpos[b] + d.xmat[b].reshape(3, 3) @ p
-                delta = y - xw
-                dn = float(delta @ nn)
-                f = gk * (cfg.k_normal * dn * nn + cfg.k_tangent * (delta - dn * nn))
-                mujoco.mj_applyFT(m, d, f, np.zeros(3), xw, b, d.qfrc_applied)
+            xw = xpos[bodies] + np.matmul(xmat[bodies].reshape(-1, 3, 3), local)[:, :, 0]
+            delta = target - xw
+            dn = np.sum(delta * n, axis=1, keepdims=True)
+            f = gain * (cfg.k_normal * dn * n + cfg.k_tangent * (delta - dn * n))
+            xfrc[:] = 0.0
+            np.add.at(xfrc, bodies, np.concatenate([f, cross3(xw - xipos[bodies], f)], axis=1))
             scene.compliant_step()
-    d.qfrc_applied[:] = 0.0
+    xfrc[:] = 0.0
     mujoco.mj_forward(m, d)
     x = scene.contact_points(tmpl)
     res = np.abs(scene.sdf.query(x).dist)

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ragrasp.objects.asset import ObjectAsset, Primitive
+from ragrasp.synthesis.vec import cross3, norm
 
 _EPS = 1e-12
 
@@ -32,7 +33,7 @@ class SDFQuery:
 
 
 def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = norm(v, axis=-1, keepdims=True)
     return np.where(n > 1e-12, v / np.maximum(n, 1e-300), fallback)
 
 
@@ -41,7 +42,7 @@ def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
 
 
 def sdf_sphere(x: np.ndarray, radius: float) -> SDFQuery:
-    r = np.linalg.norm(x, axis=1)
+    r = norm(x, axis=1)
     n = _unit(x, np.array([0.0, 0.0, 1.0]))
     return SDFQuery(r - radius, radius * n, n)
 
@@ -49,7 +50,7 @@ def sdf_sphere(x: np.ndarray, radius: float) -> SDFQuery:
 def sdf_box(x: np.ndarray, half) -> SDFQuery:
     h = np.asarray(half, dtype=float)
     q = np.abs(x) - h
-    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+    outside = norm(np.maximum(q, 0.0), axis=1)
     inside = np.minimum(q.max(axis=1), 0.0)
     dist = outside + inside
     sign = np.where(x >= 0, 1.0, -1.0)
@@ -68,14 +69,14 @@ def sdf_box(x: np.ndarray, half) -> SDFQuery:
 
 
 def sdf_cylinder(x: np.ndarray, radius: float, half_length: float) -> SDFQuery:
-    rho = np.linalg.norm(x[:, :2], axis=1)
+    rho = norm(x[:, :2], axis=1)
     radial = np.zeros_like(x)
     radial[:, :2] = _unit(x[:, :2], np.array([1.0, 0.0]))
     dr = rho - radius
     dz = np.abs(x[:, 2]) - half_length
     sz = np.where(x[:, 2] >= 0, 1.0, -1.0)
     q = np.stack([dr, dz], axis=1)
-    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+    outside = norm(np.maximum(q, 0.0), axis=1)
     inside = np.minimum(q.max(axis=1), 0.0)
     dist = outside + inside
     # outside: clamp radius and height
@@ -103,7 +104,7 @@ def sdf_capsule(x: np.ndarray, radius: float, half_length: float) -> SDFQuery:
     seg = np.zeros_like(x)
     seg[:, 2] = np.clip(x[:, 2], -half_length, half_length)
     v = x - seg
-    r = np.linalg.norm(v, axis=1)
+    r = norm(v, axis=1)
     n = _unit(v, np.array([1.0, 0.0, 0.0]))
     return SDFQuery(r - radius, seg + radius * n, n)
 
@@ -118,7 +119,7 @@ def sdf_ellipsoid(x: np.ndarray, radii, bisections: int = 14, newton: int = 8) -
     y = np.where(np.abs(x) < 1e-9, 1e-9, x)
     ay2 = (a * y) ** 2
     lo = np.full(len(x), -a2.min() + 1e-15)
-    hi = np.maximum(np.linalg.norm(y, axis=1) * a.max(), a2.max())
+    hi = np.maximum(norm(y, axis=1) * a.max(), a2.max())
 
     def g(t):
         return np.sum(ay2 / (a2 + t[:, None]) ** 2, axis=1) - 1.0
@@ -140,7 +141,7 @@ def sdf_ellipsoid(x: np.ndarray, radii, bisections: int = 14, newton: int = 8) -
         hi = np.where(pos, hi, t)
     p = a2 * y / (a2 + t[:, None])
     inside = np.sum((x / a) ** 2, axis=1) < 1.0
-    d = np.linalg.norm(x - p, axis=1)
+    d = norm(x - p, axis=1)
     grad = p / a2
     n = _unit(grad, np.array([0.0, 0.0, 1.0]))
     return SDFQuery(np.where(inside, -d, d), p, n)
@@ -169,8 +170,8 @@ class ConvexMeshSDF:
         v = np.asarray(vertices, dtype=float)
         f = np.asarray(faces, dtype=np.int64)
         tri = v[f]
-        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        area2 = np.linalg.norm(n, axis=1)
+        n = cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        area2 = norm(n, axis=1)
         keep = area2 > 1e-14
         tri, n = tri[keep], n[keep] / area2[keep, None]
         centre = v.mean(axis=0)
@@ -218,7 +219,7 @@ class ConvexMeshSDF:
             if len(out):
                 cp = closest_on_triangles(x[out], self.tri)
                 v = x[out] - cp
-                dd = np.linalg.norm(v, axis=1)
+                dd = norm(v, axis=1)
                 closest[out] = cp
                 dist[out] = dd
                 normal[out] = _unit(v, normal[out])

@@ -14,7 +14,9 @@ pattern in equilibrium on the object instead of a fixed joint delta.
 ragrasp addition: grasps are saved at the synthesis gap (~1 mm), and for our kp = 5 servos a
 1 mm gap at a 5 cm lever eats ~2 N of a contact's squeeze force, so a QP force spread over
 many contacts would never press. `gap_closing_delta` adds the damped least-squares joint
-motion that moves every contact point across its gap along its normal first.
+motion that moves every contact point across its gap along its normal first, and
+`palm_press` moves the wrist itself toward the object where the palm touches: no joint moves the
+palm, so without it the palm of a power grasp only carries load if the fingers pull the object in.
 """
 
 from __future__ import annotations
@@ -69,6 +71,16 @@ def gap_closing_delta(scene: GraspScene, pose: np.ndarray, bodies, points, norma
     target = (np.maximum(np.asarray(gaps, dtype=float), 0.0)[:, None] * np.asarray(normals, dtype=float)).ravel()
     lhs = jac.T @ jac + damping * np.eye(jac.shape[1])
     return np.linalg.solve(lhs, jac.T @ target)
+
+
+def palm_press(normals, gaps, push: float) -> np.ndarray:
+    """Wrist offset (3,) for the squeeze: the palm contacts' mean gap plus `push` along their mean
+    (into-object) normal; zeros without palm contacts."""
+    if len(normals) == 0:
+        return np.zeros(3)
+    n = np.mean(np.asarray(normals, dtype=float), axis=0)
+    n /= np.linalg.norm(n)
+    return (max(0.0, float(np.mean(gaps))) + push) * n
 
 
 def squeeze_delta(tau: np.ndarray, kp: float) -> np.ndarray:

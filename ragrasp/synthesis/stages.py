@@ -40,8 +40,8 @@ from ragrasp.synthesis.pregrasp import inflate_pregrasp
 from ragrasp.synthesis.qp import solve_contact_qp
 from ragrasp.synthesis.refine import SynthesisScene, refine, settle
 from ragrasp.synthesis.sdf import ObjectSDF, sample_surface
-from ragrasp.synthesis.squeeze import squeeze_pose
-from ragrasp.synthesis.templates import templates_for
+from ragrasp.synthesis.squeeze import palm_press, squeeze_pose
+from ragrasp.synthesis.templates import BODY_GROUPS, templates_for
 from ragrasp.synthesis.type_rules import rule_for, satisfied_types, squeezed_zones
 
 __all__ = ["CANDIDATE_STAGES", "Candidate", "SynthesisContext", "evaluate_candidates", "evaluator_reason",
@@ -87,6 +87,7 @@ class Candidate:
     touching: tuple = ()  # hand-object contacts within `touch` at the grasp pose
     centre: np.ndarray | None = None  # object body centre in the test scene at the grasp pose
     squeeze: np.ndarray | None = None
+    pressed: np.ndarray | None = None  # the squeeze with the wrist pressing the palm in (power types)
     pregrasp: np.ndarray | None = None
     satisfies: tuple[int, ...] = ()
 
@@ -151,7 +152,12 @@ def qp_stage(c: Candidate, ctx: SynthesisContext) -> Candidate | Rejection:
         return Rejection(f"force-closure QP error {qp.error:.2g} > {cfg.qp_tol:g}")
     squeeze = squeeze_pose(ctx.test, c.grasp, [x.body for x in t], [x.pos for x in t], qp.forces, qp.torques,
                            cfg.squeeze_force, normals=[x.normal for x in t], gaps=[x.dist for x in t])  # fmt: skip
-    return replace(c, squeeze=squeeze)
+    pressed = None
+    palm = [x for x in t if x.body in BODY_GROUPS["palm"]]
+    if cfg.palm_push is not None and palm and set(c.template.contact_bodies) & set(BODY_GROUPS["palm"]):
+        pressed = squeeze.copy()
+        pressed[:3] += palm_press([x.normal for x in palm], [x.dist for x in palm], cfg.palm_push)
+    return replace(c, squeeze=squeeze, pressed=pressed)
 
 
 def pregrasp_stage(c: Candidate, ctx: SynthesisContext) -> Candidate | Rejection:
@@ -166,9 +172,19 @@ def pregrasp_stage(c: Candidate, ctx: SynthesisContext) -> Candidate | Rejection
 
 
 def label_stage(c: Candidate, ctx: SynthesisContext) -> Candidate | Rejection:
-    """Label: the loaded contacts at the squeezed state satisfy the type's rule (never relabelled)."""
+    """Label: the loaded contacts at the squeezed state satisfy the type's rule (never relabelled).
+
+    A power grasp whose palm carries no load at the squeeze gets one more try with its `pressed`
+    squeeze (the wrist moved toward the object, `SynthesisConfig.palm_push`); the squeeze that passes
+    the rule is the one stored and evaluated. Only a failure is retried: pressing a grasp that
+    already holds can unload its fingers (measured on a 25 mm cylinder)."""
+    rule = rule_for(c.type_id)
     zones = squeezed_zones(ctx.test, c.pregrasp, c.grasp, c.squeeze, ctx.cfg.label_force)
-    why = rule_for(c.type_id).violations(zones)
+    why = rule.violations(zones)
+    if why and c.pressed is not None:
+        pressed_zones = squeezed_zones(ctx.test, c.pregrasp, c.grasp, c.pressed, ctx.cfg.label_force)
+        if not rule.violations(pressed_zones):
+            return replace(c, squeeze=c.pressed, satisfies=satisfied_types(pressed_zones))
     if why:
         return Rejection("squeezed contacts: " + "; ".join(why))
     return replace(c, satisfies=satisfied_types(zones))
