@@ -167,6 +167,45 @@ def _check_pads(m, tmpl, d, mujoco):
         assert abs(dist) < 2e-3, (c.body, dist)  # Dexonomy's 2 mm annotation tolerance
 
 
+def _nominal_object(type_id: int, size: float):
+    """The primitive a variant was authored on: a long cylinder of radius `size` for the wraps, a
+    slab of half-thickness `size` (index side vs thumb pad) for Lateral."""
+    if type_id == 16:
+        return box_asset((0.02, size, 0.02), object_id=f"slab{size * 1000:.0f}")
+    return cylinder_asset(radius=size, half_length=0.06, object_id=f"bar{size * 1000:.0f}")
+
+
+@pytest.mark.parametrize("type_id", [2, 3, 16])
+def test_every_variant_fits_its_own_nominal_object(type_id):
+    """Each variant of the small-object types passes the rigid fit's filters on a primitive of its
+    own nominal size: every contact within 3.2 cm, mean normal error within MAX_DN2 (worst within
+    max_dn2), hand skeleton no deeper than skeleton_tol. Fails for pasted joint values that do not
+    form the grasp, or a size that does not match its joints (a tight wrap on a fat bar penetrates)."""
+    cfg = FitConfig()
+    for tmpl in templates_for(type_id):
+        asset = _nominal_object(type_id, tmpl.size)
+        sdf = ObjectSDF.from_asset(asset)
+        rng = np.random.default_rng(0)
+        pts, nrm = sample_surface(asset, sdf, 32, rng)
+        res = fit_type(sdf, (tmpl,), pts, nrm, rng, cfg, want=10**6)
+        ok = res.loss_ok(cfg) & (res.penetration <= cfg.skeleton_tol)
+        assert ok.any(), (tmpl.key, float(np.min(res.max_d2)), float(np.min(res.mean_dn2)),
+                          float(np.nanmin(res.penetration)) if np.isfinite(res.penetration).any() else None)
+
+
+def test_lateral_variants_are_antipodal_pinches():
+    """A two-contact pinch closes only if its pad normals oppose each other along the line between
+    the pads (the init QP's friction cone at mu 0.2 is 11 deg): Lateral variants whose thumb pad and
+    index side were ~50 deg off antiparallel failed most fitted inits on the QP filter."""
+    for tmpl in templates_for(16):
+        (p_ff, p_th), (n_ff, n_th) = tmpl.hand_contacts
+        line = (p_th - p_ff) / np.linalg.norm(p_th - p_ff)
+        assert np.degrees(np.arccos(np.clip(-n_ff @ n_th, -1, 1))) < 12.0, tmpl.key
+        assert np.degrees(np.arccos(np.clip(n_ff @ line, -1, 1))) < 20.0, tmpl.key
+        assert np.degrees(np.arccos(np.clip(-n_th @ line, -1, 1))) < 20.0, tmpl.key
+        assert abs(np.linalg.norm(p_th - p_ff) - 2 * tmpl.size) < 0.003, tmpl.key  # the size is the pinched half-width
+
+
 def test_fit_reduces_the_loss():
     sdf = ObjectSDF.from_asset(CYLINDER)
     tmpl = templates_for(8)[1]
