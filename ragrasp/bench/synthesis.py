@@ -9,16 +9,18 @@ by default) over 2 spawn worker processes, one scene per task, and prints
 - the label-overlap table (validated grasps of type t whose loaded contacts satisfy type u's rule);
 - throughput (validated grasps per wall-clock second, scenes per minute).
 
-Paired baseline (default; ``--no-baseline`` skips it): the same scenes are first run on the code
-path before issue #23 (``SynthesisConfig(blas_threads=None)``: the process's default BLAS threads)
-in a fresh pool of the same size, then on the current one; ``baseline_validated_per_s``,
-``speedup`` and ``identical_to_baseline`` (every scene's validated grasps, types and rejection rows
-equal bit for bit) come from that one run, so shared-machine noise hits both sides alike.
+Paired baseline (``--baseline DIR``, a checkout of another revision, e.g. ``git worktree add
+/tmp/base REV``): the same scenes are first run by DIR's own bench in a subprocess (its code on
+``PYTHONPATH``, same arguments, a fresh pool of the same size), then by this code, so shared-machine
+noise hits both sides alike; ``baseline_validated_per_s`` and ``validated_per_s_ratio`` (ours /
+baseline) come from that one run, and ``identical_to_baseline`` where the baseline printed an
+``outputs_digest`` (every scene's validated poses, types, variants and rejection rows, hashed).
 The last line printed is one JSON object with the keys scenes, scenes_with_grasp_fraction,
 types_with_100, validated, validated_per_s, per_type (type id -> validated count),
-stage_seconds_share, stage_rejection_share, funnel (per type), and with the baseline
-baseline_validated_per_s, baseline_wall_s, baseline_cpu_s, wall_s, cpu_s (process CPU time summed over
-scenes: every thread, so BLAS spin-waiting counts), speedup, identical_to_baseline; with
+stage_seconds_share, stage_rejection_share, funnel (per type), wall_s, cpu_s (process CPU time summed
+over scenes: every thread, so BLAS spin-waiting counts), outputs_digest, and with a baseline
+baseline_validated, baseline_validated_per_s, baseline_wall_s, baseline_cpu_s, baseline_per_type,
+validated_per_s_ratio, speedup (wall of the baseline / ours on the same scenes); with
 ``--runner dask`` and no address, dask_wall_s per worker count, dask_scaling and dask_identical.
 """
 
@@ -28,10 +30,13 @@ import argparse
 import hashlib
 import json
 import multiprocessing as mp
+import os
+import subprocess
 import sys
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
@@ -63,11 +68,10 @@ def _digest(res) -> str:
 
 
 def _run_scene(args: tuple) -> dict:
-    sid, types, n_inits, seed, baseline = args
+    sid, types, n_inits, seed = args
     asset = _OBJECTS.by_scene_id(sid)
-    cfg = SynthesisConfig(blas_threads=None) if baseline else SynthesisConfig()
     t0, c0 = time.perf_counter(), time.process_time()
-    res = synthesize_scene(asset, types=types, n_inits=n_inits, seed=seed, config=cfg)
+    res = synthesize_scene(asset, types=types, n_inits=n_inits, seed=seed, config=SynthesisConfig())
     return {
         "cpu_s": time.process_time() - c0,  # every thread of the worker: BLAS spin-waits show here
         "digest": _digest(res),
@@ -98,7 +102,7 @@ _OBJECTS_INIT = None
 def _dask_phase(address: str, sids: list[str], args, init: tuple) -> tuple[list[dict], float]:
     from distributed import Client
 
-    tasks = [(sid, tuple(args.types), args.n_inits, args.seed, False) for sid in sids]
+    tasks = [(sid, tuple(args.types), args.n_inits, args.seed) for sid in sids]
     with Client(address) as client:
         n = len(client.scheduler_info(n_workers=-1)["workers"])
         print(f"dask {address}: {n} worker processes", flush=True)
@@ -151,7 +155,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--limit", type=int, default=None, help="only the first N scenes (spread over kinds)")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--no-baseline", action="store_true", help="skip the paired run of the pre-#23 code path")
+    ap.add_argument("--baseline", type=Path, default=None, metavar="DIR",
+                    help="first run the same scenes on the ragrasp checkout DIR (another revision) and print the ratio")
     ap.add_argument("--runner", choices=("process", "dask"), default="process",
                     help="dask: run the scenes on a distributed cluster (see --dask-address / --dask-workers)")
     ap.add_argument("--dask-address", default=None, help="an existing scheduler (tcp://host:8786); without it the "
@@ -159,6 +164,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--dask-workers", type=int, nargs="+", default=[1, 2],
                     help="worker-process counts of the loopback clusters (scaling = wall of the first / the last)")
     args = ap.parse_args(argv)
+    if args.baseline is not None and not (args.baseline / "ragrasp" / "bench" / "synthesis.py").is_file():
+        ap.error(f"--baseline {args.baseline}: expected a ragrasp checkout (no ragrasp/bench/synthesis.py under it)")
 
     scales = tuple(args.scales)
     objects = build_object_set(ObjectSetConfig(n_objects=args.n_objects, seed=args.object_seed, scales=scales))
@@ -170,13 +177,39 @@ def main(argv: list[str] | None = None) -> dict:
     init = (args.n_objects, args.object_seed, scales)
     if args.runner == "dask" or args.dask_address:
         return _dask(sids, args, init)
-    base = None
-    if not args.no_baseline:
-        base_results, base_wall = _run_phase("baseline (pre-#23 path)", sids, args, init, baseline=True)
-        base = {"wall_s": base_wall, "validated": sum(len(r["validated"]) for r in base_results),
-                "digests": [r["digest"] for r in base_results], "cpu_s": sum(r["cpu_s"] for r in base_results)}  # fmt: skip
-    results, wall = _run_phase("current path", sids, args, init, baseline=False)
+    base = _run_baseline(args.baseline, [a for a in (argv if argv is not None else sys.argv[1:])]) if args.baseline else None
+    results, wall = _run_phase("current path", sids, args, init)
     return _report(results, args.types, wall, base)
+
+
+def _run_baseline(checkout: Path, argv: list[str]) -> dict:
+    """DIR's own bench on the same arguments in a subprocess; its final JSON line (+ its commit)."""
+    rest, skip = [], False
+    for a in argv:  # our arguments minus --baseline DIR
+        if skip or a == "--baseline":
+            skip = not skip
+            continue
+        if not a.startswith("--baseline="):
+            rest.append(a)
+    # revisions before Dec 23 ran an in-process baseline of their own by default
+    if '"--no-baseline"' in (checkout / "ragrasp" / "bench" / "synthesis.py").read_text():
+        rest.append("--no-baseline")
+    env = {**os.environ, "PYTHONPATH": str(checkout.resolve())}
+    print(f"baseline ({checkout}):", flush=True)
+    proc = subprocess.Popen([sys.executable, "-m", "ragrasp.bench.synthesis", *rest], cwd=str(checkout), env=env,
+                            stdout=subprocess.PIPE, text=True)  # fmt: skip
+    last = ""
+    for line in proc.stdout:
+        if line.lstrip().startswith("[") or line.startswith("throughput"):
+            print("  baseline " + line.strip(), flush=True)
+        if line.startswith("{"):
+            last = line
+    if proc.wait() != 0 or not last:
+        raise SystemExit(f"error: the baseline bench in {checkout} failed (exit {proc.returncode})")
+    out = json.loads(last)
+    head = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True)
+    out["commit"] = head.stdout.strip() or None
+    return out
 
 
 def spread_subset(scene_ids: list[str], n: int) -> list[str]:
@@ -193,9 +226,9 @@ def spread_subset(scene_ids: list[str], n: int) -> list[str]:
     return out[:n]
 
 
-def _run_phase(label: str, sids: list[str], args, init: tuple, baseline: bool) -> tuple[list[dict], float]:
+def _run_phase(label: str, sids: list[str], args, init: tuple) -> tuple[list[dict], float]:
     """Every scene on a fresh pool of `args.workers` processes; (per-scene results in order, wall s)."""
-    tasks = [(sid, tuple(args.types), args.n_inits, args.seed, baseline) for sid in sids]
+    tasks = [(sid, tuple(args.types), args.n_inits, args.seed) for sid in sids]
     print(f"{label}:", flush=True)
     t0 = time.perf_counter()
     results = []
@@ -272,17 +305,20 @@ def _report(results: list[dict], types: list[int], wall: float, base: dict | Non
         "funnel": {str(t): row for t, row in fun["per_type"].items()},
         "wall_s": round(wall, 2),
         "cpu_s": round(sum(r["cpu_s"] for r in results), 2),
+        "outputs_digest": hashlib.sha1("".join(r["digest"] for r in results).encode()).hexdigest(),
     }
     if base is not None:
-        summary["baseline_wall_s"] = round(base["wall_s"], 2)
-        summary["baseline_validated_per_s"] = round(base["validated"] / base["wall_s"], 3) if base["wall_s"] > 0 else 0.0
+        summary.update({"baseline_commit": base["commit"], "baseline_validated": base["validated"],
+                        "baseline_validated_per_s": base["validated_per_s"], "baseline_wall_s": base["wall_s"],
+                        "baseline_cpu_s": base["cpu_s"], "baseline_per_type": base["per_type"]})  # fmt: skip
+        summary["validated_per_s_ratio"] = round(summary["validated_per_s"] / base["validated_per_s"], 3) if base["validated_per_s"] else None
         summary["speedup"] = round(base["wall_s"] / wall, 3) if wall > 0 else 0.0
-        summary["baseline_cpu_s"] = round(base["cpu_s"], 2)
-        summary["identical_to_baseline"] = base["digests"] == [r["digest"] for r in results]
-        print(f"baseline (pre-#23 path): {base['validated']} validated in {base['wall_s']:.0f} s = "
-              f"{summary['baseline_validated_per_s']} /s, {base['cpu_s']:.0f} CPU s; current {wall:.0f} s, "
-              f"{summary['cpu_s']:.0f} CPU s (speedup {summary['speedup']}x); "
-              f"identical outputs: {summary['identical_to_baseline']}")  # fmt: skip
+        if "outputs_digest" in base:
+            summary["identical_to_baseline"] = base["outputs_digest"] == summary["outputs_digest"]
+        print(f"baseline ({base['commit']}): {base['validated']} validated in {base['wall_s']:.0f} s = "
+              f"{base['validated_per_s']} /s, {base['cpu_s']:.0f} CPU s; current {n_val} in {wall:.0f} s = "
+              f"{summary['validated_per_s']} /s, {summary['cpu_s']:.0f} CPU s: {summary['validated_per_s_ratio']}x "
+              "validated/s")  # fmt: skip
     print(f"throughput: {n_val} validated in {wall:.0f} s wall = {summary['validated_per_s']} /s; "
           f"{60 * len(results) / wall:.1f} scenes/min")  # fmt: skip
     print(json.dumps(summary), flush=True)
