@@ -82,8 +82,8 @@ def learning_stage(prof: Profile, views: Sequence) -> LearningRun | None:
     ckpts = {m: t.train.submit(c, data, out / m, wait_for=upstream) for m, c in configs.items()}
     modes = {m: cfg.mode for m in configs}
     if completion is not None:
-        ckpts[COMP_METHOD] = t.train.submit(configs["nflow"], data, out / "nflow_comp", completion=completion,
-                                            wait_for=upstream)  # fmt: skip
+        comp = configs["nflow"].model_copy(update={"threads": cfg.comp_threads})
+        ckpts[COMP_METHOD] = t.train.submit(comp, data, out / "nflow_comp", completion=completion, wait_for=upstream)
         modes[COMP_METHOD] = "completion"
     spec = SampleSpec(scene_ids=tuple(held_out), types=tuple(types), pointcloud_root=prof.pointcloud_root,
                       n=cfg.n_candidates, keep=cfg.keep)  # fmt: skip

@@ -44,7 +44,6 @@ def train(cfg: TrainConfig, data: TrainData, out_dir: Path, completion: Path | N
     checkpoint trained on other data: a changed dataset gets a fresh folder instead of blocking forever.
     ``completion``: a completion checkpoint (often an upstream task's future): train on completed clouds.
     """
-    torch.set_num_threads(1)  # two pool slots share two cores
     if completion is not None:
         cfg = cfg.model_copy(update={"completion_checkpoint": str(completion)})
     out_dir = Path(out_dir) / f"data-{data.data_key.rsplit('-', 1)[-1][:16]}"

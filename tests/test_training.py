@@ -212,3 +212,20 @@ def test_fit_is_generic_resumes_and_snapshots(tmp_path):
             raise ValueError("refused")
 
         fit(_LineFit(), _LineData(0), fc, checkpoint_path=tmp_path / "b.pt", accept=refuse)
+
+
+def test_a_run_trains_on_its_own_thread_count_reproducibly_and_restores_the_callers(store, tmp_path):
+    """`TrainSettings.threads` is a setting of the run (issue #23 item 5: the lone +Comp training gets
+    both cores): two runs on 2 threads give the same weights, the caller's thread count is restored,
+    and the setting is part of the run's identity (a 1-thread checkpoint is not resumed on 2)."""
+    ds, pc, _ = store
+    c = cfg(max_iter=6, threads=2)
+    before = torch.get_num_threads()
+    a = load_checkpoint(train_model(c, ds, pc, tmp_path / "a", progress=False))
+    assert torch.get_num_threads() == before
+    b = load_checkpoint(train_model(c, ds, pc, tmp_path / "b", progress=False))
+    for k, v in a["model"].items():
+        assert torch.equal(v, b["model"][k]), k
+    assert cfg(max_iter=6).version_hash() != c.version_hash()
+    with pytest.raises(ValueError, match="another config"):
+        train_model(cfg(max_iter=6), ds, pc, tmp_path / "a", progress=False)

@@ -68,6 +68,10 @@ class TrainSettings(Versioned, BaseModel):
     val_batches: int = Field(10, ge=0)
     ckpt_every: int = Field(5000, ge=1)
     completion_checkpoint: str | None = None  # a ragrasp.models.completion checkpoint: complete clouds first
+    # torch intra-op threads of the run. A setting of the run (and of its version hash), never picked
+    # from the machine's load: a parallel reduction sums in an order that depends on the thread count,
+    # so the same run on 1 and 2 threads gives (slightly) different weights.
+    threads: int = Field(1, ge=1, le=64)
 
 
 def _optional(name: str) -> tuple[Any, Any]:

@@ -23,7 +23,8 @@ This module also re-exports the names that used to live here (`TrainConfig`, `sp
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -159,14 +160,28 @@ def train_model(
     write_text(cfg.model_dump_json(indent=2), out_dir / "train_config.json")
     title = f"{cfg.model.kind} ({cfg.preset}) {cfg.version_hash()}"
     use_val = val if val is not None and len(val) > 0 else None
-    _fit.fit(
-        model, GraspBatches(data, cfg.batch_size, cfg.seed, cfg.balance, stream=0), cfg.fit_config(),
-        val=GraspBatches(use_val, cfg.batch_size, cfg.seed, cfg.balance, stream=1) if use_val is not None else None,
-        checkpoint_path=ckpt_path, header=lambda: grasp_checkpoint_header(cfg, model, data_meta), accept=accept,
-        load=load_checkpoint, on_save=lambda history: write_curves(history, out_dir, title),
-        snapshot_dir=out_dir / SNAPSHOT_DIR, stop_after=stop_after, progress=progress,
-        desc=f"train {cfg.model.kind}/{cfg.preset}", on_step=on_step,
-    )  # fmt: skip
+    with torch_threads(cfg.threads):
+        _fit.fit(
+            model, GraspBatches(data, cfg.batch_size, cfg.seed, cfg.balance, stream=0), cfg.fit_config(),
+            val=GraspBatches(use_val, cfg.batch_size, cfg.seed, cfg.balance, stream=1) if use_val is not None else None,
+            checkpoint_path=ckpt_path, header=lambda: grasp_checkpoint_header(cfg, model, data_meta), accept=accept,
+            load=load_checkpoint, on_save=lambda history: write_curves(history, out_dir, title),
+            snapshot_dir=out_dir / SNAPSHOT_DIR, stop_after=stop_after, progress=progress,
+            desc=f"train {cfg.model.kind}/{cfg.preset}", on_step=on_step,
+        )  # fmt: skip
     if not (out_dir / LOSSES_NAME).exists():  # a finished run found without its curves
         write_curves(load_checkpoint(ckpt_path)["history"], out_dir)
     return ckpt_path
+
+
+@contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run a block on `n` torch intra-op threads (the run's own setting, `TrainSettings.threads`), then
+    restore the caller's count: the count changes the weights, so it must not leak into the next run."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+

@@ -31,6 +31,9 @@ learning:
   train_overrides: {batch_size: 64, n_points: 512, max_iter: 1500, val_every: 250, val_batches: 2, ckpt_every: 250}
   n_candidates: 100
   keep: 10
+  # the +Comp nflow starts last (it waits for the completion net) and mostly trains alone: 2 torch
+  # threads, 0.364 s vs 0.449 s per iteration of this preset on 1 (Dec 23, quiet 2-core box, best of 3)
+  comp_threads: 2
 completion:
   steps: 1200
   batch_size: 16

@@ -345,11 +345,14 @@ def funnel(records: list[dict]) -> str:
                       f"stage rejects the most ({num(total[harshest][1])} %)."]  # fmt: skip
         g = r["figures"]
         if "baseline_validated_per_s" in g:  # the benchmark's own paired pass (bench.synthesis output)
-            lines += ["", f"Paired with the previous code path on the same scenes: baseline "
-                      f"{num(g['baseline_validated_per_s'])} validated/s ({num(g['baseline_wall_s'])} s wall, "
-                      f"{num(g['baseline_cpu_s'])} CPU s), current {num(g['validated_per_s'])} validated/s "
-                      f"({num(g['wall_s'])} s, {num(g['cpu_s'])} CPU s): {num(g['speedup'])}×, outputs identical: "
-                      f"{num(g['identical_to_baseline'])}."]  # fmt: skip
+            rev = f" (commit `{g['baseline_commit']}`)" if g.get("baseline_commit") else ""
+            same = (f", outputs identical: {num(g['identical_to_baseline'])}" if "identical_to_baseline" in g else "")
+            ratio = g.get("validated_per_s_ratio", g.get("speedup"))
+            lines += ["", f"Paired with the previous code{rev} on the same scenes in the same run: baseline "
+                      f"{num(g.get('baseline_validated', '–'))} validated, {num(g['baseline_validated_per_s'])} "
+                      f"validated/s ({num(g['baseline_wall_s'])} s wall, {num(g['baseline_cpu_s'])} CPU s); current "
+                      f"{num(g['validated'])} validated, {num(g['validated_per_s'])} validated/s ({num(g['wall_s'])} s, "
+                      f"{num(g['cpu_s'])} CPU s): {num(ratio)}× validated/s{same}."]  # fmt: skip
         if "dask_scaling" in g:  # bench.synthesis --runner dask: loopback clusters of each worker count
             walls = ", ".join(f"{n} worker{'s' if n != '1' else ''} {num(w)} s" for n, w in g["dask_wall_s"].items())
             lines += ["", f"On a `distributed` cluster (scheduler and worker processes started as on a real cluster, "

@@ -22,7 +22,9 @@ Per object x scale scene and grasp type, `n_inits` attempts run through the stag
 6. label: the evaluator's approach (pre-grasp -> grasp -> squeeze) is run once in the test scene
    and the contacts that carry load (> `label_force` N) at the squeezed state must satisfy the
    type's rule, required *and* forbidden zones (`type_rules.py`: no palm in a pinch, tips for
-   Tripod, pads for Prismatic, ...); else the attempt is rejected, never relabelled;
+   Tripod, pads for Prismatic, ...); a power grasp that fails gets one more try with a squeeze
+   whose wrist presses the palm in (`palm_push`), and the squeeze that passed is the one stored;
+   else the attempt is rejected, never relabelled;
 7. evaluator: the foundation's judge (`evaluate_grasp_set`, 1 worker); only successes are kept.
    Every validated grasp also records which *other* types' rules its loaded contacts satisfy
    (`SynthesisResult.also_satisfies`, the yield report's overlap table).
