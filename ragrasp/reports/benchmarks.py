@@ -348,8 +348,9 @@ def funnel(records: list[dict]) -> str:
             rev = f" (commit `{g['baseline_commit']}`)" if g.get("baseline_commit") else ""
             same = (f", outputs identical: {num(g['identical_to_baseline'])}" if "identical_to_baseline" in g else "")
             ratio = g.get("validated_per_s_ratio", g.get("speedup"))
+            counted = f"{num(g['baseline_validated'])} validated, " if "baseline_validated" in g else ""
             lines += ["", f"Paired with the previous code{rev} on the same scenes in the same run: baseline "
-                      f"{num(g.get('baseline_validated', '–'))} validated, {num(g['baseline_validated_per_s'])} "
+                      f"{counted}{num(g['baseline_validated_per_s'])} "
                       f"validated/s ({num(g['baseline_wall_s'])} s wall, {num(g['baseline_cpu_s'])} CPU s); current "
                       f"{num(g['validated'])} validated, {num(g['validated_per_s'])} validated/s ({num(g['wall_s'])} s, "
                       f"{num(g['cpu_s'])} CPU s): {num(ratio)}× validated/s{same}."]  # fmt: skip
