@@ -177,27 +177,27 @@ def main(argv: list[str] | None = None) -> dict:
     init = (args.n_objects, args.object_seed, scales)
     if args.runner == "dask" or args.dask_address:
         return _dask(sids, args, init)
-    base = _run_baseline(args.baseline, [a for a in (argv if argv is not None else sys.argv[1:])]) if args.baseline else None
+    base = _run_baseline(args) if args.baseline else None
     results, wall = _run_phase("current path", sids, args, init)
     return _report(results, args.types, wall, base)
 
 
-def _run_baseline(checkout: Path, argv: list[str]) -> dict:
-    """DIR's own bench on the same arguments in a subprocess; its final JSON line (+ its commit)."""
-    rest, skip = [], False
-    for a in argv:  # our arguments minus --baseline DIR
-        if skip or a == "--baseline":
-            skip = not skip
-            continue
-        if not a.startswith("--baseline="):
-            rest.append(a)
-    # revisions before Dec 23 ran an in-process baseline of their own by default
-    if '"--no-baseline"' in (checkout / "ragrasp" / "bench" / "synthesis.py").read_text():
-        rest.append("--no-baseline")
+def _run_baseline(args) -> dict:
+    """The checkout ``args.baseline``'s own bench on the same scenes in a subprocess; its final JSON
+    line (+ its commit)."""
+    checkout = args.baseline
+    rest = ["--n-objects", str(args.n_objects), "--object-seed", str(args.object_seed),
+            "--scales", *map(str, args.scales), "--types", *map(str, args.types), "--n-inits", str(args.n_inits),
+            "--seed", str(args.seed), "--workers", str(args.workers)]  # fmt: skip
+    if args.limit is not None:
+        rest += ["--limit", str(args.limit)]
     env = {**os.environ, "PYTHONPATH": str(checkout.resolve())}
+    bench = [sys.executable, "-m", "ragrasp.bench.synthesis"]
+    usage = subprocess.run([*bench, "--help"], cwd=str(checkout), env=env, capture_output=True, text=True).stdout
+    if "--no-baseline" in usage:  # revisions before Dec 23 ran an in-process baseline of their own by default
+        rest.append("--no-baseline")
     print(f"baseline ({checkout}):", flush=True)
-    proc = subprocess.Popen([sys.executable, "-m", "ragrasp.bench.synthesis", *rest], cwd=str(checkout), env=env,
-                            stdout=subprocess.PIPE, text=True)  # fmt: skip
+    proc = subprocess.Popen([*bench, *rest], cwd=str(checkout), env=env, stdout=subprocess.PIPE, text=True)
     last = ""
     for line in proc.stdout:
         if line.lstrip().startswith("[") or line.startswith("throughput"):

@@ -92,11 +92,6 @@ def closure_errors(points: np.ndarray, normals: np.ndarray, mu: float, mu_t: flo
     return np.array([float(np.linalg.norm(gi @ _closure_coeffs(gi, reg))) for gi in g])
 
 
-def grasp_matrix(points, normals, center, mu: float = 0.6, mu_t: float = 0.02) -> np.ndarray:
-    """(6, 6K) wrench of each parameter: rows force (3) then torque (3)."""
-    return _wrench_matrix(*contact_basis(points, normals, center, mu, mu_t))
-
-
 def solve_contact_qp(points, normals, center=(0.0, 0.0, 0.0), mu: float = 0.6, mu_t: float = 0.02,
                      w_ext=None, reg: float = 1e-4) -> QPResult:
     """Solve the QP (module docstring) for K >= 1 contacts; normals point into the object.
