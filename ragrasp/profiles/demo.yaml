@@ -1,10 +1,10 @@
 # demo: the demo-scale run whose report is committed under docs/results/demo/ -- every stage (objects,
-# views, Stage 0, completion, Base and +Comp nflow, Stage I, Stage III + the four ablation rows, Fig. 5,
-# Stage II + Table 2 / Fig. 6) on 54 procedural objects x 2 scales = 108 scenes (18 held-out
-# objects), the six high-yield types of the gai profile. From empty storage: 68 min on 2 quiet cores
-# without diffusion (Dec 18), 88.5 min with it on 2 cores shared with a niced second run (Dec 19);
-# 4 scales (216 scenes) with 14 types and the demo preset's 2000-iteration schedule for three generators would be a 4-5 h run here. The diffusion baseline is trained next to
-# nflow so that Table 3 shows the GAI row next to both type-unconditioned baselines (paper Table 3).
+# views, Stage 0, completion, Base and +Comp nflow, diffusion, Stage I, Stage III + the four ablation rows,
+# Fig. 5, the flywheel's round 1, Stage II + Table 2 / Fig. 6) on 54 procedural objects x 2 scales = 108
+# scenes (18 held-out objects) and every templated grasp type (issue #23, item 3). Stage 0 runs 16
+# initialisations per (scene, type): at 8 only 7 of the 14 types reached 100 validated grasps on these
+# scenes, at 16 13 of 14 (Small Diameter, type 2, gets single digits: the set has no object thin enough).
+# Earlier runs with the six high-yield types only: 68 min from empty (Dec 18), 83 min (Dec 23, with diffusion).
 name: demo
 objects:
   source: procedural
@@ -22,13 +22,13 @@ evaluation:
   workers: 2
   grasps_per_task: 64
 synthesis:
-  types: [1, 6, 7, 8, 11, 26]
-  n_inits: 8
+  types: [1, 2, 3, 6, 7, 8, 9, 11, 13, 14, 16, 24, 26, 27]
+  n_inits: 16
   seed: 0
 learning:
   preset: demo
   methods: [nflow, diffusion]
-  train_overrides: {batch_size: 64, n_points: 512, max_iter: 1500, val_every: 250, val_batches: 2, ckpt_every: 250}
+  train_overrides: {batch_size: 64, n_points: 512, max_iter: 1500, val_every: 250, val_batches: 2, ckpt_every: 375}
   n_candidates: 100
   keep: 10
   # the +Comp nflow starts last (it waits for the completion net) and mostly trains alone: 2 torch
@@ -39,7 +39,8 @@ completion:
   batch_size: 16
   n_partial: 512
 stage1:
-  n_pred: 16
+  # 8 per (training scene, type): with 14 types that is 8,064 attempts per round (6,912 with six types at 16)
+  n_pred: 8
   candidates_factor: 10
 stage3:
   # 3 retrieved latents + jittered fill (sigma 0.25, the Stage3Config default): the highest GSR of seven
@@ -48,6 +49,9 @@ stage3:
   # docs/results/history.md). fill / jitter: the Stage3Config defaults.
   n_retr: 3
   bootstrap: 1000
+  # Fig. 5 on the two types it used with six types (its default, the first two types, would now be
+  # Small Diameter, which Stage 0 cannot fill)
+  fig5_types: [1, 6]
 stage2:
   selector: {max_iter: 1000, val_fraction: 0.0}
 # Stage I+ (the data flywheel, issue #23 item 4): the Base and +Comp nflows retrained from scratch on
