@@ -27,7 +27,7 @@ from flows.evaluate import evaluate_stage
 from flows.das import stage2_stage
 from flows.gai import stage1_stage, stage3_stage
 from ragrasp.gai.ablation import GAI
-from flows.learning import COMP_METHOD, learning_stage
+from flows.learning import COMP_METHOD, finish_learning, start_learning
 from flows.perception import chunks, submit_views
 from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
@@ -72,14 +72,20 @@ def full_pipeline_run(profile: str = "tiny") -> dict:
             summary["stage0"] = dataset_stage(prof, scene_ids)
         print(f"stage 0 ({prof.dataset.source}): {summary['stage0']} -> {prof.dataset_root}")
     if builds_dataset(prof) and prof.learning.enabled:
-        with clock.stage("training + table 3"):
-            trained = learning_stage(prof, views)
+        with clock.stage("training"):
+            trained = start_learning(prof, views)
+        s1 = None
+        if trained:
+            # Stage I needs only the +Comp checkpoint: it runs on the cores the held-out evaluations
+            # (Table 3) leave free, and this stage's clock stops when both are done
+            with clock.stage("stage I + table 3"):
+                if COMP_METHOD in trained.checkpoints and prof.stage1.enabled:
+                    s1 = stage1_stage(prof, trained)
+                finish_learning(prof, trained)
         summary["table3"] = str(trained.table3) if trained else None
         if trained:
             print(trained.table3.read_text())
-        if trained and COMP_METHOD in trained.checkpoints and prof.stage1.enabled:
-            with clock.stage("stage I"):
-                s1 = stage1_stage(prof, trained)
+        if s1 is not None:
             summary["stage1"] = {"succ_root": str(s1.succ_root), "ledger": str(s1.ledger)}
             if prof.stage3.enabled:
                 with clock.stage("stage III + ablation"):

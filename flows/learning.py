@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from prefect import flow
-from prefect.futures import as_completed
+from prefect.futures import PrefectFuture, as_completed
 
 from flows.api import start
 from flows.perception import submit_views
@@ -41,6 +41,7 @@ class LearningRun:
     per_type: dict[str, Path] = field(default_factory=dict)  # per-type tables per method (Table 3)
     completion: Path | None = None
     table3: Path | None = None
+    evaluations: dict[str, PrefectFuture] = field(default_factory=dict)  # held-out evaluations in flight
 
 
 def train_configs(prof: Profile) -> dict[str, TrainConfig]:
@@ -62,6 +63,16 @@ def learning_stage(prof: Profile, views: Sequence) -> LearningRun | None:
     ``views``: the render-views futures (or states) the training reads its clouds from. They are an
     explicit upstream (``wait_for``) of every training task, so the dependency shows in the flow and
     training never renders views itself."""
+    run = start_learning(prof, views)
+    return finish_learning(prof, run) if run is not None else None
+
+
+def start_learning(prof: Profile, views: Sequence) -> LearningRun | None:
+    """`learning_stage` up to the trained checkpoints: it returns once every model is trained, with
+    the held-out evaluations still running (``run.evaluations``), so that work which needs only the
+    checkpoints (Stage I) takes the cores they leave free; `finish_learning` collects them. In the
+    Dec 23 all-types demo run, the +Comp flow's 18-min held-out evaluation ran alone on one of the two
+    cores while Stage I waited for it (issue #23, item 5)."""
     cfg = prof.learning
     configs = train_configs(prof)
     base = next(iter(configs.values()))
@@ -98,13 +109,18 @@ def learning_stage(prof: Profile, views: Sequence) -> LearningRun | None:
         evals[m] = t.evaluate_model.submit(f, spec=spec, mode=modes[m], objects_cfg=prof.objects,
                                            protocol=prof.evaluation.protocol, out_dir=out / m.replace("+", "_") / "eval",
                                            data_key=data_key)  # fmt: skip
-    evals = {m: evals[m] for m in ckpts}  # the methods' order, not their finishing order
-    done = {m: f.result() for m, f in evals.items()}
+    run.evaluations = {m: evals[m] for m in ckpts}  # the methods' order, not their finishing order
     run.checkpoints = {m: f.result() for m, f in ckpts.items()}
+    run.completion = completion.result() if completion is not None else None
+    return run
+
+
+def finish_learning(prof: Profile, run: LearningRun) -> LearningRun:
+    """Wait for `start_learning`'s held-out evaluations; their per-grasp results and Table 3."""
+    done = {m: f.result() for m, f in run.evaluations.items()}
     run.results = {m: r[1] for m, r in done.items()}
     run.per_type = {m: r[0] for m, r in done.items()}
-    run.completion = completion.result() if completion is not None else None
-    run.table3 = report_table3(run.per_type, out, f"{prof.name} models")
+    run.table3 = report_table3(run.per_type, prof.run_dir / "models", f"{prof.name} models")
     return run
 
 

@@ -129,9 +129,9 @@ class LearningConfig(BaseModel):
     n_candidates: int = Field(100, ge=1)
     keep: int = Field(10, ge=1)
     mode: Literal["base", "completion"] = "base"
-    # torch threads of round 0's +Comp training. It waits for the completion net, so it starts last and
-    # mostly runs alone after the other models and their held-out evaluations: with 1 thread a core of
-    # two sat idle for ~25 min of the demo (issue #23, item 5). Fixed per profile (`TrainSettings.threads`).
+    # torch threads of round 0's +Comp training. It waits for the completion net, so it starts last; more
+    # than one thread pays only while it trains alone: next to a running evaluation two threads on one
+    # free core were 3x slower than one (the demo's profile notes). Fixed per profile (`TrainSettings.threads`).
     comp_threads: int = Field(1, ge=1, le=64)
 
 

@@ -80,7 +80,7 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
 
     from flows.das import stage2_stage
     from flows.gai import stage1_stage, stage3_stage
-    from flows.learning import COMP_METHOD, learning_stage
+    from flows.learning import COMP_METHOD, finish_learning, start_learning
     from flows.perception import submit_views
     from flows.stage0 import synthesis_stage
     from ragrasp.gai.collect import read_ledger
@@ -95,17 +95,27 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
         views = submit_views(prof, scenes)
         [f.result() for f in views]
         summary = synthesis_stage(prof, scenes)
-        run = learning_stage(prof, views)
+        run = start_learning(prof, views)  # the full pipeline's order: Stage I next to Table 3's evaluations
+        pending = set(run.evaluations) if not run.results else set()
         s1 = stage1_stage(prof, run)
+        finish_learning(prof, run)
         s3 = stage3_stage(prof, run, s1)
         s2 = stage2_stage(prof, run, s1, Path(s3["results"]["Base+Comp+Data+Ret"]))
-        return summary, run, s1, s3, s2, get_run_context().flow_run.id
+        return summary, run, s1, s3, s2, get_run_context().flow_run.id, pending
 
-    summary, run, s1, s3, s2, flow_run_id = stages()
+    summary, run, s1, s3, s2, flow_run_id, pending = stages()
     # training's clouds are a visible upstream: every train task waited on the render-views runs
     with get_client(sync_client=True) as client:
         trains = client.read_task_runs(task_run_filter=TaskRunFilter(name=TaskRunFilterName(like_="train-model")))
         renders = client.read_task_runs(task_run_filter=TaskRunFilter(name=TaskRunFilterName(like_="render-views")))
+        evals = client.read_task_runs(task_run_filter=TaskRunFilter(name=TaskRunFilterName(like_="evaluate-model")))
+        collects = client.read_task_runs(task_run_filter=TaskRunFilter(name=TaskRunFilterName(like_="stage1-collect")))
+    # start_learning hands back the checkpoints with every held-out evaluation still to collect, and
+    # Stage I starts while the last of them (the +Comp model's, submitted last) still runs (issue #23 item 5)
+    assert pending == {"nflow", COMP_METHOD}
+    last_eval_end = max(e.end_time for e in evals if e.flow_run_id == flow_run_id)
+    first_collect = min(c.start_time for c in collects if c.flow_run_id == flow_run_id)
+    assert first_collect < last_eval_end, (first_collect, last_eval_end)
     render_ids = {r.id for r in renders if r.flow_run_id == flow_run_id}
     mine = [t for t in trains if t.flow_run_id == flow_run_id]
     assert len(mine) == 2  # nflow and the +Comp nflow

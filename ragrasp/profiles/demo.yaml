@@ -31,9 +31,10 @@ learning:
   train_overrides: {batch_size: 64, n_points: 512, max_iter: 1500, val_every: 250, val_batches: 2, ckpt_every: 375}
   n_candidates: 100
   keep: 10
-  # the +Comp nflow starts last (it waits for the completion net) and mostly trains alone: 2 torch
-  # threads, 0.364 s vs 0.449 s per iteration of this preset on 1 (Dec 23, quiet 2-core box, best of 3)
-  comp_threads: 2
+  # the +Comp nflow on one torch thread (the default): on 2 it took 0.364 s vs 0.449 s per iteration
+  # alone on a quiet box, but in the all-types demo run (Dec 23, d430c81) it shared the cores with the
+  # other models' held-out evaluations for most of its run and took 1.4 s per iteration (two threads
+  # waiting on each other on one free core), 0.49 s only once alone: 28 min for 1500 iterations
 completion:
   steps: 1200
   batch_size: 16
