@@ -74,7 +74,8 @@ def _gai_label(row: dict) -> str:
 def readme_results(root: Path = ROOT) -> str:
     """Table 4 and Table 2 headline rows of the committed demo report, with 95 % object-bootstrap intervals."""
     t4 = {r["method"]: r for r in pq.read_table(root / DEMO / "table4.parquet").to_pylist()}
-    paired = pq.read_table(root / DEMO / "table4_paired.parquet").to_pylist()[0]
+    pairs = {r["pair"]: r for r in pq.read_table(root / DEMO / "table4_paired.parquet").to_pylist()}
+    paired = pairs["gai_vs_base"]
     t2 = {r["method"]: r for r in pq.read_table(root / DEMO / "table2.parquet").to_pylist()}
     n_obj = t4["Base"]["n_objects"]
     lines = [f"Table 4 (GAI ablation), {n_obj} held-out objects, {t4['Base']['n_grasps']} grasps per row:", "",
@@ -84,6 +85,10 @@ def readme_results(root: Path = ROOT) -> str:
     lines += ["", f"Paired per-object difference GAI − Base: **{paired['mean']:+.1f} points** "
                   f"[{paired['lo']:+.1f}, {paired['hi']:+.1f}]; GAI / Base = "
                   f"{t4['Base+Comp+Data+Ret']['gsr'] / t4['Base']['gsr']:.2f}×.", ""]  # fmt: skip
+    round1 = [f"{name} **{pairs[k]['mean']:+.1f} points** [{pairs[k]['lo']:+.1f}, {pairs[k]['hi']:+.1f}]"
+              for k, name in (("gai1_vs_gai", "GAI₁ − GAI"), ("base1_vs_base", "Base₁ − Base")) if k in pairs]
+    if round1:
+        lines += ["Flywheel (a second round on Stage 0 ∪ D^succ), paired per object: " + "; ".join(round1) + ".", ""]
     lines += [f"Table 2 (type-conditioned, DAS), {t2['single']['n_objects']} held-out objects:", "",
               "| selector | GSR % [95 % CI] | D % | types / object |", "|---|---|---|---|"]  # fmt: skip
     picked = [(m, _selector_label(m)) for m in t2 if m.startswith(("das_div_tau", "das_succ_tau"))]
