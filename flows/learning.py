@@ -71,7 +71,7 @@ def start_learning(prof: Profile, views: Sequence) -> LearningRun | None:
     """`learning_stage` up to the trained checkpoints: it returns once every model is trained, with
     the held-out evaluations still running (``run.evaluations``), so that work which needs only the
     checkpoints (Stage I) takes the cores they leave free; `finish_learning` collects them. In the
-    Dec 23 all-types demo run, the +Comp flow's 18-min held-out evaluation ran alone on one of the two
+    Dec 23 all-types demo run, the +Comp flow's 9-min held-out evaluation ran alone on one of the two
     cores while Stage I waited for it (issue #23, item 5)."""
     cfg = prof.learning
     configs = train_configs(prof)

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
+from ragrasp.gai.ablation import BASE1, GAI1
 from ragrasp.atomic import write_text
 from ragrasp.reports import benchmark_records, benchmarks
 
@@ -48,8 +49,8 @@ TEST_PAIRS = (("paired", "GAI − Base"), ("gai_vs_comp", "GAI − +Comp"), ("ga
 #: Table 4 rows shown in the README, in the paper's order, with the labels used there.
 TABLE4_ROWS = (("Base", "Base"), ("Base+Comp", "+Comp"), ("Base+Comp+Ret", "+Comp+Ret (Stage 0 grasps)"),
                ("Base+Comp+Data+Ret", None),  # None: the GAI row, named by its setting
-               ("Base (round 1)", "Base₁ (flywheel: retrained on Stage 0 ∪ D^succ)"),
-               ("Base+Comp+Data+Ret (round 1)", "GAI₁ (flywheel: round-1 +Comp, retrieving from D^succ₁)"))  # fmt: skip
+               (BASE1, "Base₁ (flywheel: retrained on Stage 0 ∪ D^succ)"),
+               (GAI1, "GAI₁ (flywheel: round-1 +Comp, retrieving from D^succ₁)"))  # fmt: skip
 #: Table 2 rows shown in the README (the validation-chosen operating points are found by prefix).
 TABLE2_ROWS = (("single", "single-label classifier"), ("random", "random type"), ("oracle", "oracle (upper bound)"))
 
