@@ -20,7 +20,7 @@ from prefect import flow
 
 from flows.api import start
 from flows.collect import Stage1Outputs, collect_stage, gai_dir, sample_spec
-from flows.flywheel import flywheel_stage
+from flows.flywheel import finish_round1, flywheel_stage, start_round1
 from flows.learning import COMP_METHOD, LearningRun, learning_stage, training_views
 from flows.perception import submit_views
 from flows.progress import gather
@@ -45,6 +45,8 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     cfg = prof.stage3
     ckpt = run.checkpoints[COMP_METHOD]
     t = stage_tasks(prof.root)
+    # Stage I+ first: its +Comp₁ training heads Stage III's longest chain (`flows.flywheel`'s docstring)
+    round1 = start_round1(prof, run, s1) if prof.flywheel.enabled else None
     spec = sample_spec(prof, run.held_out, run.types)
     samples = {
         GT_RET: t.gai_sample.submit(ckpt, s1.index, bank_root=prof.dataset_root, spec=spec, cfg=cfg,
@@ -55,12 +57,14 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
     evals = {m: t.evaluate_samples.submit(f, run.held_out, prof.objects, prof.evaluation.protocol,
                                           out / f"results_{m.replace('+', '_').lower()}.parquet")
              for m, f in samples.items()}  # fmt: skip
-    # Stage I+ (flywheel) is wired here, after round 0's rows are submitted, so they evaluate meanwhile
-    round1 = flywheel_stage(prof, run, s1) if prof.flywheel.enabled else None
+    if round1 is not None:  # the rest of round 1, while round 0's rows evaluate; Fig. 5 fills in behind it
+        flywheel_stage(prof, run, s1, round1)
+    fig5 = fig5_points(prof, run, s1) if cfg.fig5 else None
     results = {BASE: run.results["nflow"], BASE_COMP: run.results[COMP_METHOD]}
     results.update(zip(evals, gather(list(evals.values()), f"{prof.name} stage III evaluation", unit="methods")))
     fractions = {m: f.result()[1] for m, f in samples.items()}
     if round1 is not None:
+        finish_round1(prof, s1, round1)
         results.update(round1.results)
         fractions[GAI1] = round1.retrieved_fraction
     table = table4_task(results, out, cfg, f"{prof.name} GAI ablation (paper Table 4)", prof.learning.n_candidates)
@@ -73,13 +77,14 @@ def stage3_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> dict:
                "results": {m: str(p) for m, p in results.items()}}  # fmt: skip
     if round1 is not None:
         summary["round1"] = {**round1.summary, "paired": table["round1_paired"]}
-    if cfg.fig5:
-        summary["fig5"] = fig5_stage(prof, run, s1)
+    if fig5 is not None:
+        summary["fig5"] = fig5_report(prof, fig5)
     return summary
 
 
-def fig5_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> str | None:
-    """+Comp with and without GAI at every training snapshot of the +Comp run (same evaluation each)."""
+def fig5_points(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> list | None:
+    """+Comp with and without GAI at every training snapshot of the +Comp run (same evaluation each),
+    submitted: (step, method, verdicts future) per point, for `fig5_report`; None with < 2 snapshots."""
     snaps = list_snapshots(run.checkpoints[COMP_METHOD].parent)
     if len(snaps) < 2:
         print(f"fig5: skipped ({len(snaps)} training snapshots)")
@@ -99,7 +104,12 @@ def fig5_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs) -> str | None
             verdicts = t.evaluate_samples.submit(fut, run.held_out, prof.objects, prof.evaluation.protocol,
                                                  out / f"results_{tag}_{step:06d}.parquet")  # fmt: skip
             points.append((step, method, verdicts))
-    return str(fig5_task([(s, m, f.result()) for s, m, f in points], out, cfg))
+    return points
+
+
+def fig5_report(prof: Profile, points: list) -> str:
+    """Fig. 5 from `fig5_points`' evaluations (waits for them)."""
+    return str(fig5_task([(s, m, f.result()) for s, m, f in points], gai_dir(prof) / "fig5", prof.stage3))
 
 
 def trained_run(prof: Profile) -> LearningRun:

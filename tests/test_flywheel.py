@@ -170,15 +170,21 @@ def test_flywheel_round_in_a_flow(prefect_harness, tiny_profile_yaml):
     from ragrasp.models.checkpoints import load_checkpoint
     from ragrasp.models.sampling import parse_scene_id
     from ragrasp.objects.ids import object_ids
-    from tests.chain import run_to_stage3
+    from tests.chain import run_to_stage3, task_runs
     from tests.test_stage_flows import OVERRIDES
 
     prof = load_profile(tiny_profile_yaml, {**OVERRIDES, "stage1": {"n_pred": 4, "candidates_factor": 2},
                                             "stage3": {"bootstrap": 20, "fig5": False}, "stage2": {"enabled": False},
                                             "flywheel": {"enabled": True}})  # fmt: skip
 
-    _, run, s1, s3 = run_to_stage3(prof)
+    _, run, s1, s3, flow_run_id = run_to_stage3(prof)
     out = round1_dir(prof)
+    # Stage III's longest chain starts first: a round-1 training (the +Comp₁ one, submitted before round 0's
+    # rows) starts before any of round 0's Stage III evaluations ends, not behind them (issue #23 item 5)
+    collect0 = min(r.start_time for r in task_runs(flow_run_id, "stage1-collect"))
+    round1_trains = [r for r in task_runs(flow_run_id, "train-model") if r.start_time > collect0]
+    first_eval_end = min(r.end_time for r in task_runs(flow_run_id, "evaluate-samples"))
+    assert len(round1_trains) == 2 and min(r.start_time for r in round1_trains) < first_eval_end
     held = {parse_scene_id(s)[0] for s in run.held_out}
     test_ids = set(object_ids(prof.test_objects))
     # D^succ: training scenes only

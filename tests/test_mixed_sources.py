@@ -37,7 +37,7 @@ def test_procedural_and_random_urdf_objects_train_and_retrieve_together(prefect_
     tiny_profile_yaml.write_text("".join(line for line in text if not line.startswith("objects:")) + MIXED_OBJECTS)
     prof = load_profile(tiny_profile_yaml, {k: v for k, v in OVERRIDES.items() if k != "objects"})
 
-    scenes, run, s1, s3 = run_to_stage3(prof)
+    scenes, run, s1, s3, _ = run_to_stage3(prof)
     objects = {parse_scene_id(s)[0] for s in scenes}
     assert objects == {"box_000", "capsule_001", "random_urdf_000", "random_urdf_001"}
     assert sorted(list_shards(prof.dataset_root)) == sorted(scenes)
