@@ -108,6 +108,30 @@ def test_readme_test_set_block_shows_the_read_count_and_each_settings_first_read
     assert "1.20×" in text and "not met)" in text  # read 3: 24 / 20, paired interval [-1, +9]
 
 
+def test_readme_test_set_block_shows_the_flywheel_rows_of_a_read_that_has_them(tmp_path):
+    """A read of a flywheel run (Base₁ / GAI₁ in its figures) shows both rows and GAI₁ − GAI, Base₁ − Base;
+    a read without them shows neither."""
+    _copy_docs(tmp_path)
+    plain, fly = _test_figures(31.0), _test_figures(33.0)
+    for k, g in (("base1", 27.0), ("gai1", 38.5)):
+        fly[f"{k}_gsr"], fly[f"{k}_gsr_ci"] = g, [g - 4.0, g + 4.0]
+    for k, d in (("gai1_vs_gai", 5.5), ("base1_vs_base", 7.0)):
+        fly[f"{k}_diff"], fly[f"{k}_ci_low"], fly[f"{k}_ci_high"] = d, d - 2.0, d + 2.0
+    reads = [("A" * 12, plain), ("B" * 12, fly)]
+    (tmp_path / docs_sync.TEST_LEDGER).write_text("".join(json.dumps(
+        {"date": "2026-12-24T03:00:00+00:00", "commit": "abc1234", "profile": "demo", "profile_hash": h,
+         "figures": f}) + "\n" for h, f in reads))  # fmt: skip
+    docs_sync.sync(tmp_path)
+    text = (tmp_path / "README.md").read_text()
+    before_b, setting_b = text.split("Setting `BBBBBBBBBB`")
+    setting_a = before_b.split("Setting `AAAAAAAAAA`")[1]
+    assert "Base₁" not in setting_a and "GAI₁" not in setting_a
+    block_b = setting_b.split("<!-- /docs_sync:testset -->")[0]
+    assert "| Base₁ (flywheel: retrained on Stage 0 ∪ D^succ) | 27.0 [23.0, 31.0] |" in block_b
+    assert "| GAI₁ (flywheel: round-1 +Comp, retrieving from D^succ₁) | 38.5 [34.5, 42.5] |" in block_b
+    assert "GAI₁ − GAI **+5.5** [+3.5, +7.5]" in block_b and "Base₁ − Base **+7.0** [+5.0, +9.0]" in block_b
+
+
 def _copy_docs(tmp_path: Path) -> Path:
     """README.md and docs/ copied to a scratch root (the committed files are never touched)."""
     for rel in ("README.md", "docs"):

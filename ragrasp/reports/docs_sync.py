@@ -45,6 +45,10 @@ TEST_ROWS = (("base", "Base"), ("base_comp", "+Comp"), ("gt_ret", "+Comp+Ret (St
 #: Paired differences shown (JSON prefix, label).
 TEST_PAIRS = (("paired", "GAI − Base"), ("gai_vs_comp", "GAI − +Comp"), ("gai_vs_gt_ret", "GAI − dataset retrieval"),
               ("gai_vs_paper", "GAI − paper GAI"))  # fmt: skip
+#: The flywheel's rows and pairs, shown for a read that has them (a run with ``flywheel.enabled``).
+TEST_ROUND1_ROWS = (("base1", "Base₁ (flywheel: retrained on Stage 0 ∪ D^succ)"),
+                    ("gai1", "GAI₁ (flywheel: round-1 +Comp, retrieving from D^succ₁)"))  # fmt: skip
+TEST_ROUND1_PAIRS = (("gai1_vs_gai", "GAI₁ − GAI"), ("base1_vs_base", "Base₁ − Base"))
 
 #: Table 4 rows shown in the README, in the paper's order, with the labels used there.
 TABLE4_ROWS = (("Base", "Base"), ("Base+Comp", "+Comp"), ("Base+Comp+Ret", "+Comp+Ret (Stage 0 grasps)"),
@@ -112,13 +116,14 @@ def _test_read(entry: dict, k: int, n: int) -> list[str]:
     lines = [f"Setting `{entry['profile_hash'][:10]}` (commit `{(entry['commit'] or '?')[:7]}`, {entry['date'][:10]}; read {k} of {n}): "
              f"{f['n_test_objects']} test objects, {f['n_test_scenes']} scenes.", "",
              "| row | GSR % [95 % CI] |", "|---|---|"]  # fmt: skip
-    for key, label in TEST_ROWS:
+    round1 = "gai1_gsr" in f
+    for key, label in TEST_ROWS + (TEST_ROUND1_ROWS if round1 else ()):
         lo, hi = f[f"{key}_gsr_ci"]
         name = label or f[f"{key}_label"]
         lines.append(f"| {name} | {f[f'{key}_gsr']:.1f} [{lo:.1f}, {hi:.1f}] |")
     lines += ["", "Paired per-object differences (points, 95 % interval): " + "; ".join(
         f"{label} **{f[f'{key}_diff']:+.1f}** [{f[f'{key}_ci_low']:+.1f}, {f[f'{key}_ci_high']:+.1f}]"
-        for key, label in TEST_PAIRS) + "."]  # fmt: skip
+        for key, label in TEST_PAIRS + (TEST_ROUND1_PAIRS if round1 else ())) + "."]  # fmt: skip
     met = f["gain_rel"] is not None and f["gain_rel"] >= 1.3 and f["paired_ci_low"] > 0
     lines += ["", f"GAI / Base = {f['gain_rel']:.2f}× (target ≥ 1.3× with the paired interval above 0: "
                   f"{'met' if met else 'not met'}); GAI − +Comp above 0: {'yes' if f['gai_vs_comp_ci_low'] > 0 else 'no'}."]
