@@ -36,8 +36,10 @@ def test_flywheel_is_off_by_default_and_left_out_of_the_profile_hash(tiny_profil
     assert on.stage1 == prof.stage1 and on.stage3 == prof.stage3 and on.learning == prof.learning
 
 
-def test_demo_turns_the_flywheel_on():
-    assert load_profile("demo").flywheel.enabled
+def test_the_flywheel_runs_in_ci_but_not_in_the_demo_chain():
+    """tiny (CI) exercises Stage I+ on every run; demo leaves it off (its 2-core time target; the flywheel
+    was measured once, switched on, in the d430c81 run)."""
+    assert load_profile("tiny").flywheel.enabled and not load_profile("demo").flywheel.enabled
 
 
 @pytest.mark.parametrize("section, words", [

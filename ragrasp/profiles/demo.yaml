@@ -1,6 +1,6 @@
 # demo: the demo-scale run whose report is committed under docs/results/demo/ -- every stage (objects,
 # views, Stage 0, completion, Base and +Comp nflow, diffusion, Stage I, Stage III + the four ablation rows,
-# Fig. 5, the flywheel's round 1, Stage II + Table 2 / Fig. 6) on 54 procedural objects x 2 scales = 108
+# Fig. 5, Stage II + Table 2 / Fig. 6) on 54 procedural objects x 2 scales = 108
 # scenes (18 held-out objects) and every templated grasp type (issue #23, item 3). Stage 0 runs 16
 # initialisations per (scene, type): at 8 only 7 of the 14 types reached 100 validated grasps on these
 # scenes, at 16 13 of 14 (Small Diameter, type 2, gets single digits: the set has no object thin enough).
@@ -55,12 +55,13 @@ stage3:
   fig5_types: [1, 6]
 stage2:
   selector: {max_iter: 1000, val_fraction: 0.0}
-# Stage I+ (the data flywheel, issue #23 item 4): the Base and +Comp nflows retrained from scratch on
-# Stage 0 ∪ D^succ, Stage I once more with the round-1 +Comp model, and Table 4's Base₁ / GAI₁ rows with
-# their paired differences to round 0 (and the same two rows on the test set). Costs about one more
-# nflow training pair and one more Stage I.
+# Stage I+ (the data flywheel, issue #23 item 4: Base / +Comp nflows retrained from scratch on Stage 0 ∪
+# D^succ, Stage I once more, Table 4's Base₁ / GAI₁ rows) is off here: it was measured once, switched on,
+# in the run at d430c81 (held-out and test-set rows in the README). With it the chain's work is about 278
+# CPU-minutes, 139 min of both cores (the demo's target is 120 min on 2 cores); it adds about 78. To run
+# it, copy this file, set `flywheel: {enabled: true}` and a new `name` (its own run folder).
 flywheel:
-  enabled: true
+  enabled: false
 # The test set, read only by `python -m ragrasp.bench.test --profile demo` (every read is a line of
 # docs/results/demo/test_ledger.jsonl): 18 objects of a fresh procedural seed under 'test_s1_' ids, plus
 # five real household meshes shipped in the pybullet wheel (bunny, duck, mug, teddy, soccer ball; the
