@@ -217,6 +217,9 @@ def test_record_shows_a_benchmarks_own_output_form(tmp_path):
     assert "| 1 Large Diameter | 4 | 1 | 25.0 / 25 | 75.0 / 50 |" in page
     assert "| all | 4 | 1 | 25.0 / 25 | 75.0 / 50 |" in page and "validated/s ≥ 2: 0.5, **not met**" in page
     assert "`python -m ragrasp.bench.sampler`: `grasps_per_s` 999.5." in page
+    readme = (root / "README.md").read_text()  # the README's performance section: the newest record, pooled
+    assert "1 validated of 4 attempts, **0.5 validated/s**; 0 of 1 types with ≥ 100 validated." in readme
+    assert "| share of wall time % | 25.0 | 75.0 |" in readme and "| share of attempts rejected % | 25 | 50 |" in readme
     assert docs_sync.check(root) == []
 
 

@@ -377,6 +377,30 @@ def funnel(records: list[dict]) -> str:
     return "\n".join(lines).strip()
 
 
+def funnel_summary(records: list[dict]) -> str:
+    """The newest funnel printed by ``ragrasp.bench.synthesis``, pooled over types, for the README's
+    performance section: where Stage 0's time goes and where its attempts die, in four lines (the page
+    docs/performance.md keeps every record, per type)."""
+    printed = [r for r in _of(records, "synthesis_funnel") if "stage_seconds_share" in r["figures"]]
+    if not printed:
+        return "No Stage 0 funnel is recorded yet (`python -m ragrasp.bench.synthesis`, then `--record`)."
+    r = printed[-1]
+    g = r["figures"]
+    stages, rows = _funnel_rows(g)
+    total = rows["all"]
+    paired = (f" (the previous code on the same scenes in the same run: {num(g['baseline_validated_per_s'])}, "
+              f"{num(g['validated_per_s_ratio'])}×)" if "validated_per_s_ratio" in g else "")  # fmt: skip
+    scenes = f", {num(g['scenes'])} scenes" if "scenes" in g else ""
+    return "\n".join([
+        f"`{r['command'].split(' --')[0]}` ({when(r)}{scenes}): {num(total['validated'])} "
+        f"validated of {num(total['attempts'])} attempts, **{num(g['validated_per_s'])} validated/s**{paired}; "
+        f"{num(g['types_with_100'])} of {len(rows) - 1} types with ≥ 100 validated.", "",
+        "| all types | " + " | ".join(s.replace("_", " ") for s in stages) + " |", "|---" * (len(stages) + 1) + "|",
+        "| share of wall time % | " + " | ".join(num(total[s][0]) for s in stages) + " |",
+        "| share of attempts rejected % | " + " | ".join(num(total[s][1]) for s in stages) + " |",
+    ])  # fmt: skip
+
+
 def measured(records: list[dict]) -> str:
     def grasp_early(r: dict) -> str:
         f = r["figures"]

@@ -182,6 +182,7 @@ def _bench_block(render: Callable[[list[dict]], str]) -> Callable[[Path], str]:
 BLOCKS: dict[str, tuple[Path, Callable[[Path], str]]] = {
     "results": (Path("README.md"), readme_results),
     "testset": (Path("README.md"), readme_testset),
+    "performance": (Path("README.md"), _bench_block(benchmarks.funnel_summary)),
     "history": (Path("docs/results/history.md"), history_table),
     **{name: (Path("docs/performance.md"), _bench_block(r)) for name, r in benchmarks.RENDERERS.items()},
 }
