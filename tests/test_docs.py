@@ -94,23 +94,28 @@ def test_readme_test_set_block_shows_the_read_count_and_each_settings_first_read
     of setting A that came out better must not replace A's first figures)."""
     _copy_docs(tmp_path)
     ledger = tmp_path / docs_sync.TEST_LEDGER
-    reads = [("A" * 12, 31.0), ("A" * 12, 47.0), ("B" * 12, 24.0)]
-    ledger.write_text("".join(json.dumps({"date": "2026-12-23T12:00:00+00:00", "commit": "abc1234", "profile": "demo",
-                                          "profile_hash": h, "figures": _test_figures(g)}) + "\n" for h, g in reads))
+    reads = [("A" * 12, 31.0, "0.5"), ("A" * 12, 47.0, "0.5"), ("B" * 12, 24.0, "0.9")]
+    das = {"gsr": 50.0, "gsr_lo": 40.0, "gsr_hi": 60.0, "d": 40.0, "types_per_object": 3.5}
+    lines = [{"date": "2026-12-23T12:00:00+00:00", "commit": "abc1234", "profile": "demo", "profile_hash": h,
+              "figures": {**_test_figures(g), "selectors": {f"das_div_tau{tau}": das}}} for h, g, tau in reads]
+    ledger.write_text("".join(json.dumps(line) + "\n" for line in lines))
     assert docs_sync.check(tmp_path) == ["README.md"]
     docs_sync.sync(tmp_path)
     text = (tmp_path / "README.md").read_text()
     assert "read 3 time(s)** (2 setting(s)" in text
-    assert "| GAI (3 retrieved + jittered fill, σ 0.25) | 31.0 [26.0, 36.0] |" in text
-    assert "| GAI (3 retrieved + jittered fill, σ 0.25) | 24.0 [19.0, 29.0] |" in text
-    assert "| GAI (3 retrieved + jittered fill, σ 0.25) | 47.0 [" not in text
-    assert "1.55×" in text and "met)" in text  # read 1: 31 / 20, paired interval [+6, +16] above 0
-    assert "1.20×" in text and "not met)" in text  # read 3: 24 / 20, paired interval [-1, +9]
+    assert "| | read 1 | read 3 |" in text  # the settings side by side, read 2 (A again) nowhere
+    assert "| GAI (3 retrieved + jittered fill, σ 0.25) | 31.0 [26.0, 36.0] | 24.0 [19.0, 29.0] |" in text
+    assert "47.0 [" not in text
+    # read 1: 31 / 20, paired interval [+6, +16] above 0; read 3: 24 / 20, paired interval [-1, +9]
+    assert "| GAI / Base (target ≥ 1.3×, paired interval above 0) | 1.55×, met | 1.20×, not met |" in text
+    # each read's validation-chosen τ differs: one row per objective, τ in the cell
+    assert ("| Table 2: DAS, τ chosen on validation (div) | 50.0 [40.0, 60.0] (D 40.0, 3.50 types/object, τ = 0.5) "
+            "| 50.0 [40.0, 60.0] (D 40.0, 3.50 types/object, τ = 0.9) |") in text  # fmt: skip
 
 
 def test_readme_test_set_block_shows_the_flywheel_rows_of_a_read_that_has_them(tmp_path):
     """A read of a flywheel run (Base₁ / GAI₁ in its figures) shows both rows and GAI₁ − GAI, Base₁ − Base;
-    a read without them shows neither."""
+    a read without them shows "–" in those rows."""
     _copy_docs(tmp_path)
     plain, fly = _test_figures(31.0), _test_figures(33.0)
     for k, g in (("base1", 27.0), ("gai1", 38.5)):
@@ -123,13 +128,11 @@ def test_readme_test_set_block_shows_the_flywheel_rows_of_a_read_that_has_them(t
          "figures": f}) + "\n" for h, f in reads))  # fmt: skip
     docs_sync.sync(tmp_path)
     text = (tmp_path / "README.md").read_text()
-    before_b, setting_b = text.split("Setting `BBBBBBBBBB`")
-    setting_a = before_b.split("Setting `AAAAAAAAAA`")[1]
-    assert "Base₁" not in setting_a and "GAI₁" not in setting_a
-    block_b = setting_b.split("<!-- /docs_sync:testset -->")[0]
-    assert "| Base₁ (flywheel: retrained on Stage 0 ∪ D^succ) | 27.0 [23.0, 31.0] |" in block_b
-    assert "| GAI₁ (flywheel: round-1 +Comp, retrieving from D^succ₁) | 38.5 [34.5, 42.5] |" in block_b
-    assert "GAI₁ − GAI **+5.5** [+3.5, +7.5]" in block_b and "Base₁ − Base **+7.0** [+5.0, +9.0]" in block_b
+    assert "| setting, commit, date | `AAAAAAAAAA`, `abc1234`, 2026-12-24 | `BBBBBBBBBB`, `abc1234`, 2026-12-24 |" in text
+    assert "| Base₁ (flywheel: retrained on Stage 0 ∪ D^succ) | – | 27.0 [23.0, 31.0] |" in text
+    assert "| GAI₁ (flywheel: round-1 +Comp, retrieving from D^succ₁) | – | 38.5 [34.5, 42.5] |" in text
+    assert "| GAI₁ − GAI (paired, points) | – | **+5.5** [+3.5, +7.5] |" in text
+    assert "| Base₁ − Base (paired, points) | – | **+7.0** [+5.0, +9.0] |" in text
 
 
 def _copy_docs(tmp_path: Path) -> Path:

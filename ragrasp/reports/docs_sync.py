@@ -110,34 +110,64 @@ def _selector_label(method: str) -> str:
     return dict(TABLE2_ROWS).get(method, method)
 
 
-def _test_read(entry: dict, k: int, n: int) -> list[str]:
-    """One setting's first read: Table 4 rows, paired differences, the 1.3× target as the data says."""
-    f = entry["figures"]
-    lines = [f"Setting `{entry['profile_hash'][:10]}` (commit `{(entry['commit'] or '?')[:7]}`, {entry['date'][:10]}; read {k} of {n}): "
-             f"{f['n_test_objects']} test objects, {f['n_test_scenes']} scenes.", "",
-             "| row | GSR % [95 % CI] |", "|---|---|"]  # fmt: skip
-    round1 = "gai1_gsr" in f
-    for key, label in TEST_ROWS + (TEST_ROUND1_ROWS if round1 else ()):
-        lo, hi = f[f"{key}_gsr_ci"]
-        name = label or f[f"{key}_label"]
-        lines.append(f"| {name} | {f[f'{key}_gsr']:.1f} [{lo:.1f}, {hi:.1f}] |")
-    lines += ["", "Paired per-object differences (points, 95 % interval): " + "; ".join(
-        f"{label} **{f[f'{key}_diff']:+.1f}** [{f[f'{key}_ci_low']:+.1f}, {f[f'{key}_ci_high']:+.1f}]"
-        for key, label in TEST_PAIRS + (TEST_ROUND1_PAIRS if round1 else ())) + "."]  # fmt: skip
+def _gsr_cell(f: dict, key: str) -> str:
+    if f"{key}_gsr" not in f:
+        return "–"
+    lo, hi = f[f"{key}_gsr_ci"]
+    return f"{f[f'{key}_gsr']:.1f} [{lo:.1f}, {hi:.1f}]"
+
+
+def _pair_cell(f: dict, key: str) -> str:
+    if f"{key}_diff" not in f:
+        return "–"
+    return f"**{f[f'{key}_diff']:+.1f}** [{f[f'{key}_ci_low']:+.1f}, {f[f'{key}_ci_high']:+.1f}]"
+
+
+def _gain_cell(f: dict) -> str:
     met = f["gain_rel"] is not None and f["gain_rel"] >= 1.3 and f["paired_ci_low"] > 0
-    lines += ["", f"GAI / Base = {f['gain_rel']:.2f}× (target ≥ 1.3× with the paired interval above 0: "
-                  f"{'met' if met else 'not met'}); GAI − +Comp above 0: {'yes' if f['gai_vs_comp_ci_low'] > 0 else 'no'}."]
-    sel = f.get("selectors") or {}
-    if sel:
-        lines += ["", "| selector (Table 2 on the test set) | GSR % [95 % CI] | D % | types / object |", "|---|---|---|---|"]
-        lines += [f"| {_selector_label(m)} | {r['gsr']:.1f} [{r['gsr_lo']:.1f}, {r['gsr_hi']:.1f}] | {r['d']:.1f} | "
-                  f"{r['types_per_object']:.2f} |" for m, r in sel.items()]  # fmt: skip
-    return lines
+    return f"{f['gain_rel']:.2f}×, {'met' if met else 'not met'}"
+
+
+def _selector_kind(method: str) -> str:
+    """A validation-chosen DAS point by its objective only: each read's τ differs, so τ goes in the cell."""
+    return method.rsplit("_tau", 1)[0] if method.startswith(("das_div_tau", "das_succ_tau")) else method
+
+
+def _selector_cell(sel: dict, kind: str) -> str:
+    hit = [(m, r) for m, r in sel.items() if _selector_kind(m) == kind]
+    if not hit:
+        return "–"
+    m, r = hit[0]
+    tau = f", τ = {m.rsplit('tau', 1)[1]}" if m != kind else ""
+    return f"{r['gsr']:.1f} [{r['gsr_lo']:.1f}, {r['gsr_hi']:.1f}] (D {r['d']:.1f}, {r['types_per_object']:.2f} types/object{tau})"
+
+
+def _test_rows(reads: list[tuple[int, dict]]) -> list[tuple[str, list[str]]]:
+    """The first read of each setting as columns of one table, so settings compare side by side: Table 4
+    rows, paired differences, the 1.3× target as the data says, Table 2 on the test set. A row only some
+    reads have (the flywheel's) shows "–" in the others."""
+    figs = [e["figures"] for _, e in reads]
+
+    def label(key: str, fixed: str | None) -> str:
+        return fixed or " / ".join(dict.fromkeys(f[f"{key}_label"] for f in figs if f"{key}_label" in f))
+
+    rows = [("setting, commit, date", [f"`{e['profile_hash'][:10]}`, `{(e['commit'] or '?')[:7]}`, {e['date'][:10]}"
+                                       for _, e in reads]),
+            ("test objects / scenes", [f"{f['n_test_objects']} / {f['n_test_scenes']}" for f in figs])]  # fmt: skip
+    rows += [(label(k, fixed), [_gsr_cell(f, k) for f in figs]) for k, fixed in TEST_ROWS + TEST_ROUND1_ROWS
+             if any(f"{k}_gsr" in f for f in figs)]  # fmt: skip
+    rows += [(f"{name} (paired, points)", [_pair_cell(f, k) for f in figs]) for k, name in TEST_PAIRS + TEST_ROUND1_PAIRS
+             if any(f"{k}_diff" in f for f in figs)]  # fmt: skip
+    rows.append(("GAI / Base (target ≥ 1.3×, paired interval above 0)", [_gain_cell(f) for f in figs]))
+    kinds = dict.fromkeys(_selector_kind(m) for f in figs for m in (f.get("selectors") or {}))
+    rows += [(f"Table 2: {_selector_label(kind) if kind in dict(TABLE2_ROWS) else 'DAS, τ chosen on validation (' + kind.split('_')[1] + ')'}",
+              [_selector_cell(f.get("selectors") or {}, kind) for f in figs]) for kind in kinds]  # fmt: skip
+    return rows
 
 
 def readme_testset(root: Path = ROOT) -> str:
-    """The demo test set's reads: how many, and each setting's *first* read (a later read of the same
-    setting is on record in the ledger but never replaces the first in the README)."""
+    """The demo test set's reads: how many, and each setting's *first* read side by side (a later read of
+    the same setting is on record in the ledger but never replaces the first in the README)."""
     path = root / TEST_LEDGER
     entries = [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
     if not entries:
@@ -145,11 +175,12 @@ def readme_testset(root: Path = ROOT) -> str:
     first: dict[str, tuple[int, dict]] = {}
     for k, e in enumerate(entries, 1):
         first.setdefault(e["profile_hash"], (k, e))
+    reads = list(first.values())
     lines = [f"**The demo test set has been read {len(entries)} time(s)** ({len(first)} setting(s); "
-             f"ledger [{TEST_LEDGER}]({TEST_LEDGER})). The first read of each setting:", ""]
-    for k, e in first.values():
-        lines += _test_read(e, k, len(entries)) + [""]
-    return "\n".join(lines).rstrip()
+             f"ledger [{TEST_LEDGER}]({TEST_LEDGER})). The first read of each setting, GSR % [95 % CI over objects]:", "",
+             "| | " + " | ".join(f"read {k}" for k, _ in reads) + " |", "|---" * (len(reads) + 1) + "|"]  # fmt: skip
+    lines += [f"| {name} | " + " | ".join(cells) + " |" for name, cells in _test_rows(reads)]
+    return "\n".join(lines)
 
 
 def _fmt(v: list | None) -> str:
