@@ -104,9 +104,12 @@ def readme_results(root: Path = ROOT) -> str:
 
 
 def _selector_label(method: str) -> str:
-    """Table 2's row names as the README prints them (the validation-chosen DAS points by prefix)."""
-    if method.startswith(("das_div_tau", "das_succ_tau")):
-        return f"DAS, τ chosen on validation ({method.split('_')[1]}, τ = {method.rsplit('tau', 1)[1]})"
+    """Table 2's row names as the README prints them: a validation-chosen DAS point by its objective, with
+    its τ when the method names one (``das_div_tau0.7``; ``das_div`` is the objective alone)."""
+    kind = _selector_kind(method)
+    if kind in ("das_div", "das_succ"):
+        tau = f", τ = {method.rsplit('tau', 1)[1]}" if method != kind else ""
+        return f"DAS, τ chosen on validation ({kind.split('_')[1]}{tau})"
     return dict(TABLE2_ROWS).get(method, method)
 
 
@@ -139,7 +142,7 @@ def _selector_cell(sel: dict, kind: str) -> str:
         return "–"
     m, r = hit[0]
     tau = f", τ = {m.rsplit('tau', 1)[1]}" if m != kind else ""
-    return f"{r['gsr']:.1f} [{r['gsr_lo']:.1f}, {r['gsr_hi']:.1f}] (D {r['d']:.1f}, {r['types_per_object']:.2f} types/object{tau})"
+    return f"{_interval(r)} (D {r['d']:.1f}, {r['types_per_object']:.2f} types/object{tau})"
 
 
 def _test_rows(reads: list[tuple[int, dict]]) -> list[tuple[str, list[str]]]:
@@ -160,8 +163,8 @@ def _test_rows(reads: list[tuple[int, dict]]) -> list[tuple[str, list[str]]]:
              if any(f"{k}_diff" in f for f in figs)]  # fmt: skip
     rows.append(("GAI / Base (target ≥ 1.3×, paired interval above 0)", [_gain_cell(f) for f in figs]))
     kinds = dict.fromkeys(_selector_kind(m) for f in figs for m in (f.get("selectors") or {}))
-    rows += [(f"Table 2: {_selector_label(kind) if kind in dict(TABLE2_ROWS) else 'DAS, τ chosen on validation (' + kind.split('_')[1] + ')'}",
-              [_selector_cell(f.get("selectors") or {}, kind) for f in figs]) for kind in kinds]  # fmt: skip
+    rows += [(f"Table 2: {_selector_label(kind)}", [_selector_cell(f.get("selectors") or {}, kind) for f in figs])
+             for kind in kinds]  # fmt: skip
     return rows
 
 
