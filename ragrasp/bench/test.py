@@ -213,6 +213,13 @@ def _check(prof: Profile, ledger: Path) -> None:
         raise ConfigError(f"profile {prof.name!r}: flywheel.enabled, but the finished run has no round-1 rows in "
                           f"{done}; run python -m flows.full_pipeline --profile {prof.name} first")  # fmt: skip
     ledger_lines(ledger)
+    # by shape too, last (it builds every raw object, seconds): a test object whose normalised shape is a
+    # run object's (ragrasp/objects/twins.py)
+    from ragrasp.objects.twins import set_twin_problem
+
+    problem = set_twin_problem(prof.objects, prof.test_objects)
+    if problem:
+        raise ConfigError(f"profile {prof.name!r}: {problem}")
 
 
 def _has_round1(table4: Path) -> bool:

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path, PurePosixPath
 
 from ragrasp.errors import ConfigError
+from ragrasp.objects.kinds import SINGLE_SHAPE_KINDS, kind_slots
 # ObjectSetConfig / ObjectSource (ragrasp.objects.config) appear in annotations only and are not imported:
 # objects.config calls into this module from its validators, so an import back would be a cycle.
 
@@ -70,7 +71,7 @@ def source_ids(src: ObjectSource, *, files_too: bool = True) -> list[str] | None
     """The ids one source yields (prefix applied) in its order; None for a mesh folder when
     ``files_too`` is false (its ids need a directory listing)."""
     if src.source == "procedural":
-        raw = [f"{src.kinds[i % len(src.kinds)]}_{i:03d}" for i in range(src.n_objects)]
+        raw = [f"{kind}_{i:03d}" for i, kind in kind_slots(src.n_objects, src.kinds)]
     elif src.source == "pybullet_random_urdfs":
         n = N_RANDOM_URDFS if src.limit is None else min(src.limit, N_RANDOM_URDFS)
         raw = [f"random_urdf_{i:03d}" for i in range(n)]
@@ -124,7 +125,9 @@ def origins(cfg: ObjectSetConfig) -> dict[tuple, str]:
     for src in cfg.source_list():
         ids = source_ids(src)
         if src.source == "procedural":
-            keys = [("procedural", src.kinds[i % len(src.kinds)], src.seed, i) for i in range(src.n_objects)]
+            # a kind without a shape parameter is one shape whatever its seed and index: its origin says so
+            keys = [("procedural", kind) if kind in SINGLE_SHAPE_KINDS else ("procedural", kind, src.seed, i)
+                    for i, kind in kind_slots(src.n_objects, src.kinds)]  # fmt: skip
         elif src.source == "pybullet_random_urdfs":
             keys = [("pybullet_random_urdfs", i) for i in range(len(ids))]
         elif src.source == "pybullet_data_meshes":
@@ -147,7 +150,12 @@ def disjointness_problem(run: ObjectSetConfig, test: ObjectSetConfig, *, files_t
     if not files_too and any(s.source == "mesh_folder" for s in (*run.source_list(), *test.source_list())):
         return None
     run_origin = origins(run)
-    same = [(i, run_origin[k]) for k, i in origins(test).items() if k in run_origin]
+    same = [(i, run_origin[k], k) for k, i in origins(test).items() if k in run_origin]
+    shape = [x for x in same if x[2][0] == "procedural" and len(x[2]) == 2]
+    if shape:
+        return (f"test_objects: test object {shape[0][0]!r} has the normalised shape of run object {shape[0][1]!r} "
+                f"(shape distance 0: every normalised {shape[0][2][1]} is one shape, whatever its seed); a test set "
+                f"needs shapes the run never sees: leave the kind out of the test set's kinds")  # fmt: skip
     if same:
         return (f"test_objects: {len(same)} test object(s) are run objects under another id (e.g. {same[0][0]!r} "
                 f"is the run's {same[0][1]!r}); a test set needs objects the run never sees")

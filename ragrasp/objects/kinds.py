@@ -10,13 +10,34 @@ from __future__ import annotations
 
 from ragrasp.errors import ConfigError
 
-__all__ = ["ALL_KINDS", "COMPOUND_SHAPES", "DEFAULT_KINDS", "MESH_SHAPES", "PRIMITIVE_SHAPES", "check_kinds"]
+__all__ = ["ALL_KINDS", "COMPOUND_SHAPES", "DEFAULT_KINDS", "MESH_SHAPES", "PRIMITIVE_SHAPES", "SINGLE_SHAPE_KINDS",
+           "check_kinds", "kind_slots"]  # fmt: skip
 
 PRIMITIVE_SHAPES = ("box", "cylinder", "sphere", "capsule", "ellipsoid")
 MESH_SHAPES = ("rounded_box", "superquadric", "convex_hull")
 COMPOUND_SHAPES = ("mallet",)
 ALL_KINDS: tuple[str, ...] = PRIMITIVE_SHAPES + MESH_SHAPES + COMPOUND_SHAPES
 DEFAULT_KINDS: tuple[str, ...] = ALL_KINDS
+#: Kinds with no shape parameter left once normalisation removes the size: a sphere's one parameter is
+#: its radius, so every normalised sphere of every seed is one shape (vertex for vertex). A source
+#: yields such a kind once (its first slot); the others would be twins of it, within a run (a held-out
+#: sphere that is a training sphere) and across sets (a test sphere that is one).
+SINGLE_SHAPE_KINDS: tuple[str, ...] = ("sphere",)
+
+
+def kind_slots(n: int, kinds: tuple[str, ...] | list[str]) -> list[tuple[int, str]]:
+    """(index, kind) of the objects a procedural source of ``n`` slots yields: kinds cycle through
+    ``kinds`` by index, and a `SINGLE_SHAPE_KINDS` kind keeps only its first slot. The one rule the
+    samplers (`procedural`) and the ids (`ids`) share, so both agree without loading a mesh."""
+    out, seen = [], set()
+    for i in range(n):
+        kind = kinds[i % len(kinds)]
+        if kind in SINGLE_SHAPE_KINDS:
+            if kind in seen:
+                continue
+            seen.add(kind)
+        out.append((i, kind))
+    return out
 
 
 def check_kinds(kinds: tuple[str, ...] | list[str]) -> tuple[str, ...]:

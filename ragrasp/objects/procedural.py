@@ -25,7 +25,7 @@ import trimesh
 
 from ragrasp.errors import ConfigError
 from ragrasp.objects.asset import Primitive
-from ragrasp.objects.kinds import ALL_KINDS, DEFAULT_KINDS, check_kinds
+from ragrasp.objects.kinds import ALL_KINDS, DEFAULT_KINDS, check_kinds, kind_slots
 from ragrasp.objects.normalize import RawObject, RawPart
 
 SOURCE = "procedural"
@@ -219,10 +219,11 @@ def procedural_object(index: int, seed: int, kind: str) -> RawObject:
 
 
 def procedural_objects(n: int, seed: int = 0, kinds: tuple[str, ...] | list[str] = DEFAULT_KINDS) -> list[RawObject]:
-    """`n` raw procedural objects, kinds cycling through `kinds` (deterministic per seed)."""
+    """The raw procedural objects of `n` slots, kinds cycling through `kinds` (deterministic per seed);
+    a kind without a shape parameter after normalisation (sphere) once only (`kinds.kind_slots`)."""
     kinds = check_kinds(kinds)
     if n < 0:
         raise ConfigError(f"n_objects must be >= 0, got {n}")
     if seed < 0:
         raise ConfigError(f"seed must be >= 0, got {seed}")
-    return [procedural_object(i, seed, kinds[i % len(kinds)]) for i in range(n)]
+    return [procedural_object(i, seed, kind) for i, kind in kind_slots(n, kinds)]
