@@ -20,6 +20,18 @@ cached, so a second call only re-reads the verdicts), then computes, over the te
   D^succ₁) with the paired differences GAI₁ − GAI and Base₁ − Base (``base1_gsr``, ``gai1_gsr``,
   ``gai1_vs_gai_*``, ``base1_vs_base_*``).
 
+* the GAI / Base ratio of pooled GSRs with a paired object-bootstrap interval (``gain_rel_ci_low/high``);
+* DAS − single-label, paired per object, for each validation objective (``das_vs_single_<objective>_diff``,
+  ``das_vs_single_<objective>_ci_low/high``, objective ``div`` / ``succ``);
+* the headline rows by world: ``real_*`` over the test objects read from mesh files (pybullet_data
+  meshes, mesh folders), ``procedural_*`` over generated shapes (procedural, random_urdfs blobs):
+  ``<world>_gai_gsr``, ``<world>_base_gsr``, ``<world>_paired_diff/_ci_low/_ci_high``, ``<world>_n_objects``;
+  and all of these (overall and per world) per scale under ``by_scale`` ({"0.060": {...}});
+* a per-object file: (row, object, scale, world, grasps, successes) for every Table 4 row and Table 2
+  selector, written beside the ledger (``<ledger stem>_objects/<date>_<commit>.parquet``, named by the
+  line's ``per_object``), so any subset (real vs procedural, one kind, one scale) is recomputed from the
+  committed file, never by a new read.
+
 Every call appends one line to the ledger (default ``docs/results/<profile>/test_ledger.jsonl`` in the
 repository): date, commit, profile and test-set hashes, the settings and the figures, so the number
 of reads of a test set is on record (``n_test_reads``). The last line printed is the figures' JSON.
@@ -43,13 +55,18 @@ from ragrasp.config import Profile, load_profile
 from ragrasp.errors import ConfigError
 from ragrasp.validation import config_hash
 
-__all__ = ["append_ledger", "default_ledger", "figures", "ledger_lines", "main", "testset_hash"]
+__all__ = ["append_ledger", "breakdowns", "default_ledger", "figures", "gain_ratio_interval", "ledger_lines", "main",
+           "object_worlds", "per_object_table", "testset_hash"]  # fmt: skip
 
 #: (JSON prefix, row a, row b) of the paired per-object differences a − b.
 PAIRS = (("paired", "GAI", "Base"), ("gai_vs_comp", "GAI", "Base+Comp"), ("gai_vs_gt_ret", "GAI", "Base+Comp+Ret"),
          ("gai_vs_paper", "GAI", "paper GAI"), ("paper_gai_vs_base", "paper GAI", "Base"))  # fmt: skip
 #: With ``flywheel.enabled`` (Stage I+): does the second round help on the test set?
 ROUND1_PAIRS = (("gai1_vs_gai", "GAI1", "GAI"), ("base1_vs_base", "Base1", "Base"))
+
+
+#: Sources whose objects are generated shapes; every other source reads real objects' mesh files.
+GENERATED_SOURCES = ("procedural", "pybullet_random_urdfs")
 
 
 def default_ledger(prof: Profile) -> Path:
@@ -128,6 +145,25 @@ def append_ledger(path: Path, entry: dict) -> int:
     return n
 
 
+def write_per_object(table_path: Path, ledger: Path, when: dt.datetime, commit: str | None) -> str:
+    """Copy a read's per-object table beside the ledger, under a name no other read has; its path
+    relative to the ledger's folder (what the ledger line's ``per_object`` says). Written before the
+    line is appended, so a line never names a file that is not there."""
+    import pyarrow.parquet as pq
+
+    from ragrasp.atomic import write_parquet
+
+    folder = ledger.parent / f"{ledger.stem}_objects"
+    stem = f"{when.strftime('%Y%m%dT%H%M%SZ')}_{(commit or 'nocommit')[:7]}"
+    path, k = folder / f"{stem}.parquet", 1
+    while path.exists():
+        k += 1
+        path = folder / f"{stem}_{k}.parquet"
+    folder.mkdir(parents=True, exist_ok=True)
+    write_parquet(pq.read_table(table_path), path)
+    return str(path.relative_to(ledger.parent))
+
+
 def _git_commit() -> tuple[str | None, bool | None]:
     from ragrasp.provenance import git_head
 
@@ -136,6 +172,125 @@ def _git_commit() -> tuple[str | None, bool | None]:
 
 def _f(x) -> float | None:
     return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
+
+
+def object_worlds(cfg) -> dict[str, str]:
+    """{test object id: "real" | "procedural"} by the source that yields it (`GENERATED_SOURCES`)."""
+    from ragrasp.objects.ids import check_unique_ids
+
+    return {i: "procedural" if src.source in GENERATED_SOURCES else "real" for i, src in check_unique_ids(cfg.source_list()).items()}
+
+
+def _scales(t):
+    import numpy as np
+
+    from ragrasp.models.sampling import parse_scene_id
+
+    return np.array([f"{parse_scene_id(s)[1]:.3f}" for s in t.column("scene_id").to_pylist()])
+
+
+def _subset(t, worlds: dict[str, str], world: str | None, scale: str | None):
+    """The rows of results table ``t`` of one world and / or one scale (None: all)."""
+    import numpy as np
+
+    keep = np.ones(t.num_rows, dtype=bool)
+    if world is not None:
+        keep &= np.array([worlds.get(o) == world for o in t.column("object_id").to_pylist()], dtype=bool)
+    if scale is not None:
+        keep &= _scales(t) == scale
+    return t.filter(keep)
+
+
+def gain_ratio_interval(gai, base, *, n_boot: int, seed: int) -> tuple[float | None, float | None]:
+    """95 % interval of GSR(GAI) / GSR(Base), objects resampled with both rows kept together (the
+    object bootstrap of `ragrasp.sim.intervals` on the two tables stacked, the metric the ratio of
+    their pooled GSRs). None where Base has no success in the sample."""
+    import numpy as np
+    import pyarrow as pa
+
+    from ragrasp.sim.intervals import object_bootstrap
+
+    cols = ["object_id", "scene_id", "success"]
+    both = pa.concat_tables([gai.select(cols).append_column("row", pa.array(["gai"] * gai.num_rows)),
+                             base.select(cols).append_column("row", pa.array(["base"] * base.num_rows))])  # fmt: skip
+
+    def ratio(t) -> float:
+        row = np.asarray(t.column("row").to_pylist())
+        ok = t.column("success").to_numpy(zero_copy_only=False).astype(float)
+        b = ok[row == "base"].mean() if (row == "base").any() else float("nan")
+        return float(ok[row == "gai"].mean() / b) if b > 0 else float("nan")
+
+    _, lo, hi = object_bootstrap(both, ratio, n_boot=n_boot, seed=seed)
+    return _f(lo), _f(hi)
+
+
+def _headline(gai, base, *, n_boot: int, seed: int) -> dict:
+    """GAI and Base GSR, their paired per-object difference and the ratio's interval on one subset."""
+    from ragrasp.sim.intervals import METRICS, paired_difference
+
+    if gai.num_rows == 0 or base.num_rows == 0:
+        return {}
+    p = paired_difference(gai, base, n_boot=max(n_boot, 2000), seed=seed)
+    g, b = METRICS["gsr"](gai), METRICS["gsr"](base)
+    lo, hi = gain_ratio_interval(gai, base, n_boot=n_boot, seed=seed)
+    return {"gai_gsr": _f(g), "base_gsr": _f(b), "gain_rel": _f(g / b) if b else None, "gain_rel_ci_low": lo,
+            "gain_rel_ci_high": hi, "paired_diff": _f(p["mean"]), "paired_ci_low": _f(p["lo"]),
+            "paired_ci_high": _f(p["hi"]), "n_objects": p["n_objects"]}  # fmt: skip
+
+
+def breakdowns(gai, base, worlds: dict[str, str], *, n_boot: int, seed: int) -> dict:
+    """The headline rows by world (``real_*``, ``procedural_*``, a world without test objects left
+    out) and everything per scale (``by_scale``: {scale: {gai_gsr, ..., real_gai_gsr, ...}})."""
+    out: dict = {}
+
+    def add(into: dict, scale: str | None) -> None:
+        for world in ("real", "procedural"):
+            h = _headline(_subset(gai, worlds, world, scale), _subset(base, worlds, world, scale), n_boot=n_boot, seed=seed)
+            into.update({f"{world}_{k}": v for k, v in h.items()})
+
+    add(out, None)
+    out["by_scale"] = {}
+    for scale in sorted(set(_scales(gai).tolist())):
+        cell = _headline(_subset(gai, worlds, None, scale), _subset(base, worlds, None, scale), n_boot=n_boot, seed=seed)
+        add(cell, scale)
+        out["by_scale"][scale] = cell
+    return out
+
+
+def per_object_table(tables: dict, worlds: dict[str, str]):
+    """One row per (row or selector, object, scale): world, grasps, successes -- enough to recompute
+    any subset's GSR, paired difference or object-bootstrap interval without reading the test set."""
+    import numpy as np
+    import pyarrow as pa
+
+    rows = []
+    for method, t in tables.items():
+        objs = np.asarray(t.column("object_id").to_pylist())
+        scales = _scales(t)
+        ok = t.column("success").to_numpy(zero_copy_only=False).astype(bool)
+        for o, sc in sorted(set(zip(objs.tolist(), scales.tolist()))):
+            sel = (objs == o) & (scales == sc)
+            rows.append({"method": method, "object_id": o, "scale": float(sc), "world": worlds.get(o, "unknown"),
+                         "n_grasps": int(sel.sum()), "n_success": int(ok[sel].sum())})  # fmt: skip
+    return pa.Table.from_pylist(rows)
+
+
+def _das_vs_single(selectors: dict, *, n_boot: int, seed: int) -> dict:
+    """DAS at each validation objective's τ − the single-label classifier, paired per object."""
+    from ragrasp.sim.intervals import paired_difference
+
+    out: dict = {}
+    if "single" not in selectors:
+        return out
+    for objective in ("div", "succ"):
+        name = next((m for m in selectors if m.startswith(f"das_{objective}")), None)
+        if name is None:
+            continue
+        p = paired_difference(selectors[name], selectors["single"], n_boot=max(n_boot, 2000), seed=seed)
+        key = f"das_vs_single_{objective}"
+        out.update({f"{key}_diff": _f(p["mean"]), f"{key}_ci_low": _f(p["lo"]), f"{key}_ci_high": _f(p["hi"]),
+                    f"{key}_selector": name})  # fmt: skip
+    return out
 
 
 def figures(prof: Profile, manifest: dict, out_dir: Path) -> dict:
@@ -167,8 +322,9 @@ def figures(prof: Profile, manifest: dict, out_dir: Path) -> dict:
     md += "\n" + "\n".join(f"- {v['label']}: {v['mean']:+.1f} points [{v['lo']:+.1f}, {v['hi']:+.1f}], "
                            f"{v['n_objects']} objects" for v in paired.values()) + "\n"  # fmt: skip
     selectors = {}
-    if manifest["selectors"]:
-        t2 = table2({m: pq.read_table(p) for m, p in manifest["selectors"].items()}, n_boot=n_boot, seed=seed)
+    sel_tables = {m: pq.read_table(p) for m, p in manifest["selectors"].items()}
+    if sel_tables:
+        t2 = table2(sel_tables, n_boot=n_boot, seed=seed)
         write_parquet(t2, out_dir / "table2_test.parquet")
         md += "\n" + table2_markdown(t2, f"{prof.name} type-conditioned selectors on the test set (Table 2)")
         selectors = {r["method"]: {k: _f(r[k]) for k in ("gsr", "gsr_lo", "gsr_hi", "d", "types_per_object")}
@@ -192,6 +348,13 @@ def figures(prof: Profile, manifest: dict, out_dir: Path) -> dict:
     res = results[GAI]
     out["n_test_objects"] = len(set(res.column("object_id").to_pylist()))
     out["n_test_scenes"] = len(set(res.column("scene_id").to_pylist()))
+    out["gain_rel_ci_low"], out["gain_rel_ci_high"] = gain_ratio_interval(res, results[BASE], n_boot=n_boot, seed=seed)
+    out.update(_das_vs_single(sel_tables, n_boot=n_boot, seed=seed))
+    worlds = object_worlds(prof.test_objects)
+    out.update(breakdowns(res, results[BASE], worlds, n_boot=n_boot, seed=seed))
+    # Table 4 rows by their key (Base, Base+Comp+Data+Ret, ...), Table 2 selectors as "selector:<name>"
+    per_object = per_object_table({**results, **{f"selector:{m}": t for m, t in sel_tables.items()}}, worlds)
+    write_parquet(per_object, out_dir / "per_object.parquet")
     return out
 
 
@@ -262,9 +425,11 @@ def main(argv: list[str] | None = None) -> int:
     figs = figures(prof, paths, out_dir)
     figs["minutes"] = round((time.perf_counter() - t0) / 60.0, 2)
     commit, dirty = _git_commit()
-    entry = {"date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), "commit": commit, "dirty": dirty,
+    now = dt.datetime.now(dt.timezone.utc)
+    per_object = write_per_object(out_dir / "per_object.parquet", ledger, now, commit)
+    entry = {"date": now.isoformat(timespec="seconds"), "commit": commit, "dirty": dirty,
              "profile": prof.name, "profile_hash": profile_hash(prof), "test_set_hash": testset_hash(prof),
-             "settings": settings(prof, paths.get("das_points") or {}), "figures": figs}  # fmt: skip
+             "settings": settings(prof, paths.get("das_points") or {}), "per_object": per_object, "figures": figs}  # fmt: skip
     figs["n_test_reads"] = append_ledger(ledger, entry)
     print((out_dir / "test_report.md").read_text())
     for k, v in figs.items():

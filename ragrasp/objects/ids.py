@@ -155,7 +155,7 @@ def disjointness_problem(run: ObjectSetConfig, test: ObjectSetConfig, *, files_t
     if shape:
         return (f"test_objects: test object {shape[0][0]!r} has the normalised shape of run object {shape[0][1]!r} "
                 f"(shape distance 0: every normalised {shape[0][2][1]} is one shape, whatever its seed); a test set "
-                f"needs shapes the run never sees: leave the kind out of the test set's kinds")  # fmt: skip
+                f"needs shapes the run never sees: leave it out (test_objects.exclude) or the kind out of its kinds")  # fmt: skip
     if same:
         return (f"test_objects: {len(same)} test object(s) are run objects under another id (e.g. {same[0][0]!r} "
                 f"is the run's {same[0][1]!r}); a test set needs objects the run never sees")

@@ -182,7 +182,7 @@ def twin_problem(run_objects: Iterable[RawObject | BadObject], test_objects: Ite
     more = f" ({len(twins)} test objects have twins: {[x.test_id for x in twins]})" if len(twins) > 1 else ""
     return (f"test_objects: test object {t.test_id!r} has the normalised shape of run object {t.run_id!r} "
             f"(shape distance {t.distance:.2g} <= {threshold} of the unit diagonal){more}; a test set needs shapes "
-            "the run never sees: exclude it (test_objects.exclude) or draw another object")  # fmt: skip
+            "the run never sees: leave it out (test_objects.exclude) or draw another object")  # fmt: skip
 
 
 def set_twin_problem(run: ObjectSetConfig, test: ObjectSetConfig, threshold: float = TWIN_DISTANCE) -> str | None:

@@ -5,6 +5,9 @@
 # initialisations per (scene, type): at 8 only 7 of the 14 types reached 100 validated grasps on these
 # scenes, at 16 13 of 14 (Small Diameter, type 2, gets single digits: the set has no object thin enough).
 # Earlier runs with the six high-yield types only: 68 min from empty (Dec 18), 83 min (Dec 23, with diffusion).
+# Since issue #32 a procedural source yields its sphere once (every normalised sphere is one shape): the 54
+# slots give 49 objects (sphere_002 kept, sphere_011 ... _047 were its twins); the committed report is of
+# the 54-object set (commit 63a721a).
 name: demo
 objects:
   source: procedural
@@ -63,11 +66,17 @@ stage2:
 flywheel:
   enabled: false
 # The test set, read only by `python -m ragrasp.bench.test --profile demo` (every read is a line of
-# docs/results/demo/test_ledger.jsonl): 18 objects of a fresh procedural seed under 'test_s1_' ids, plus
-# five real household meshes shipped in the pybullet wheel (bunny, duck, mug, teddy, soccer ball; the
-# run trains on procedural shapes only, so none of them is a training object). Needs pybullet (dev extra).
+# docs/results/demo/test_ledger.jsonl): the objects of a fresh procedural seed under 'test_s1_' ids, plus
+# real household meshes shipped in the pybullet wheel (bunny, duck, mug, teddy). Needs pybullet (dev extra).
+# Left out (issue #32): the shape twins of training objects, measured by ragrasp/objects/twins.py (surface
+# distance on a unit diagonal, twin at <= 0.01): the seed-1 sphere (every normalised sphere is one shape),
+# the soccer ball (0.0008 from the training sphere), a cylinder (0.0008), two capsules (0.009, 0.003)
+# and two ellipsoids (0.006, 0.006) of aspect ratios a training shape has. 11 procedural + 4 real objects.
+# (Reads 1-3 had all 18 + 5, twins included: docs/results/demo/test_ledger_history_twins.jsonl.)
 test_objects:
   scales: [0.06, 0.10]
+  exclude: [test_s1_cylinder_001, test_s1_sphere_002, test_s1_capsule_003, test_s1_ellipsoid_004, test_s1_capsule_012,
+            test_s1_ellipsoid_013, test_real_soccerball]
   sources:
     - {source: procedural, n_objects: 18, seed: 1, id_prefix: test_s1_}
     - source: pybullet_data_meshes

@@ -42,8 +42,10 @@ stage3:
   bootstrap: 1000
 stage2:
   selector: {max_iter: 1000, val_fraction: 0.0}
+# Left out: the measured shape twins of training objects (ragrasp/objects/twins.py; see demo.yaml).
 test_objects:
   scales: [0.06, 0.10]
+  exclude: [test_s1_cylinder_001, test_s1_sphere_002, test_s1_capsule_003, test_s1_ellipsoid_004, test_real_soccerball]
   sources:
     - {source: procedural, n_objects: 12, seed: 1, id_prefix: test_s1_}
     - source: pybullet_data_meshes

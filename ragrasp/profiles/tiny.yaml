@@ -46,6 +46,8 @@ test_objects:
   seed: 1
   kinds: [box, cylinder, capsule, sphere]
   id_prefix: test_s1_
+  # a normalised sphere is every sphere (no shape parameter left): seed 1's is the run's, so it is left out
+  exclude: [test_s1_sphere_003]
   scales: [0.06]  # one scale: 4 scenes keep the CI read of the test set to minutes
 # Stage I+ (the data flywheel): Base / +Comp nflows retrained on Stage 0 ∪ D^succ, Stage I once more, Table 4's
 # Base₁ / GAI₁ rows. On in CI's profile because it is cheap here: +21 s wall for the whole tiny pipeline from

@@ -48,4 +48,6 @@ test_objects:
   seed: 1
   kinds: [box, cylinder, capsule, sphere]
   id_prefix: test_s1_
+  # a normalised sphere is every sphere (no shape parameter left): seed 1's is the run's, so it is left out
+  exclude: [test_s1_sphere_003]
   scales: [0.06]

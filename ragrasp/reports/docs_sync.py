@@ -39,6 +39,8 @@ ROOT = Path(__file__).resolve().parents[2]
 DEMO = Path("docs/results/demo")
 HISTORY = Path("docs/results/history.jsonl")
 TEST_LEDGER = DEMO / "test_ledger.jsonl"
+#: The ledger of the demo's earlier test set (reads 1-3, before issue #32 left its shape twins out): history.
+TEST_HISTORY = DEMO / "test_ledger_history_twins.jsonl"
 #: The test reader's JSON keys of the README's test-set rows (label None: the row names its setting).
 TEST_ROWS = (("base", "Base"), ("base_comp", "+Comp"), ("gt_ret", "+Comp+Ret (Stage 0 grasps)"), ("gai", None),
              ("paper_gai", None))  # fmt: skip
@@ -168,21 +170,38 @@ def _test_rows(reads: list[tuple[int, dict]]) -> list[tuple[str, list[str]]]:
     return rows
 
 
-def readme_testset(root: Path = ROOT) -> str:
-    """The demo test set's reads: how many, and each setting's *first* read side by side (a later read of
-    the same setting is on record in the ledger but never replaces the first in the README)."""
-    path = root / TEST_LEDGER
-    entries = [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
-    if not entries:
-        return "**The demo test set has been read 0 times**: there are no test-set figures yet."
+def _ledger_entries(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+
+
+def _reads_table(entries: list[dict], what: str, ledger: Path) -> list[str]:
+    """"<what> has been read N time(s)" and each setting's first read as a column of one table."""
     first: dict[str, tuple[int, dict]] = {}
     for k, e in enumerate(entries, 1):
         first.setdefault(e["profile_hash"], (k, e))
     reads = list(first.values())
-    lines = [f"**The demo test set has been read {len(entries)} time(s)** ({len(first)} setting(s); "
-             f"ledger [{TEST_LEDGER}]({TEST_LEDGER})). The first read of each setting, GSR % [95 % CI over objects]:", "",
+    lines = [f"**{what} has been read {len(entries)} time(s)** ({len(first)} setting(s); "
+             f"ledger [{ledger}]({ledger})). The first read of each setting, GSR % [95 % CI over objects]:", "",
              "| | " + " | ".join(f"read {k}" for k, _ in reads) + " |", "|---" * (len(reads) + 1) + "|"]  # fmt: skip
     lines += [f"| {name} | " + " | ".join(cells) + " |" for name, cells in _test_rows(reads)]
+    return lines
+
+
+def readme_testset(root: Path = ROOT) -> str:
+    """The demo test set's reads: how many, and each setting's *first* read side by side (a later read of
+    the same setting is on record in the ledger but never replaces the first in the README); then the
+    earlier test set's reads (`TEST_HISTORY`, the set with shape twins of training objects), which a
+    changed test set never continues: its ledger starts at read 1."""
+    entries = _ledger_entries(root / TEST_LEDGER)
+    if entries:
+        lines = _reads_table(entries, "The demo test set", TEST_LEDGER)
+    else:
+        lines = [f"**The demo test set has been read 0 times** (ledger `{TEST_LEDGER}`): there are no figures of "
+                 "the current test set yet."]  # fmt: skip
+    history = _ledger_entries(root / TEST_HISTORY)
+    if history:
+        lines += ["", *_reads_table(history, "The earlier demo test set (23 objects, 7 of them shape twins of "
+                                             "training objects)", TEST_HISTORY)]  # fmt: skip
     return "\n".join(lines)
 
 
