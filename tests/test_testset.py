@@ -54,7 +54,7 @@ def test_mesh_folder_ids_collide_at_build_time(tmp_path):
 def test_demo_mixed_builds_procedural_and_random_urdf_objects(tmp_path):
     prof = load_profile("demo_mixed")
     ids = object_ids(prof.objects)
-    assert len(ids) == len(set(ids)) == 54
+    assert len(ids) == len(set(ids)) == 52  # 27 procedural slots yield their sphere once: 25 + 27 blobs
     assert sum(i.startswith("random_urdf_") for i in ids) == 27
     small = prof.objects.model_copy(update={"sources": tuple(s.model_copy(update={"n_objects": 2, "limit": 2})
                                                              for s in prof.objects.sources)})  # fmt: skip
@@ -73,9 +73,13 @@ def test_a_test_set_sharing_an_id_or_an_origin_with_the_run_is_refused_at_load(t
     with pytest.raises(ConfigError, match=r"2 test object\(s\) are run objects under another id .*'t_random_urdf_000' is the run's 'random_urdf_000'"):
         _profile(tmp_path, "objects: {source: pybullet_random_urdfs, limit: 4}\n"
                            "test_objects: {source: pybullet_random_urdfs, limit: 2, id_prefix: t_}\n")
+    # another seed is not enough for a sphere: normalised, every sphere is one shape (issue #32)
+    with pytest.raises(ConfigError, match=r"'test_s1_sphere_001' has the normalised shape of run object 'sphere_001'"):
+        _profile(tmp_path, run + "test_objects: {source: procedural, n_objects: 3, seed: 1, kinds: [box, sphere], "
+                                 "id_prefix: test_s1_}\n")  # fmt: skip
     ok = _profile(tmp_path, run + "test_objects: {source: procedural, n_objects: 3, seed: 1, kinds: [box, sphere], "
-                                  "id_prefix: test_s1_}\n")  # fmt: skip
-    assert object_ids(ok.test_objects) == ["test_s1_box_000", "test_s1_sphere_001", "test_s1_box_002"]
+                                  "id_prefix: test_s1_, exclude: [test_s1_sphere_001]}\n")  # fmt: skip
+    assert object_ids(ok.test_objects) == ["test_s1_box_000", "test_s1_box_002"]
 
 
 def test_builtin_test_sets_are_disjoint_and_their_real_meshes_load(tmp_path):

@@ -152,7 +152,8 @@ def disjointness_problem(run: ObjectSetConfig, test: ObjectSetConfig, *, files_t
     run_origin = origins(run)
     same = [(i, run_origin[k], k) for k, i in origins(test).items() if k in run_origin]
     shape = [x for x in same if x[2][0] == "procedural" and len(x[2]) == 2]
-    if shape:
+    same = [x for x in same if x not in shape]
+    if shape and not same:
         return (f"test_objects: test object {shape[0][0]!r} has the normalised shape of run object {shape[0][1]!r} "
                 f"(shape distance 0: every normalised {shape[0][2][1]} is one shape, whatever its seed); a test set "
                 f"needs shapes the run never sees: leave it out (test_objects.exclude) or the kind out of its kinds")  # fmt: skip

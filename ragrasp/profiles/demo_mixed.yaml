@@ -1,5 +1,6 @@
 # demo_mixed: demo's pipeline on a mixed object set -- 27 procedural shapes and 27 pybullet random_urdfs
-# blobs (unions of ready-made convex parts), 54 objects x 2 scales = 108 scenes like demo. Ids stay
+# blobs (unions of ready-made convex parts), 54 slots x 2 scales like demo (52 objects: a procedural source
+# yields its sphere once, issue #32). Ids stay
 # unique across the two sources ('box_000' ... and 'random_urdf_000' ...; a collision is a ConfigError
 # naming both sources). Needs pybullet (dev extra). Its test set: a fresh procedural seed under 'test_'
 # ids plus demo's five household meshes (a test source that re-reads a training mesh under another id is
