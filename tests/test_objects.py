@@ -23,6 +23,7 @@ from ragrasp.objects import (
     write_manifest,
 )
 from ragrasp.objects import config as config_mod
+from ragrasp.objects.kinds import SINGLE_SHAPE_KINDS
 from ragrasp.objects import decompose as dec
 from ragrasp.objects.manifest import MANIFEST_SCHEMA
 from ragrasp.objects.mesh_folder import load_mesh_parts, parse_obj_groups
@@ -74,7 +75,8 @@ def test_build_is_deterministic_and_seed_matters(proc_set):
 
 
 def test_one_asset_per_object_and_scale(proc_set):
-    assert len(proc_set) == N_DEFAULT * len(DEFAULT_SCALES)
+    # two slots per kind; the sphere's second is left out (every normalised sphere is one shape)
+    assert len(proc_set) == (N_DEFAULT - 1) * len(DEFAULT_SCALES)
     assert proc_set.manifest.num_rows == len(proc_set)
     a = proc_set.get("box_000", 0.06)
     assert a.scene_id == "box_000/scale060" == scene_id("box_000", 0.06)
@@ -85,7 +87,7 @@ def test_one_asset_per_object_and_scale(proc_set):
 @pytest.mark.parametrize("kind", ALL_KINDS)
 def test_normalisation_per_kind_and_scale(proc_set, kind, scale):
     assets = [a for a in proc_set.assets if a.meta["kind"] == kind and a.scale == scale]
-    assert len(assets) == 2
+    assert len(assets) == (1 if kind in SINGLE_SHAPE_KINDS else 2)
     for a in assets:
         v = np.concatenate([p.vertices for p in a.parts])
         lo, hi = v.min(axis=0), v.max(axis=0)
