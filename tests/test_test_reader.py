@@ -120,3 +120,13 @@ def test_per_object_file_goes_beside_the_ledger_and_the_line_names_it(tmp_path):
     assert rel == "test_ledger_objects/20261225T140000Z_abcdef1.parquet"
     assert write_per_object(src, ledger, when, "abcdef1234") == "test_ledger_objects/20261225T140000Z_abcdef1_2.parquet"
     assert pq.read_table(ledger.parent / rel).to_pylist() == [{"method": "Base", "n_grasps": 3}]
+
+
+def test_a_world_without_test_objects_keeps_its_keys_as_none():
+    from ragrasp.bench.test import breakdowns
+
+    base = _results({("test_s1_box_000", 0.06): 0.2, ("test_s1_cylinder_001", 0.06): 0.3})
+    gai = _results({("test_s1_box_000", 0.06): 0.4, ("test_s1_cylinder_001", 0.06): 0.5})
+    b = breakdowns(gai, base, {o: w for o, w in OBJECTS.items()}, n_boot=50, seed=0)
+    assert b["real_gai_gsr"] is None and b["real_n_objects"] == 0 and b["procedural_gai_gsr"] == pytest.approx(45.0)
+    assert list(b["by_scale"]) == ["0.060"] and b["by_scale"]["0.060"]["paired_diff"] == pytest.approx(20.0)

@@ -65,6 +65,9 @@ PAIRS = (("paired", "GAI", "Base"), ("gai_vs_comp", "GAI", "Base+Comp"), ("gai_v
 ROUND1_PAIRS = (("gai1_vs_gai", "GAI1", "GAI"), ("base1_vs_base", "Base1", "Base"))
 
 
+#: The keys of one subset's headline figures (`_headline`), overall, per world and per scale.
+HEADLINE_KEYS = ("gai_gsr", "base_gsr", "gain_rel", "gain_rel_ci_low", "gain_rel_ci_high", "paired_diff", "paired_ci_low",
+                 "paired_ci_high", "n_objects")  # fmt: skip
 #: Sources whose objects are generated shapes; every other source reads real objects' mesh files.
 GENERATED_SOURCES = ("procedural", "pybullet_random_urdfs")
 
@@ -228,8 +231,8 @@ def _headline(gai, base, *, n_boot: int, seed: int) -> dict:
     """GAI and Base GSR, their paired per-object difference and the ratio's interval on one subset."""
     from ragrasp.sim.intervals import METRICS, paired_difference
 
-    if gai.num_rows == 0 or base.num_rows == 0:
-        return {}
+    if gai.num_rows == 0 or base.num_rows == 0:  # no test object of this world: the keys stay, as None
+        return dict.fromkeys(HEADLINE_KEYS, None) | {"n_objects": 0}
     p = paired_difference(gai, base, n_boot=max(n_boot, 2000), seed=seed)
     g, b = METRICS["gsr"](gai), METRICS["gsr"](base)
     lo, hi = gain_ratio_interval(gai, base, n_boot=n_boot, seed=seed)
