@@ -27,6 +27,7 @@ from flows.evaluate import evaluate_stage
 from flows.das import stage2_stage
 from flows.gai import stage1_stage, stage3_stage
 from ragrasp.gai.ablation import GAI
+from ragrasp.profiles import profile_help
 from flows.learning import COMP_METHOD, finish_learning, start_learning
 from flows.perception import chunks, submit_views
 from flows.progress import gather
@@ -114,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     then the API (`flows.api.ensure_api`: a temporary server with a start-up wait that survives a busy
     machine, unless PREFECT_API_URL names one), then the flow."""
     ap = argparse.ArgumentParser(description="Run every ragrasp stage for one profile")
-    ap.add_argument("--profile", default="tiny", help="built-in profile name (tiny, gai, demo, full) or a path to a .yaml file")
+    ap.add_argument("--profile", default="tiny", help=profile_help())
     add_runner_args(ap)
     a = ap.parse_args(argv)
     start("flows.full_pipeline", a.profile)

@@ -5,7 +5,7 @@ are checked before that, so `ragrasp --help` and argument errors cost a fraction
 
     ragrasp objects  --profile tiny                 build the object set, write its manifest
     ragrasp views    --profile tiny                 render partial point clouds into storage/
-    ragrasp grasps   --profile tiny -o g.parquet    the built-in heuristic grasp set
+    ragrasp heuristic-grasps --profile tiny -o g.parquet  the built-in heuristic grasp set (not `grasp`)
     ragrasp evaluate g.parquet --profile tiny       physics test + metrics -> results Parquet
     ragrasp render   g.parquet --index 0 -o a.png   PNG of a grasp (hand + object)
     ragrasp import dgb SRC --root R [--profile P --revalidate N|all]  peer files -> store (+ verdicts)
@@ -62,7 +62,7 @@ def cmd_views(args) -> int:
     return 0
 
 
-def cmd_grasps(args) -> int:
+def cmd_heuristic_grasps(args) -> int:
     from ragrasp.objects.library import build_object_set
     from ragrasp.sim.grasp_set import GraspSet, save_grasp_set
     from ragrasp.synthesis.heuristic import power_grasps
@@ -249,6 +249,8 @@ def cmd_bench(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from ragrasp.profiles import profile_help  # light: the names of the YAML files, nothing parsed
+
     ap = argparse.ArgumentParser(prog="ragrasp", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
 
@@ -256,12 +258,12 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_)
         p.set_defaults(fn=fn)
         if name not in ("bench",):
-            p.add_argument("--profile", default="tiny", help="built-in profile name (tiny, gai, demo, full) or a path to a .yaml file")
+            p.add_argument("--profile", default="tiny", help=profile_help())
         return p
 
     add("objects", cmd_objects, "build the object set and its Parquet manifest").add_argument("--out", "-o")
     add("views", cmd_views, "render partial point clouds").add_argument("--out", "-o", help="point-cloud root")
-    add("grasps", cmd_grasps, "write the built-in heuristic grasp set").add_argument("--out", "-o", required=True)
+    add("heuristic-grasps", cmd_heuristic_grasps, "write the built-in heuristic grasp set (close-until-contact power grasps)").add_argument("--out", "-o", required=True)
     p = add("evaluate", cmd_evaluate, "evaluate a grasp file/folder, or a dataset root (verdicts written back), in MuJoCo")
     p.add_argument("grasps", help="grasp file/folder, or a dataset root (shards/): its unjudged grasps are evaluated once")
     p.add_argument("--out", "-o")

@@ -6,7 +6,7 @@ from ragrasp.cli import main
 
 def test_cli_grasps_evaluate_render(tmp_path, tiny_profile_yaml, capsys):
     grasps = tmp_path / "g.parquet"
-    assert main(["grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)]) == 0
+    assert main(["heuristic-grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)]) == 0
     results = tmp_path / "r.parquet"
     assert main(["evaluate", str(grasps), "--profile", str(tiny_profile_yaml), "-o", str(results), "--workers", "1"]) == 0
     table = pq.read_table(results)

@@ -27,7 +27,7 @@ class _Terminal(io.StringIO):
 
 def test_evaluate_progress_and_summary_leave_the_results_unchanged(tmp_path, tiny_profile_yaml, capsys, monkeypatch):
     grasps = tmp_path / "g.parquet"
-    assert main(["grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)]) == 0
+    assert main(["heuristic-grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)]) == 0
     capsys.readouterr()
 
     piped = tmp_path / "piped.parquet"  # stderr is captured, not a terminal: no bar

@@ -35,7 +35,7 @@ print(json.dumps(out))
 
 ARGVS = [
     ["--help"],
-    *[[c, "--help"] for c in ("objects", "views", "grasps", "evaluate", "render", "import", "export", "grasp", "serve",
+    *[[c, "--help"] for c in ("objects", "views", "heuristic-grasps", "evaluate", "render", "import", "export", "grasp", "serve",
                               "pipeline", "bench")],  # fmt: skip
     [],
     ["nosuchcommand"],

@@ -290,7 +290,7 @@ def test_kill_9_mid_stage_then_resume_matches_a_clean_run(prefect_harness, tmp_p
         root.mkdir()
         (root / "profile.yaml").write_text(EVAL_PROFILE.format(root=root))
     grasps, log = tmp_path / "grasps.parquet", tmp_path / "runs.log"
-    assert main(["grasps", "--profile", str(clean_root / "profile.yaml"), "-o", str(grasps)]) in (0, None)
+    assert main(["heuristic-grasps", "--profile", str(clean_root / "profile.yaml"), "-o", str(grasps)]) in (0, None)
     chunk_dir = killed_root / "out" / "chunks"
 
     # kill 1: while the first chunks run (their locks taken, nothing cached yet)
@@ -397,7 +397,7 @@ def test_evaluate_flow_recovers_deleted_outputs_and_sees_an_edited_grasp_file(pr
     from ragrasp.sim.grasp_set import load_grasp_set, save_grasp_set
 
     grasps, out = tmp_path / "g.parquet", tmp_path / "out"
-    assert main(["grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)]) == 0
+    assert main(["heuristic-grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)]) == 0
     run = evaluate.with_options(task_runner=ThreadPoolTaskRunner(max_workers=1))
     first = run(str(grasps), str(tiny_profile_yaml), str(out))
     results = pq.read_table(out / "results.parquet").to_pylist()

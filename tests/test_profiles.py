@@ -52,7 +52,7 @@ def _commands(t: Path) -> dict[str, list[str]]:
     """Every sub-command with --profile, with otherwise valid-looking arguments (outputs under t/out)."""
     out = t / "out"
     return {"objects": ["objects", "-o", str(out / "m.parquet")], "views": ["views", "-o", str(out / "views")],
-            "grasps": ["grasps", "-o", str(out / "g.parquet")], "evaluate": ["evaluate", str(t / "g.parquet"), "-o", str(out / "r.parquet")],
+            "heuristic-grasps": ["heuristic-grasps", "-o", str(out / "g.parquet")], "evaluate": ["evaluate", str(t / "g.parquet"), "-o", str(out / "r.parquet")],
             "render": ["render", str(t / "g.parquet"), "-o", str(out / "a.png")],
             "import": ["import", "dgb", str(t / "src"), "--root", str(out / "root"), "--revalidate", "2"],
             "pipeline": ["pipeline"]}  # fmt: skip

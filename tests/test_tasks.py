@@ -37,7 +37,7 @@ def test_evaluate_flow_runs_and_second_run_is_cached(prefect_harness, tmp_path, 
     from ragrasp.cli import main
 
     grasps = tmp_path / "g.parquet"
-    main(["grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)])
+    main(["heuristic-grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)])
     flow = evaluate.with_options(task_runner=ThreadPoolTaskRunner(max_workers=2))
     first = flow(str(grasps), str(tiny_profile_yaml), str(tmp_path / "out"))
     chunks = sorted((tmp_path / "out" / "chunks").glob("*.parquet"))
@@ -55,7 +55,7 @@ def test_deployment_runs_through_real_server_and_worker(tmp_path, tiny_profile_y
     from ragrasp.cli import main
 
     grasps = tmp_path / "g.parquet"
-    main(["grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)])
+    main(["heuristic-grasps", "--profile", str(tiny_profile_yaml), "-o", str(grasps)])
     env = dict(os.environ, PREFECT_HOME=str(tmp_path / "home"), PREFECT_PORT="4281", RAGRASP_LOGS=str(tmp_path / "logs"))
     env.pop("PREFECT_API_URL", None)
     script = str(ROOT / "scripts" / "prefect_local.sh")

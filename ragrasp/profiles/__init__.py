@@ -1,4 +1,4 @@
-"""The built-in run profiles as YAML data files (tiny, gai, demo, full), and where a `--profile` value points.
+"""The built-in run profiles as YAML data files (the `*.yaml` of this folder), and where a `--profile` value points.
 
 Owns: the data files, and `find_profile`, the one rule for what `--profile X` means: a *name* is a file
 of this folder and nothing else (no '/', no '..': `--profile ../../prefect` must not read the project's
@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ragrasp.errors import ConfigError
 
-__all__ = ["ProfileSource", "builtin_profiles", "find_profile"]
+__all__ = ["ProfileSource", "builtin_profiles", "find_profile", "profile_help"]
 
 #: A built-in profile name: one plain file name of this folder (no separators, no leading dot).
 _BUILTIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
@@ -39,6 +39,12 @@ class ProfileSource:
 def builtin_profiles() -> list[str]:
     """Names of the YAML files in this folder."""
     return sorted(p.name.removesuffix(".yaml") for p in resources.files(__name__).iterdir() if p.name.endswith(".yaml"))
+
+
+def profile_help() -> str:
+    """`--profile`'s help text, naming the profiles this folder holds (a typed list went stale: it named
+    4 of 6)."""
+    return f"built-in profile name ({', '.join(builtin_profiles())}) or a path to a .yaml file"
 
 
 def _looks_like_path(value: str) -> bool:
