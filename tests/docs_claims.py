@@ -38,10 +38,12 @@ TOP_LEVEL = ("ragrasp", "tasks", "flows", "docs", "scripts", "tests", "storage",
 TOP_FILES = ("prefect.yaml", "pyproject.toml", "README.md")
 #: Generated paths under storage/ that the tiny run does not write, and what does.
 OTHER_WRITERS = {
+    "storage/runs/*/test": "python -m ragrasp.bench.test (a test-set read of the run)",
     "storage/profiles": "python -m ragrasp.studies.gai_validation_run (a validation run's profile)",
     "storage/fixtures": "the tiny_import fixture maker that .ci/run calls before the tiny_import run",
     "storage/ci": ".ci/run's smoke reads of the tiny test sets",
     "storage/imports": "an example --root of `ragrasp import` (any folder is a dataset root)",
+    "storage/cache": "runs of mesh objects (the CoACD decomposition cache; the tiny run's shapes are analytic)",
 }
 #: Folders of the tiny run listed without their contents (result records, Zarr internals).
 OPAQUE = ("prefect-results", "prefect-locks")
@@ -84,6 +86,26 @@ def snippets(path: Path, root: Path = ROOT) -> list[Snippet]:
         if line.startswith("#"):
             section = line.lstrip("#").strip()
         out += [Snippet(doc, section, s, False) for s in re.findall(r"`([^`\n]+)`", line)]
+    return out
+
+
+_TREE = re.compile(r"^(?P<indent>(?:│   |    )*)[├└]── (?P<name>\S+)")
+
+
+def tree_paths(path: Path) -> list[str]:
+    """The paths a layout tree in a fenced block names (``storage/`` then ``├── runs/<profile>/`` lines,
+    one level per 4 characters of indent): each entry joined to its parents."""
+    out: list[str] = []
+    stack: list[str] = []
+    for line in path.read_text().splitlines():
+        if re.fullmatch(r"(storage|ragrasp)/", line.strip()):
+            stack = [line.strip().rstrip("/")]
+        elif stack and (m := _TREE.match(line)):
+            depth = len(m.group("indent")) // 4 + 1
+            stack = stack[:depth] + [m.group("name").rstrip("/")]
+            out.append("/".join(stack) + ("/" if m.group("name").endswith("/") else ""))
+        elif not line.startswith(("│", " ")) or line.startswith("```"):
+            stack = [] if line.startswith("```") else stack
     return out
 
 
@@ -182,7 +204,9 @@ def _placeholder(word: str) -> bool:
 
 
 def check_command(cmd: Command) -> list[str]:
-    """What is wrong with one named command: its module, its sub-commands, its flags, its profile."""
+    """What is wrong with one named command: its module, its sub-commands and positional choices, its
+    flags, its ``--profile`` value. Words are read as argparse would: a flag that takes a value takes the
+    next word, positionals are taken in order, a sub-parser's words continue in the sub-parser."""
     if cmd.module.split(".")[0] not in OUR_PACKAGES or _placeholder(cmd.module):
         return []
     try:
@@ -194,27 +218,46 @@ def check_command(cmd: Command) -> list[str]:
     parser = module_parser(cmd.module)
     if parser is None:
         return [f"`{cmd.shown}`: {cmd.module} builds no argparse parser"] if any(_FLAG.match(w) for w in cmd.words) else []
-    errors, allowed, path = [], _options(parser), [cmd.module]
-    words = list(cmd.words)
-    for i, w in enumerate(words):
-        if w.startswith("-"):
+    errors, name = [], "ragrasp" if cmd.module == "ragrasp.cli" else cmd.module
+    actions = {s: a for a in parser._actions for s in a.option_strings}
+    positionals = [a for a in parser._actions if not a.option_strings]
+    words, i = list(cmd.words), 0
+    while i < len(words):
+        w = words[i]
+        i += 1
+        if w.startswith("-") and not re.fullmatch(r"-[\d.]+", w):
             m = _FLAG.match(w)
-            if m and m.group(1) not in allowed:
-                errors.append(f"`{cmd.shown}`: {' '.join(path)} has no flag {m.group(1)}")
-            if m and m.group(1) == "--profile" and i + 1 < len(words):
-                errors += check_profile_value(cmd, words[i + 1])
+            action = actions.get(m.group(1)) if m else None
+            if m and action is None:
+                errors.append(f"`{cmd.shown}`: {name} has no flag {m.group(1)}")
+            if action is not None and action.nargs != 0 and "=" not in w:
+                n = {None: 1, "?": 1}.get(action.nargs, action.nargs)
+                values = []
+                while i < len(words) and (len(values) < n if isinstance(n, int) else not words[i].startswith("-")):
+                    values.append(words[i])
+                    i += 1
+                if action.dest == "profile" and values:
+                    errors += check_profile_value(cmd, values[0])
             continue
-        subs = _subparsers(parser)
-        if subs and w in subs:
-            parser = subs[w]
-            allowed, path = allowed | _options(parser), [*path, w]
-            if _remainder(parser):
-                break  # the rest is handed on (`ragrasp bench evaluator …`)
-        elif subs and path == [cmd.module] and not _placeholder(w):
-            errors.append(f"`{cmd.shown}`: {cmd.module} has no sub-command {w!r} (it has {', '.join(sorted(subs))})")
+        if not positionals:
+            continue
+        pos = positionals[0] if positionals[0].nargs in ("*", "+", argparse.REMAINDER) else positionals.pop(0)
+        if pos.nargs == argparse.REMAINDER:
+            break  # the rest is handed on (`ragrasp bench evaluator …`)
+        if pos.choices is not None and not _placeholder(w) and w not in pos.choices:
+            what = "sub-command" if isinstance(pos, argparse._SubParsersAction) else f"{pos.dest!r} value"
+            errors.append(f"`{cmd.shown}`: {name} has no {what} {w!r} (it has {', '.join(sorted(pos.choices))})")
             break
-        elif subs:
-            allowed = allowed | all_options(parser)  # e.g. `flows.gai stage1|stage3`
+        if isinstance(pos, argparse._SubParsersAction):
+            if _placeholder(w):  # `flows.gai stage1|stage3`: any of them
+                for sub in pos.choices.values():
+                    actions.update({s: a for a in sub._actions for s in a.option_strings})
+                positionals = []
+                continue
+            parser = pos.choices[w]
+            name = f"{name} {w}"
+            actions.update({s: a for a in parser._actions for s in a.option_strings})
+            positionals = [a for a in parser._actions if not a.option_strings]
     return errors
 
 
@@ -335,8 +378,10 @@ def check_path(path: str, root: Path, listing: list[str]) -> str | None:
 
 def check_storage_path(path: str, listing: list[str]) -> str | None:
     parts = _glob(path).rstrip("/").split("/")
-    if "/".join(parts[:2]) in OTHER_WRITERS:
-        return None
+    for prefix in OTHER_WRITERS:
+        pre = prefix.split("/")
+        if len(parts) >= len(pre) and all(fnmatch.fnmatchcase(p, q) or p == "*" for p, q in zip(parts, pre)):
+            return None
     from ragrasp.profiles import builtin_profiles
 
     # a run's or report's folder: any profile's has the tiny run's layout
@@ -417,16 +462,23 @@ def check_docs(root: Path = ROOT, tree: Path = ROOT) -> list[str]:
             if (p, s.doc) not in seen and (e := check_path(p, tree, listing)):
                 seen.add((p, s.doc))
                 errors.append(f"{s.doc} § {s.section}: `{s.text}`: {e}")
+    for doc in doc_files(root):
+        for p in tree_paths(doc):
+            if e := check_path(p, tree, listing):
+                errors.append(f"{doc.relative_to(root)}: layout tree: {e}")
     return list(dict.fromkeys(errors + check_bare_flags(snips)))
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--write-listing", action="store_true", help=f"rewrite {LISTING} from ./storage (a real tiny run)")
+    ap.add_argument("--write-listing", action="store_true", help=f"rewrite {LISTING} from storage/ (a real tiny run)")
     args = ap.parse_args()
     if args.write_listing:
-        listing = [e for e in storage_listing(ROOT / "storage") if not e.startswith(tuple(OTHER_WRITERS))]
+        from ragrasp.atomic import write_text
+
+        listing = [e for e in storage_listing(ROOT / "storage")
+                   if check_storage_path(e, []) is not None and e != "storage/README.md"]  # fmt: skip
         head = "# what the tiny run writes under storage/ (python -m tests.docs_claims --write-listing)\n"
-        (ROOT / LISTING).write_text(head + "".join(e + "\n" for e in listing))
+        write_text(head + "".join(e + "\n" for e in listing), ROOT / LISTING)
     else:
         print("\n".join(check_docs()) or "docs claims: all true")

@@ -40,9 +40,9 @@ def _section(text: str, title: str) -> str:
     return m.group(1)
 
 
-def _commands(title: str) -> list[str]:
-    blocks = re.findall(r"```bash\n(.*?)```", _section(README.read_text(), title), re.S)
-    assert blocks, f"README '{title}' has no bash block"
+def _commands(title: str, doc: Path = README) -> list[str]:
+    blocks = re.findall(r"```bash\n(.*?)```", _section(doc.read_text(), title), re.S)
+    assert blocks, f"{doc.name} '{title}' has no bash block"
     return [line.split("  #")[0].strip() for b in blocks for line in b.splitlines() if line.strip()]
 
 
@@ -271,11 +271,12 @@ def test_every_readme_command_exists_and_its_help_lists_the_flags_shown():
     _check_help(cmds)
 
 
-def test_the_readme_scale_out_commands_exist_and_their_help_lists_the_flags_shown():
-    """The cluster's commands run until stopped, so only their flags are checked (`dask scheduler` /
-    `dask worker` from the pinned `distributed`, the bench and the pipeline's `--dask-address`)."""
-    cmds = _commands("Scale-out on a Dask cluster")
-    assert len(cmds) == 4
+def test_the_scale_out_commands_exist_and_their_help_lists_the_flags_shown():
+    """The cluster's commands (their one home is docs/cli.md; the README links there) run until stopped,
+    so only their flags are checked (`dask scheduler` / `dask worker` from the pinned `distributed`, the
+    bench's and the flows' `--dask-address` / `--runner`)."""
+    cmds = _commands("Scale-out on a Dask cluster", ROOT / "docs" / "cli.md")
+    assert len(cmds) == 5
     _check_help(cmds)
 
 

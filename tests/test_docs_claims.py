@@ -5,6 +5,7 @@ and flag of `ragrasp`. The checker is `tests/docs_claims.py`; these tests also p
 scratch copy of the docs and see each one caught."""
 
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -50,7 +51,7 @@ def test_a_planted_stale_flag_command_module_or_path_fails(tmp_path):
     assert "has no sub-command 'grasps'" in errors
     assert "no module ragrasp.bench.nothing" in errors
     assert "ragrasp.bench.test has no flag --no-such-flag" in errors
-    assert "flows.gai has no sub-command 'stage9'" in errors
+    assert "flows.gai has no 'stage' value 'stage9'" in errors, errors
     assert "--profile demo_val.yaml is no built-in profile" in errors
     assert "ragrasp/dataset/nothing.py: no such file" in errors
     assert "storage/shards/box_000/scale080.zarr: the tiny run writes no such path" in errors
@@ -67,8 +68,8 @@ def test_the_parsers_are_read_without_running_the_commands(tmp_path, monkeypatch
     assert list(tmp_path.iterdir()) == []
     assert dc.check_command(dc.Command("flows.gai", ("stage1", "--profile", "demo"))) == []
     assert dc.check_command(dc.Command("ragrasp.cli", ("grasp", "mug.obj", "--units", "mm", "-o", "g.parquet"))) == []
-    assert dc.check_command(dc.Command("ragrasp.cli", ("export", "--units", "mm"))) == ["`ragrasp export --units mm`: "
-                                                                                       "ragrasp.cli export has no flag --units"]  # fmt: skip
+    assert dc.check_command(dc.Command("ragrasp.cli", ("export", "--units", "mm"))) == [
+        "`ragrasp export --units mm`: ragrasp export has no flag --units"]
 
 
 def test_every_ragrasp_sub_command_and_flag_is_in_the_cli_reference():
@@ -86,9 +87,11 @@ def test_every_ragrasp_sub_command_and_flag_is_in_the_cli_reference():
         if not sections:
             missing.append(f"ragrasp {name}")
             continue
-        for flag in sorted(dc.all_options(sub) - {"-h", "--help"}):
-            if not any(f"{flag} " in t + " " or f"{flag}=" in t or f"{flag}\n" in t + "\n" for t in sections):
-                missing.append(f"ragrasp {name} {flag}")
+        for action in sub._actions:
+            flags = [f for f in action.option_strings if f not in ("-h", "--help")]
+            named = (re.search(rf"(?<![\w-]){re.escape(f)}(?![\w-])", t) for f in flags for t in sections)
+            if flags and not any(named):  # `-o` or `--out`: one of an option's names is enough
+                missing.append(f"ragrasp {name} {'/'.join(flags)}")
     assert missing == [], f"not in docs/cli.md: {missing}"
 
 
