@@ -1,6 +1,7 @@
 """Flow `evaluate`: a grasp file or folder against a profile's object set, chunked over 2 processes.
 
-    python -m flows.evaluate --grasps storage/runs/tiny/builtin_grasps.parquet --profile tiny
+    ragrasp heuristic-grasps --profile tiny -o g.parquet && python -m flows.evaluate --grasps g.parquet --profile tiny
+    python -m flows.evaluate --grasps storage/runs/tiny/builtin_grasps/<digest> --profile tiny   # a folder of parts
     prefect deployment run evaluate/evaluate -p grasps=... -p profile=tiny
 """
 
