@@ -263,7 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     add("objects", cmd_objects, "build the object set and its Parquet manifest").add_argument("--out", "-o")
     add("views", cmd_views, "render partial point clouds").add_argument("--out", "-o", help="point-cloud root")
-    add("heuristic-grasps", cmd_heuristic_grasps, "write the built-in heuristic grasp set (close-until-contact power grasps)").add_argument("--out", "-o", required=True)
+    p = add("heuristic-grasps", cmd_heuristic_grasps, "write the built-in heuristic grasp set (close-until-contact power grasps)")
+    p.add_argument("--out", "-o", required=True)
     p = add("evaluate", cmd_evaluate, "evaluate a grasp file/folder, or a dataset root (verdicts written back), in MuJoCo")
     p.add_argument("grasps", help="grasp file/folder, or a dataset root (shards/): its unjudged grasps are evaluated once")
     p.add_argument("--out", "-o")

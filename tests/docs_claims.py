@@ -120,7 +120,13 @@ class _Captured(BaseException):  # BaseException: a module's `except Exception` 
 @cache
 def module_parser(module: str) -> argparse.ArgumentParser | None:
     """The argparse parser ``python -m MODULE`` builds, taken at its first ``parse_args`` call (nothing
-    past argument parsing runs); None when the module parses no arguments with argparse."""
+    past argument parsing runs); None when the module parses no arguments with argparse (a module whose
+    source names neither argparse nor a ``main(argv)`` is not run at all)."""
+
+    spec = importlib.util.find_spec(module)
+    source = Path(spec.origin).read_text() if spec and spec.origin and spec.origin.endswith(".py") else ""
+    if not re.search(r"argparse|parse_args|def main\(argv", source):
+        return None  # a __main__ that reads sys.argv itself would do its work: never run it
 
     def capture(self, *a, **k):
         raise _Captured(self)

@@ -141,3 +141,11 @@ def test_every_profile_help_names_the_real_profiles():
     parser = dc.module_parser("flows.full_pipeline")
     (action,) = [a for a in parser._actions if "--profile" in a.option_strings]
     assert all(n in action.help for n in names), action.help
+
+
+def test_a_module_that_reads_sys_argv_itself_is_never_run(tmp_path, monkeypatch):
+    """`python -m ragrasp.testing.model_fingerprint OUT` writes OUT from sys.argv without argparse: the
+    checker must not run it (it would write a fingerprint to './--help')."""
+    monkeypatch.chdir(tmp_path)
+    assert dc.module_parser("ragrasp.testing.model_fingerprint") is None
+    assert list(tmp_path.iterdir()) == []
