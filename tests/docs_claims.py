@@ -104,8 +104,8 @@ def tree_paths(path: Path) -> list[str]:
             depth = len(m.group("indent")) // 4 + 1
             stack = stack[:depth] + [m.group("name").rstrip("/")]
             out.append("/".join(stack) + ("/" if m.group("name").endswith("/") else ""))
-        elif not line.startswith(("│", " ")) or line.startswith("```"):
-            stack = [] if line.startswith("```") else stack
+        elif line.startswith("```"):
+            stack = []
     return out
 
 
@@ -122,9 +122,11 @@ def module_parser(module: str) -> argparse.ArgumentParser | None:
     """The argparse parser ``python -m MODULE`` builds, taken at its first ``parse_args`` call (nothing
     past argument parsing runs); None when the module parses no arguments with argparse (a module whose
     source names neither argparse nor a ``main(argv)`` is not run at all)."""
-
     spec = importlib.util.find_spec(module)
-    source = Path(spec.origin).read_text() if spec and spec.origin and spec.origin.endswith(".py") else ""
+    origin = Path(spec.origin) if spec and spec.origin else None
+    if origin is not None and origin.name == "__init__.py":  # `python -m PACKAGE` runs its __main__.py
+        origin = origin.with_name("__main__.py")
+    source = origin.read_text() if origin is not None and origin.is_file() else ""
     if not re.search(r"argparse|parse_args|def main\(argv", source):
         return None  # a __main__ that reads sys.argv itself would do its work: never run it
 
@@ -153,10 +155,6 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentP
 
 def _options(parser: argparse.ArgumentParser) -> set[str]:
     return {s for a in parser._actions for s in a.option_strings}
-
-
-def _remainder(parser: argparse.ArgumentParser) -> bool:
-    return any(a.nargs == argparse.REMAINDER for a in parser._actions)
 
 
 def all_options(parser: argparse.ArgumentParser) -> set[str]:
@@ -397,7 +395,7 @@ def check_storage_path(path: str, listing: list[str]) -> str | None:
         segs = entry.rstrip("/").split("/")
         if len(segs) >= len(parts) and all(fnmatch.fnmatchcase(s, p) for s, p in zip(segs, parts)):
             return None
-        if any(s in OPAQUE or s.endswith(".zarr") for s in segs) and _opaque_prefix(segs, parts):
+        if (segs[-1] in OPAQUE or segs[-1].endswith(".zarr")) and _opaque_prefix(segs, parts):
             return None
     return f"{path}: the tiny run writes no such path ({LISTING}) and no command in OTHER_WRITERS does"
 
