@@ -10,6 +10,10 @@ This module owns that layout: scene id -> path (`shard_dir`), listing and comple
 `Rejections`, `make_shard`, `with_evaluation`); how it is stored is `ragrasp.dataset.zarr_io`
 (`open_shard`, `read_arrays`, `read_shard_dir`); import those names from their own modules.
 
+The root also holds the manifests (`ragrasp.dataset.manifest`) and the store's self-description
+(``meta/info.json`` + the card ``README.md``, `ragrasp.dataset.describe`); `list_shards` and
+`read_shard` refuse a root whose description states another format version (`ragrasp.dataset.format`).
+
 Why this shape: a shard is the unit of work of Stage 0 (one Prefect task per object x scale), so
 one shard = one atomic write, and a crashed or re-run task can never corrupt another scene.
 Writes build the group in a hidden temporary sibling, set ``complete=True`` last and rename it
@@ -25,6 +29,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from ragrasp.atomic import publish_dir
+from ragrasp.dataset.format import check_format
 from ragrasp.dataset.shard import SAFE_NAME, ShardData
 from ragrasp.dataset.zarr_io import open_shard, read_shard_dir, write_group
 from ragrasp.errors import StoreError
@@ -48,7 +53,9 @@ def shard_dir(root: str | os.PathLike, scene_id: str) -> Path:
 
 
 def read_shard(root: str | os.PathLike, scene_id: str) -> ShardData:
-    """Read the shard of `scene_id` ('<object_id>/scaleSSS') under the dataset root."""
+    """Read the shard of `scene_id` ('<object_id>/scaleSSS') under the dataset root (a root whose
+    ``meta/info.json`` states another format version is refused first, `ragrasp.dataset.format`)."""
+    check_format(root)
     return read_shard_dir(shard_dir(root, scene_id))
 
 
@@ -63,7 +70,9 @@ def is_complete(root: str | os.PathLike, scene_id: str) -> bool:
 
 def list_shards(root: str | os.PathLike, *, include_incomplete: bool = False) -> list[str]:
     """Sorted scene ids of the shards under `root` (complete ones only unless `include_incomplete`).
-    Hidden temporary directories of interrupted writes are never listed."""
+    Hidden temporary directories of interrupted writes are never listed; a root of another format
+    version is refused (StoreError with the conversion command)."""
+    check_format(root)
     base = Path(root) / SHARDS_DIR
     out: list[str] = []
     if not base.is_dir():
