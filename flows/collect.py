@@ -16,6 +16,7 @@ from flows.progress import gather
 from ragrasp.config import Profile
 from tasks.bound import stage_tasks
 from tasks.gai import ledger_task
+from tasks.synthesis import manifest
 from tasks.inputs import SampleSpec
 
 __all__ = ["Stage1Outputs", "collect_stage", "gai_dir", "sample_spec"]
@@ -52,4 +53,5 @@ def collect_stage(prof: Profile, ckpt, train_scenes: list[str], types: list[int]
     index = t.build_index.submit(ckpt, train_scenes, prof.pointcloud_root, out / "index")
     ledger = ledger_task(gather(futures, f"{title} stage I collection", unit="scenes"), out / "stage1_ledger.parquet",
                          title)  # fmt: skip
+    manifest(succ_root, "dsucc", prof.stage1, prof.name)  # D^succ's manifests, description and card
     return Stage1Outputs(succ_root, ledger, index.result())

@@ -41,7 +41,7 @@ def import_stage(prof: Profile) -> dict:
     futures = [task.submit(objects_cfg=prof.objects, scene_id=sid, protocol=prof.evaluation.protocol,
                            dataset_root=prof.dataset_root) for sid in sids]  # fmt: skip
     verdicts = gather(futures, f"{prof.name} import validation", unit="scenes")
-    manifest(prof.dataset_root)
+    manifest(prof.dataset_root, f"import:{prof.dataset.format}", prof.dataset, prof.name)
     return report_validation(verdicts, f"{prof.name} import")
 
 
@@ -52,7 +52,7 @@ def synthesis_stage(prof: Profile, scene_ids: list[str]) -> dict:
                            protocol=prof.evaluation.protocol, dataset_root=prof.dataset_root)
                for sid in scene_ids]  # fmt: skip
     yields = gather(futures, f"{prof.name} stage0 synthesis", unit="scenes")
-    manifest(prof.dataset_root)
+    manifest(prof.dataset_root, "stage0", prof.synthesis, prof.name)
     return report_yield(yields, f"{prof.name} stage0")
 
 

@@ -10,7 +10,9 @@ are checked before that, so `ragrasp --help` and argument errors cost a fraction
     ragrasp render   g.parquet --index 0 -o a.png   PNG of a grasp (hand + object)
     ragrasp import dgb SRC --root R [--profile P --revalidate N|all]  peer files -> store (+ verdicts)
     ragrasp evaluate ROOT --profile P                judge a store's unjudged grasps, verdicts -> its shards
-    ragrasp export --root R -o OUT                  store -> DexGraspBench layout
+    ragrasp export --root R -o OUT [--format dgb]   store -> DexGraspBench layout
+    ragrasp export --root R -o OUT --format hf      store -> Parquet + card (datasets.load_dataset reads it)
+    ragrasp dataset validate|upgrade|describe ROOT  check a store against meta/info.json / convert / re-describe
     ragrasp grasp mesh.obj -o g.parquet             grasps for your own object (ragrasp.inference)
     ragrasp serve --run R --port 8765               the same over local HTTP, run loaded once (robot cells)
     ragrasp pipeline --profile tiny [--runner dask --dask-address ADDR]   python -m flows.full_pipeline
@@ -209,10 +211,30 @@ def cmd_import(args) -> int:
 
 
 def cmd_export(args) -> int:
+    if args.format == "hf":
+        from ragrasp.dataset.hf_export import export_hf
+
+        info = export_hf(args.root, args.out, only_valid=args.only_valid)
+        print(f"{info['counts']['n_rows']} grasps from {info['counts']['n_scenes']} scenes -> {args.out} "
+              "(Parquet + card: datasets.load_dataset('parquet', data_files=OUT/data/grasps-*.parquet))")  # fmt: skip
+        return 0
     from ragrasp.dataset.exporters import export_dgb
 
     written = export_dgb(args.root, args.out, only_valid=args.only_valid)
     print(f"{sum(len(v) for v in written.values())} grasps from {len(written)} shards -> {args.out} (DexGraspBench layout)")
+    return 0
+
+
+def cmd_dataset(args) -> int:
+    """validate: exit 2 with the first mismatch; upgrade: convert an old format; describe: re-describe."""
+    if args.action == "validate":
+        from ragrasp.dataset.validate import validate_store
+
+        print(validate_store(args.root).line())
+        return 0
+    from ragrasp.dataset.upgrade import describe, upgrade_store
+
+    print(upgrade_store(args.root) if args.action == "upgrade" else describe(args.root))
     return 0
 
 
@@ -287,10 +309,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--type", type=int, help="grasp type id (1-33) for grasps whose files carry no type label")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(profile=None)
-    p = add("export", cmd_export, "export a dataset root to the DexGraspBench layout")
+    p = add("export", cmd_export, "export a dataset root: DexGraspBench layout (dgb) or Parquet + dataset card (hf)")
     p.add_argument("--root", required=True)
     p.add_argument("--out", "-o", required=True)
+    p.add_argument("--format", choices=("dgb", "hf"), default="dgb",
+                   help="dgb (default): DexGraspBench per-grasp .npy files; hf: Parquet + card for datasets.load_dataset")
     p.add_argument("--only-valid", action="store_true")
+    p.set_defaults(profile=None)
+    p = add("dataset", cmd_dataset, "check a dataset store against its description, convert an old format, re-describe")
+    p.add_argument("action", choices=("validate", "upgrade", "describe"),
+                   help="validate: sha256, counts, dtypes and shapes vs meta/info.json (exit 2 on a mismatch); "
+                        "upgrade: convert an old format version; describe: rewrite meta/info.json + README.md")
+    p.add_argument("root", help="dataset root (holds shards/, the manifests, meta/info.json)")
+    p.set_defaults(profile=None)
     from ragrasp.inference.cli import add_parser as add_grasp_parser
 
     add_grasp_parser(sub)

@@ -1,4 +1,4 @@
-"""Stage 0 tasks: one synthesis task per object x scale (cached, resumable), manifest, yield report."""
+"""Stage 0 tasks: one synthesis task per object x scale (cached, resumable), manifest + description, yield report."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from prefect import task
 from prefect.artifacts import create_markdown_artifact, create_table_artifact
 
 from ragrasp.config import SynthesisStageConfig
-from ragrasp.dataset.manifest import build_manifest
+from ragrasp.dataset.describe import generator_info, write_description
 from ragrasp.dataset.store import shard_dir, write_shard
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
@@ -36,8 +36,10 @@ def synthesize(*, objects_cfg: ObjectSetConfig, scene_id: str, cfg: SynthesisSta
 
 
 @task(name="build-dataset-manifest")
-def manifest(dataset_root: Path) -> Path:
-    build_manifest(dataset_root)
+def manifest(dataset_root: Path, stage: str, config: object = None, profile: str | None = None) -> Path:
+    """The store's manifests, then its description + card (``meta/info.json``, ``README.md``), naming the
+    stage and config that wrote it ('stage0', 'import:<format>', 'dsucc')."""
+    write_description(dataset_root, generator_info(stage, config, profile=profile))
     return dataset_root / "manifest.parquet"
 
 

@@ -220,6 +220,16 @@ def _same_data(old: dict | None, new: dict) -> bool:
     return strip(old) == strip(new)
 
 
+def _merged(old: dict | None, new: dict) -> dict:
+    """`new`, remembering the generators of *other* stages that wrote into the same store (a Stage 0
+    store with an import added) under ``earlier``, one per stage, so repeated writes do not grow it."""
+    if not old:
+        return new
+    earlier = {k: v for k, v in {**old.get("earlier", {}), old.get("stage"): {k: v for k, v in old.items()
+               if k != "earlier"}}.items() if k and k != new.get("stage")}  # fmt: skip
+    return {**new, "earlier": dict(sorted(earlier.items()))} if earlier else new
+
+
 def write_description(root: str | os.PathLike, generator: dict | None = None) -> dict:
     """Rebuild the manifests, then write ``meta/info.json`` and the card ``README.md`` atomically (each
     to a temporary sibling, then renamed); returns the description. `generator` None keeps the one the
@@ -231,8 +241,8 @@ def write_description(root: str | os.PathLike, generator: dict | None = None) ->
     if not (root / SHARDS_DIR).is_dir():
         raise StoreError(f"{root}: no dataset store to describe (no {SHARDS_DIR}/ folder)")
     old = read_info(root)
-    if generator is None:
-        generator = (old or {}).get("generator") or generator_info("unknown")
+    before = (old or {}).get("generator")
+    generator = (before or generator_info("unknown")) if generator is None else _merged(before, generator)
     manifest = build_manifest(root)
     info = json.loads(json.dumps(describe_store(root, generator, manifest=manifest), allow_nan=False))
     if _same_data(old, info) and (root / CARD_FILE).is_file():

@@ -55,7 +55,7 @@ from ragrasp.dataset.formats._common import (  # noqa: F401 - re-exported for ca
 from ragrasp.dataset.formats.bodex import read_bodex_file  # noqa: F401 - re-exported
 from ragrasp.dataset.formats.dexonomy import read_dexonomy_file  # noqa: F401 - re-exported
 from ragrasp.dataset.formats.dgb import read_dgb_file  # noqa: F401 - re-exported
-from ragrasp.dataset.manifest import build_manifest
+from ragrasp.dataset.describe import generator_info, write_description
 from ragrasp.dataset.object_match import check_scenes
 from ragrasp.dataset.schema import UNTYPED
 from ragrasp.dataset.shard import ShardData, make_shard
@@ -254,7 +254,8 @@ def ingest(fmt: str, src: str | os.PathLike, root: str | os.PathLike, *, type_id
             report.skipped.append(sid)
             report.present += len(data)
     if update_manifest:
-        build_manifest(root)
+        write_description(root, generator_info(f"import:{fmt}", {"src": str(src), "type_id": type_id,
+                                                                  "base_scale": base_scale, "clip": clip}))  # fmt: skip
     return report
 
 

@@ -25,9 +25,12 @@ __all__ = ["import_source", "validate_scene"]
 
 def import_source(dataset_cfg, objects_cfg: ObjectSetConfig, dataset_root: str | os.PathLike) -> ImportReport:
     """Import ``dataset_cfg.path`` (a profile's `DatasetConfig` with source 'import') into
-    `dataset_root`, every (object id, scale) checked against `objects_cfg` before anything is written."""
+    `dataset_root`, every (object id, scale) checked against `objects_cfg` before anything is written.
+    The manifests and the description are left to the stage's manifest task, after validation (they
+    would be rewritten then anyway, and the description names the profile's dataset config)."""
     return import_dataset(dataset_cfg.format, Path(dataset_cfg.path), dataset_root, type_id=dataset_cfg.type,
-                          clip=dataset_cfg.clip, objects=objects_cfg, replace_changed=True)  # fmt: skip
+                          clip=dataset_cfg.clip, objects=objects_cfg, replace_changed=True,
+                          update_manifest=False)  # fmt: skip
 
 
 def validate_scene(lookup, scene_id: str, dataset_root: str | os.PathLike, protocol=None) -> ShardVerdicts:

@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from ragrasp.dataset.manifest import EVALUATOR_STAGE, build_manifest
+from ragrasp.dataset.describe import write_description
+from ragrasp.dataset.manifest import EVALUATOR_STAGE
 from ragrasp.dataset.schema import METRIC_FIELDS
 from ragrasp.dataset.shard import Rejections, ShardData
 from ragrasp.dataset.store import list_shards, read_shard, write_shard
@@ -167,7 +168,7 @@ def evaluate_store(root: str | os.PathLike, lookup, protocol=None, *, n: int | N
 
     `lookup(object_id, scale)` gives the object (e.g. `ObjectSet.get`); an unknown object fails
     before any simulation. Raises StoreError for a root without complete shards. `update_manifest`
-    False leaves the manifest to the caller (a fan-out of one call per shard builds it once, after)."""
+    False leaves the manifest and the store's description (`ragrasp.dataset.describe`) to the caller (a fan-out of one call per shard builds it once, after)."""
     root = Path(root)
     sids = list_shards(root) if scene_ids is None else list(scene_ids)
     if not sids:
@@ -195,7 +196,7 @@ def evaluate_store(root: str | os.PathLike, lookup, protocol=None, *, n: int | N
         if executor is not None:
             executor.shutdown()
     if update_manifest:
-        build_manifest(root)
+        write_description(root)  # manifest + description; the generator stays the one that wrote the grasps
     return report
 
 

@@ -26,6 +26,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from ragrasp.atomic import publish_dir, write_text
+from ragrasp.dataset.describe import generator_info, write_description
 from ragrasp.dataset.shard import Rejections, ShardData
 from ragrasp.dataset.store import list_shards, read_shard, write_shard
 from ragrasp.models.data import training_cache_key
@@ -98,6 +99,8 @@ def union_store(dataset_root: str | os.PathLike, succ_root: str | os.PathLike, t
                          "dsucc": int(extra.valid_mask().sum()) if extra is not None else 0})  # fmt: skip
         for sid in val:
             write_shard(tmp, read_shard(dataset_root, sid))
+        write_description(tmp, generator_info("flywheel", {"stage0_root": str(dataset_root), "succ_root": str(succ_root),
+                                                           "train_scenes": len(train), "val_scenes": len(val)}))  # fmt: skip
 
     publish_dir(out, build, overwrite=True, is_complete=lambda: False)
     n0, n1 = sum(r["stage0"] for r in rows), sum(r["dsucc"] for r in rows)
