@@ -36,7 +36,7 @@ print(json.dumps(out))
 ARGVS = [
     ["--help"],
     *[[c, "--help"] for c in ("objects", "views", "grasps", "evaluate", "render", "import", "export", "grasp", "serve",
-                              "pipeline", "bench")],  # fmt: skip
+                              "pipeline", "bench", "dataset")],  # fmt: skip
     [],
     ["nosuchcommand"],
     ["grasp"],
@@ -51,6 +51,9 @@ ARGVS = [
     ["render", "missing.parquet", "-o", "a.png"],
     ["import", "zip", "src", "--root", "r"],
     ["export", "--root", "r"],
+    ["export", "--root", "r", "-o", "o", "--format", "zip"],
+    ["dataset", "fix", "r"],
+    ["dataset", "validate"],
     ["pipeline", "--runner", "ray"],
     ["objects", "--profile", "nope"],
     ["views", "--profile", "missing.yaml"],

@@ -62,8 +62,16 @@ def test_synthesize_task_writes_a_synth_shard_and_yield(stage_profile):
         cells = [f"{r['type_id']} {r['type_name']}", r["attempts"], *(r[f"passed_{s}"] for s in STAGES), r["scenes_with_type"]]
         assert "| " + " | ".join(map(str, cells)) + " |" in md
     assert f"1 scenes, 1 with >= 1 validated grasp, {len(shard)} validated grasps" in md
-    table = pq.read_table(manifest.fn(prof.dataset_root))
+    table = pq.read_table(manifest.fn(prof.dataset_root, "stage0", prof.synthesis, prof.name))
     assert set(table.column("type_id").to_pylist()) == {6, 9, 11}
+    # the Stage 0 store describes itself: the validator passes, the generator names the stage and its config
+    import json
+
+    from ragrasp.dataset.validate import validate_store
+
+    info = json.loads((prof.dataset_root / "meta" / "info.json").read_text())
+    assert info["generator"]["stage"] == "stage0" and info["generator"]["config"]["seed"] == prof.synthesis.seed
+    assert validate_store(prof.dataset_root).n_grasps == len(shard)
 
 
 @pytest.mark.slow

@@ -3,7 +3,7 @@
 Layout of the output folder::
 
     OUT/data/grasps-00000.parquet      one row per stored grasp (all shards, scene-id order)
-    OUT/data/rejected-00000.parquet    one row per rejected attempt (stage, reason)
+    OUT/data/rejected-00000.parquet    one row per rejected attempt (stage, reason); absent when there is none
     OUT/meta/info.json                 the export's description (columns, frames, counts, sha256 per file,
                                        the source store's generator)
     OUT/README.md                      the card; its front matter's ``configs`` name the two Parquet sets
@@ -121,9 +121,10 @@ def export_hf(root: str | os.PathLike, out: str | os.PathLike, *, only_valid: bo
     if not shards:
         raise StoreError(f"{root}: no complete grasp shard under {root / SHARDS_DIR} to export")
     grasps, rejected = grasp_table(shards, only_valid=only_valid), rejected_table(shards)
-    if only_valid and grasps.num_rows == 0:
-        raise StoreError(f"{root}: --only-valid: no valid grasp to export (none passed our evaluator or carries a "
-                         "source success flag); nothing written")  # fmt: skip
+    if grasps.num_rows == 0:  # an empty Parquet file is no dataset (and `datasets` cannot read one)
+        raise StoreError(f"{root}: no {'valid ' if only_valid else ''}grasp to export (" + (
+            "none passed our evaluator or carries a source success flag" if only_valid else
+            "the shards hold rejected attempts only") + "); nothing written")  # fmt: skip
     store_info = read_info(root) or {}
     counts = count_summary(build_manifest(root, write=False))
     counts["n_rows"] = grasps.num_rows
@@ -137,7 +138,8 @@ def export_hf(root: str | os.PathLike, out: str | os.PathLike, *, only_valid: bo
         tmp.mkdir(parents=True)
         (tmp / "data").mkdir()
         pq.write_table(grasps, tmp / GRASPS_FILE)
-        pq.write_table(rejected, tmp / REJECTED_FILE)
+        if rejected.num_rows:  # no file for no rows: `datasets` refuses an empty Parquet file
+            pq.write_table(rejected, tmp / REJECTED_FILE)
         files = _hashes(tmp)
         info.update({
             "codebase": "ragrasp", "kind": EXPORT_KIND, "format_version": FORMAT_VERSION, "only_valid": only_valid,
@@ -146,8 +148,10 @@ def export_hf(root: str | os.PathLike, out: str | os.PathLike, *, only_valid: bo
             "source_store": source,
         })  # fmt: skip
         write_text(json.dumps(info, indent=1, allow_nan=False) + "\n", tmp / INFO_FILE)
-        configs = [{"config_name": "default", "data_files": [{"split": "train", "path": "data/grasps-*.parquet"}]},
-                   {"config_name": "rejected", "data_files": [{"split": "train", "path": "data/rejected-*.parquet"}]}]
+        configs = [{"config_name": "default", "data_files": [{"split": "train", "path": "data/grasps-*.parquet"}]}]
+        if rejected.num_rows:
+            configs.append({"config_name": "rejected",
+                            "data_files": [{"split": "train", "path": "data/rejected-*.parquet"}]})
         usage = ["```python", "from datasets import load_dataset", "",
                  'grasps = load_dataset("parquet", data_files="data/grasps-*.parquet", split="train")',
                  'rejected = load_dataset("parquet", data_files="data/rejected-*.parquet", split="train")', "```", "",
