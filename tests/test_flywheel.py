@@ -102,6 +102,11 @@ def test_union_store_is_stage0_plus_dsucc_on_training_scenes_only(tmp_path, stor
     assert valid_grasps_fingerprint(data.root, train) != valid_grasps_fingerprint(stage0, train)
     summary = json.loads((data.root / SUMMARY_NAME).read_text())
     assert summary["n_dsucc"] == 3 and sum(r["dsucc"] for r in summary["scenes"]) == 3
+    # the union store describes itself (published with the store, so its paths are the final ones)
+    from ragrasp.dataset.validate import validate_store
+
+    assert validate_store(data.root).n_grasps == sum(len(read_shard(data.root, s)) for s in train + held)
+    assert json.loads((data.root / "meta" / "info.json").read_text())["generator"]["stage"] == "flywheel"
 
 
 def test_union_store_refuses_a_dsucc_with_a_held_out_scene(tmp_path, stores):
