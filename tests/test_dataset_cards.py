@@ -219,3 +219,37 @@ def test_hf_export_never_replaces_the_store_or_a_foreign_folder(store, tmp_path,
     assert main(["export", "--root", str(store), "-o", str(out), "--format", "hf"]) == 0
     assert main(["export", "--root", str(store), "-o", str(out), "--format", "hf", "--only-valid"]) == 0  # its own: replaced
     assert json.loads((out / "meta" / "info.json").read_text())["only_valid"] is True
+
+
+def test_the_tiny_runs_stores_validate_and_export(tmp_path, capsys):
+    """The real tiny run's Stage 0 store and D^succ (copied: nothing is written into storage/): described
+    by the run itself (or, for a run written before descriptions, by the upgrade), they pass the
+    validator, and the Parquet export of the Stage 0 store loads in `datasets`."""
+    import shutil
+
+    from ragrasp.config import load_profile
+
+    prof = load_profile("tiny")
+    stores = {"stage0": prof.dataset_root, "dsucc": prof.run_dir / "gai" / "dsucc"}
+    if not all((p / "shards").is_dir() for p in stores.values()):
+        if os.environ.get("CI"):
+            pytest.fail(f"no tiny run under {prof.run_dir} (.ci/run runs scripts/pipeline.sh tiny before the tests)")
+        pytest.skip("no tiny run in storage/ (run the full pipeline first)")
+    for stage, src in stores.items():
+        root = shutil.copytree(src, tmp_path / stage)
+        if not (root / "meta" / "info.json").exists():  # a run of the code before descriptions: format 1
+            assert main(["dataset", "upgrade", str(root)]) == 0
+        assert main(["dataset", "validate", str(root)]) == 0
+        assert "valid (format 2" in capsys.readouterr().out
+        assert _info(root)["generator"]["stage"] == stage
+    assert main(["export", "--root", str(tmp_path / "stage0"), "-o", str(tmp_path / "hf"), "--format", "hf"]) == 0
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHONPATH", "HF_"))}
+    env.update(HF_HOME=str(tmp_path / "hf_home"), HF_DATASETS_OFFLINE="1", HF_HUB_OFFLINE="1")
+    code = LOAD.format(files=str(tmp_path / "hf" / "data" / "grasps-*.parquet"),
+                       rejected=str(tmp_path / "hf" / "data" / "rejected-*.parquet"), cache=str(tmp_path / "hf_cache"))
+    proc = subprocess.run([sys.executable, "-I", "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["n"] == _info(tmp_path / "stage0")["counts"]["n_grasps"] > 0 and got["ragrasp_loaded"] is False
+    assert got["n_rejected"] == _info(tmp_path / "stage0")["counts"]["n_rejected"]

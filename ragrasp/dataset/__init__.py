@@ -10,9 +10,13 @@ Modules, one job each:
 - `store`: the dataset-root layout: scene id -> path, listing, completeness, atomic `write_shard`,
   `GraspStore`.
 - `manifest`: the Parquet manifest over all shards (counts, success rates per type).
+- `format`: the store's format version and the refusal of another one (with the conversion command).
+- `describe` / `card`: the store's self-description ``meta/info.json`` and its dataset card ``README.md``.
+- `validate` / `upgrade`: `ragrasp dataset validate` (a store vs its description) and `upgrade` / `describe`.
+- `hf_export`: `ragrasp export --format hf`, Parquet + card that Hugging Face `datasets` reads.
 - `fingerprint`: a content hash of the valid grasps (the training cache key's data part).
 - `torch_dataset`: `GraspDataset` (torch; imported lazily).
-- `importers` / `exporters` / `formats`: DexGraspBench, Dexonomy and BODex files in and out.
+- `importers` / `exporters` / `formats`: DexGraspBench, Dexonomy and BODex files in and out (DGB layout out).
 - `object_match`: which profile object (mesh file) and scale a peer grasp belongs to, checked before writing.
 - `verdicts`: our evaluator's verdicts on stored grasps, written back the way Stage 0 shards hold them.
 - `source`: a profile's ``dataset: {source: import}`` (import + per-shard validation, replacing Stage 0).

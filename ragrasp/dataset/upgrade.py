@@ -16,7 +16,8 @@ from pathlib import Path
 from ragrasp.atomic import tmp_sibling
 from ragrasp.dataset.describe import generator_info, write_description
 from ragrasp.dataset.format import FORMAT_VERSION, INFO_FILE, UPGRADABLE, describe_command, read_info
-from ragrasp.dataset.store import SHARDS_DIR
+from ragrasp.dataset.store import SHARDS_DIR, list_shards, shard_dir
+from ragrasp.dataset.zarr_io import open_shard
 from ragrasp.errors import StoreError
 
 __all__ = ["describe", "upgrade_store"]
@@ -26,6 +27,20 @@ def _store_root(root: Path) -> Path:
     if not (root / SHARDS_DIR).is_dir():
         raise StoreError(f"{root}: not a dataset store (no {SHARDS_DIR}/ folder)")
     return root
+
+
+_STAGE_OF_SOURCE = {"synth": "stage0", "model": "dsucc"}
+
+
+def _legacy_generator(root: Path) -> dict:
+    """What a format-1 store (no description) can say about its generator: the stage read off its
+    shards' sources; the generating commit and config are unknown (the commit that described it is
+    recorded as ``described_by_commit``, never as the generating one)."""
+    sources = sorted({s for sid in list_shards(root) for s in open_shard(shard_dir(root, sid))[1].get("sources", [])})
+    stages = sorted({_STAGE_OF_SOURCE.get(s, s) for s in sources})
+    gen = generator_info(stages[0] if len(stages) == 1 else "mixed:" + ",".join(stages) if stages else "unknown",
+                         note="format 1 store described by 'ragrasp dataset upgrade': generating commit and config unknown")  # fmt: skip
+    return {**gen, "commit": None, "dirty": None, "described_by_commit": gen["commit"]}
 
 
 def upgrade_store(root: str | os.PathLike) -> str:
@@ -39,7 +54,7 @@ def upgrade_store(root: str | os.PathLike) -> str:
     if version not in UPGRADABLE:
         raise StoreError(f"{root / INFO_FILE}: format_version={version!r} cannot be converted (this ragrasp converts "
                          f"{', '.join(map(str, UPGRADABLE))} to {FORMAT_VERSION})")  # fmt: skip
-    generator = (info or {}).get("generator") or generator_info("unknown", note="described by 'ragrasp dataset upgrade'")
+    generator = (info or {}).get("generator") or _legacy_generator(root)
     path = root / INFO_FILE
     backup = tmp_sibling(path, "v1") if info is not None else None
     if backup is not None:
