@@ -17,7 +17,7 @@ import yaml
 
 from ragrasp.cli import main
 from ragrasp.dataset.describe import generator_info, write_description
-from ragrasp.dataset.format import FORMAT_VERSION
+from ragrasp.dataset.format_version import FORMAT_VERSION
 from ragrasp.dataset.shard import Rejections
 from ragrasp.dataset.store import list_shards, read_shard, shard_dir, write_shard
 from ragrasp.dataset.validate import validate_store

@@ -10,7 +10,7 @@ Modules, one job each:
 - `store`: the dataset-root layout: scene id -> path, listing, completeness, atomic `write_shard`,
   `GraspStore`.
 - `manifest`: the Parquet manifest over all shards (counts, success rates per type).
-- `format`: the store's format version and the refusal of another one (with the conversion command).
+- `format_version`: the store's format version and the refusal of another one (with the conversion command).
 - `describe` / `card`: the store's self-description ``meta/info.json`` and its dataset card ``README.md``.
 - `validate` / `upgrade`: `ragrasp dataset validate` (a store vs its description) and `upgrade` / `describe`.
 - `hf_export`: `ragrasp export --format hf`, Parquet + card that Hugging Face `datasets` reads.

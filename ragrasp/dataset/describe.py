@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ragrasp.atomic import write_text
-from ragrasp.dataset.format import CARD_FILE, FORMAT_VERSION, INFO_FILE, META_DIR, read_info
+from ragrasp.dataset.format_version import CARD_FILE, FORMAT_VERSION, INFO_FILE, META_DIR, read_info
 from ragrasp.dataset.manifest import MANIFEST_FILE, SCENES_FILE, build_manifest
 from ragrasp.dataset.schema import (
     METRIC_FIELDS,

@@ -31,7 +31,7 @@ import pyarrow.parquet as pq
 from ragrasp.atomic import publish_dir, write_text
 from ragrasp.dataset.card import render_card
 from ragrasp.dataset.describe import CONVENTIONS, POSE_NAMES, count_summary, features, generator_info, sha256_file
-from ragrasp.dataset.format import FORMAT_VERSION, INFO_FILE, read_info
+from ragrasp.dataset.format_version import FORMAT_VERSION, INFO_FILE, read_info
 from ragrasp.dataset.manifest import build_manifest
 from ragrasp.dataset.schema import METRIC_FIELDS, POSE_FIELDS, REJECTED_FIELDS, type_name
 from ragrasp.dataset.shard import ShardData

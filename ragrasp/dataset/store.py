@@ -12,7 +12,7 @@ This module owns that layout: scene id -> path (`shard_dir`), listing and comple
 
 The root also holds the manifests (`ragrasp.dataset.manifest`) and the store's self-description
 (``meta/info.json`` + the card ``README.md``, `ragrasp.dataset.describe`); `list_shards` and
-`read_shard` refuse a root whose description states another format version (`ragrasp.dataset.format`).
+`read_shard` refuse a root whose description states another format version (`ragrasp.dataset.format_version`).
 
 Why this shape: a shard is the unit of work of Stage 0 (one Prefect task per object x scale), so
 one shard = one atomic write, and a crashed or re-run task can never corrupt another scene.
@@ -29,7 +29,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from ragrasp.atomic import publish_dir
-from ragrasp.dataset.format import check_format
+from ragrasp.dataset.format_version import check_format
 from ragrasp.dataset.shard import SAFE_NAME, ShardData
 from ragrasp.dataset.zarr_io import open_shard, read_shard_dir, write_group
 from ragrasp.errors import StoreError
@@ -54,7 +54,7 @@ def shard_dir(root: str | os.PathLike, scene_id: str) -> Path:
 
 def read_shard(root: str | os.PathLike, scene_id: str) -> ShardData:
     """Read the shard of `scene_id` ('<object_id>/scaleSSS') under the dataset root (a root whose
-    ``meta/info.json`` states another format version is refused first, `ragrasp.dataset.format`)."""
+    ``meta/info.json`` states another format version is refused first, `ragrasp.dataset.format_version`)."""
     check_format(root)
     return read_shard_dir(shard_dir(root, scene_id))
 

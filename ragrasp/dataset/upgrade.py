@@ -1,6 +1,6 @@
 """`ragrasp dataset upgrade ROOT`: convert a store of an old format version to the current one.
 
-Why: readers refuse a store whose ``meta/info.json`` states an old format (`ragrasp.dataset.format`)
+Why: readers refuse a store whose ``meta/info.json`` states an old format (`ragrasp.dataset.format_version`)
 rather than guess; this is the conversion they name. Format 1 -> 2: the shards (shard schema 1) and
 manifests are unchanged, the store gains its description and card, so the conversion rebuilds the
 manifests from the shards and writes ``meta/info.json`` + ``README.md``, keeping the generator a
@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ragrasp.atomic import tmp_sibling
 from ragrasp.dataset.describe import generator_info, write_description
-from ragrasp.dataset.format import FORMAT_VERSION, INFO_FILE, UPGRADABLE, describe_command, read_info
+from ragrasp.dataset.format_version import FORMAT_VERSION, INFO_FILE, UPGRADABLE, describe_command, read_info
 from ragrasp.dataset.store import SHARDS_DIR, list_shards, shard_dir
 from ragrasp.dataset.zarr_io import open_shard
 from ragrasp.errors import StoreError

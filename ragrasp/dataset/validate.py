@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ragrasp.dataset.describe import data_files, describe_store, feature_dtype
-from ragrasp.dataset.format import INFO_FILE, check_format, describe_command, read_info, upgrade_command
+from ragrasp.dataset.format_version import INFO_FILE, check_format, describe_command, read_info, upgrade_command
 from ragrasp.dataset.manifest import build_manifest
 from ragrasp.dataset.store import SHARDS_DIR, list_shards, shard_dir
 from ragrasp.dataset.zarr_io import REJECTED_GROUP, open_shard
