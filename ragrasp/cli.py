@@ -277,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     def add(name, fn, help_):
         p = sub.add_parser(name, help=help_)
         p.set_defaults(fn=fn)
-        if name not in ("bench",):
+        if name not in ("bench", "dataset"):  # a store carries its own description: no profile to read
             p.add_argument("--profile", default="tiny", help="built-in profile name (tiny, gai, demo, full) or a path to a .yaml file")
         return p
 
@@ -321,7 +321,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="validate: sha256, counts, dtypes and shapes vs meta/info.json (exit 2 on a mismatch); "
                         "upgrade: convert an old format version; describe: rewrite meta/info.json + README.md")
     p.add_argument("root", help="dataset root (holds shards/, the manifests, meta/info.json)")
-    p.set_defaults(profile=None)
     from ragrasp.inference.cli import add_parser as add_grasp_parser
 
     add_grasp_parser(sub)
