@@ -66,9 +66,23 @@ def mesh_folder_ids(root: Path, files: list[Path]) -> list[str]:
 
 
 
+_CATALOGUE_PREFIX = {"libero": "libero_", "metaworld": "metaworld_"}  # = ID_PREFIX of each source module
+
+
+def catalogue_ids(src: ObjectSource) -> list[str]:
+    """Ids (without ``id_prefix``) of a catalogue source's objects: ``names``, checked against the
+    installed package's catalogue (ConfigError naming a variant or a skipped entry), or all it keeps."""
+    if src.source == "libero":
+        from ragrasp.objects.libero import libero_catalogue as catalogue
+    else:
+        from ragrasp.objects.metaworld_set import metaworld_catalogue as catalogue
+    return [o.object_id for o in catalogue().select(src.names)]
+
+
 def source_ids(src: ObjectSource, *, files_too: bool = True) -> list[str] | None:
-    """The ids one source yields (prefix applied) in its order; None for a mesh folder when
-    ``files_too`` is false (its ids need a directory listing)."""
+    """The ids one source yields (prefix applied) in its order; None when ``files_too`` is false
+    for a mesh folder (its ids need a directory listing) or a catalogue source without ``names``
+    (its ids need the installed package)."""
     if src.source == "procedural":
         raw = [f"{src.kinds[i % len(src.kinds)]}_{i:03d}" for i in range(src.n_objects)]
     elif src.source == "pybullet_random_urdfs":
@@ -76,6 +90,11 @@ def source_ids(src: ObjectSource, *, files_too: bool = True) -> list[str] | None
         raw = [f"random_urdf_{i:03d}" for i in range(n)]
     elif src.source == "pybullet_data_meshes":
         raw = [mesh_object_id(PurePosixPath(f)) for f in src.files]
+    elif src.source in ("libero", "metaworld"):
+        if not files_too and not src.names:
+            return None
+        raw = catalogue_ids(src) if files_too else [_CATALOGUE_PREFIX[src.source] + n for n in src.names]
+        raw = raw if src.limit is None else raw[:src.limit]
     elif not files_too:
         return None
     else:
@@ -117,8 +136,8 @@ def origins(cfg: ObjectSetConfig) -> dict[tuple, str]:
     Why besides ids: an ``id_prefix`` renames, it does not make a new object. A test source that
     re-reads a training mesh ('test_random_urdf_000' is 'random_urdf_000') shares no id with the run
     yet is a training object; the origin -- (kind, seed, index) of a procedural shape, the index of a
-    random_urdfs blob, the file of a pybullet_data mesh, the resolved file of a mesh folder -- is what
-    must be disjoint."""
+    random_urdfs blob, the file of a pybullet_data mesh, the resolved file of a mesh folder, the
+    catalogue name of a LIBERO / Meta-World object -- is what must be disjoint."""
     out: dict[tuple, str] = {}
     exclude = set(cfg.exclude)
     for src in cfg.source_list():
@@ -129,6 +148,8 @@ def origins(cfg: ObjectSetConfig) -> dict[tuple, str]:
             keys = [("pybullet_random_urdfs", i) for i in range(len(ids))]
         elif src.source == "pybullet_data_meshes":
             keys = [("pybullet_data", str(PurePosixPath(f))) for f in src.files]
+        elif src.source in _CATALOGUE_PREFIX:
+            keys = [(src.source, i[len(src.id_prefix):]) for i in ids]
         else:
             keys = [("file", str(Path(f).resolve())) for f in mesh_files(src.mesh_dir, src.limit)]
         out.update((k, i) for k, i in zip(keys, ids) if i not in exclude)
@@ -144,7 +165,8 @@ def disjointness_problem(run: ObjectSetConfig, test: ObjectSetConfig, *, files_t
     if shared:
         return (f"test_objects: {len(shared)} object id(s) are also objects of the run ({shared[:4]}); a test set "
                 "must be disjoint from everything the run touches: give its sources an id_prefix (e.g. 'test_')")
-    if not files_too and any(s.source == "mesh_folder" for s in (*run.source_list(), *test.source_list())):
+    if not files_too and any(s.source == "mesh_folder" or (s.source in _CATALOGUE_PREFIX and not s.names)
+                             for s in (*run.source_list(), *test.source_list())):  # fmt: skip
         return None
     run_origin = origins(run)
     same = [(i, run_origin[k]) for k, i in origins(test).items() if k in run_origin]

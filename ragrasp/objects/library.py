@@ -24,6 +24,8 @@ from ragrasp.objects.normalize import BadObject, RawObject, normalize_object
 from ragrasp.objects.procedural import procedural_objects
 from ragrasp.objects.ids import check_unique_ids
 from ragrasp.objects.pybullet_set import pybullet_data_meshes, random_urdf_objects
+from ragrasp.objects.libero import libero_objects
+from ragrasp.objects.metaworld_set import metaworld_objects
 
 __all__ = ["ObjectSet", "build_object_set", "raw_objects", "read_manifest", "write_manifest"]
 
@@ -98,6 +100,10 @@ def _source_objects(src: ObjectSource) -> Iterable[RawObject | BadObject]:
         objects = mesh_folder_objects(src.mesh_dir, src.limit)
     elif src.source == "pybullet_data_meshes":
         objects = pybullet_data_meshes(src.files)
+    elif src.source == "libero":
+        objects = libero_objects(src.names, src.limit)
+    elif src.source == "metaworld":
+        objects = metaworld_objects(src.names, src.limit)
     else:
         objects = random_urdf_objects(src.limit)
     if not src.id_prefix:

@@ -1,7 +1,12 @@
 """The object manifest: one Parquet row per object x scale, bad objects included with a reason.
 
 Why Parquet via pyarrow alone: the manifest is the index other stages, notebooks and reports
-read without importing ragrasp; a fixed schema makes it comparable across runs. Writes are
+read without importing ragrasp; a fixed schema makes it comparable across runs.
+
+``twin_group`` (version 2): objects with one value are one shape in different guises (LIBERO's colour
+variants at another scale, products of one packaging; see `ragrasp.objects.catalogue`), so a split
+keeps a group on one side. An object with no known twin is its own group (its id); a catalogue
+source's group names carry no ``id_prefix``, so a test set's object meets its training twin. Writes are
 atomic (temp file + os.replace) so a crash never leaves a half-written manifest behind.
 """
 
@@ -17,7 +22,7 @@ from ragrasp.errors import StoreError
 from ragrasp.objects.asset import ObjectAsset, scene_id
 from ragrasp.objects.normalize import BadObject
 
-MANIFEST_VERSION = "1"
+MANIFEST_VERSION = "2"  # 2: the twin_group column
 STATUS_BAD = "bad"
 
 MANIFEST_SCHEMA = pa.schema(
@@ -36,6 +41,7 @@ MANIFEST_SCHEMA = pa.schema(
         ("reason", pa.string()),
         ("path", pa.string()),
         ("seed", pa.int64()),
+        ("twin_group", pa.string()),
     ],
     metadata={"ragrasp.manifest_version": MANIFEST_VERSION},
 )
@@ -58,6 +64,7 @@ def asset_row(asset: ObjectAsset) -> dict:
         "reason": str(asset.meta.get("reason", "")),
         "path": str(asset.meta.get("path", "") or ""),
         "seed": asset.meta.get("seed"),
+        "twin_group": str(asset.meta.get("twin_group") or asset.object_id),
     }
 
 
@@ -77,6 +84,7 @@ def bad_row(bad: BadObject, scale: float) -> dict:
         "reason": bad.reason,
         "path": bad.path,
         "seed": bad.seed,
+        "twin_group": bad.object_id,
     }
 
 
