@@ -44,18 +44,20 @@ def ensure_api(timeout_s: int = STARTUP_TIMEOUT_S) -> str:
 
 def start(prog: str, *profiles: str | None) -> None:
     """What every ``python -m flows.*`` entry point does before its flow: each named profile is loaded
-    (a bad one is one line on stderr and exit 2, before Prefect starts), then `ensure_api`."""
+    and its object sources' optional packages are checked (a bad profile or a missing package is one
+    line on stderr and exit 2, before Prefect starts), then `ensure_api`."""
     import sys
 
     from ragrasp.config import load_profile
-    from ragrasp.errors import ConfigError, one_line
+    from ragrasp.errors import AssetNotFoundError, ConfigError, one_line
+    from ragrasp.objects.packages import check_installed
 
     for name in profiles:
         if name is None:
             continue
         try:
-            load_profile(name)
-        except ConfigError as exc:
+            check_installed(load_profile(name).objects)
+        except (ConfigError, AssetNotFoundError) as exc:
             print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
             raise SystemExit(2) from None
     print(f"Prefect API: {ensure_api()}")

@@ -30,8 +30,11 @@ from ragrasp.errors import RagraspError, one_line
 
 def _profile(args):
     from ragrasp.config import load_profile
+    from ragrasp.objects.packages import check_installed
 
-    return load_profile(args.profile)
+    prof = load_profile(args.profile)
+    check_installed(prof.objects)  # a source's missing package: one line and exit 2 before any work
+    return prof
 
 
 def cmd_objects(args) -> int:

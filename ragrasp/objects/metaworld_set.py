@@ -128,7 +128,8 @@ def metaworld_catalogue(root: str | None = None) -> Catalogue:
     """Every top-level object file, judged by the rules and deduped by the files it includes."""
     base = Path(root) if root is not None else metaworld_objects_dir()
     cands = [_candidate(x) for x in sorted(base.glob("*.xml"))]
-    notes = (f"metaworld {VERSION} (files only: metaworld/assets/objects)", "variants: files that include the same asset and body files",
+    notes = (f"metaworld {VERSION} (files only: metaworld/assets/objects)",
+             "variants: files that include the same asset and body files",
              "twin groups (one shape after normalisation): " + ", ".join(f"{a} ~ {b}" for a, b in TWIN_PAIRS))
     try:
         return build_catalogue(SOURCE, ID_PREFIX, cands, TWIN_PAIRS, notes)
