@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One-shot, idempotent set-up on a fresh Debian 12 / Python 3.11 machine:
 # apt packages for headless EGL rendering, a virtualenv in .venv, pinned Python packages,
-# gymnasium-robotics (Shadow Hand asset files only) with --no-deps.
+# gymnasium-robotics (Shadow Hand asset files only) and metaworld (object files only) with --no-deps.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3.11}
@@ -21,5 +21,7 @@ fi
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".[dev]"
 .venv/bin/python -m pip install -q --no-deps gymnasium-robotics==1.4.2
+# Meta-World's object files (source 'metaworld'); never imported, and it pins mujoco==3.3.0, hence --no-deps
+.venv/bin/python -m pip install -q --no-deps metaworld==3.1.2
 .venv/bin/python -c "import ragrasp.hand.assets as a; a.gymnasium_robotics_assets()"
 echo "setup: ok ($(.venv/bin/python --version), $(.venv/bin/python -c 'import mujoco,torch,prefect; print("mujoco", mujoco.__version__, "torch", torch.__version__, "prefect", prefect.__version__)'))"

@@ -1,4 +1,5 @@
-"""Object library: procedural shapes, mesh folders, pybullet random_urdfs; normalisation and manifest."""
+"""Object library: procedural shapes, mesh folders, pybullet random_urdfs, LIBERO and Meta-World objects;
+normalisation and manifest."""
 
 from ragrasp.lazy import lazy_exports
 

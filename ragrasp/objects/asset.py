@@ -66,7 +66,8 @@ class ObjectAsset:
 
     object_id: stable name, unique within an object set (e.g. "box_003"); scenes are keyed by
         (object_id, scale).
-    source: where it came from: "procedural", "mesh_folder", "pybullet_random_urdfs".
+    source: where it came from: "procedural", "mesh_folder", "pybullet_random_urdfs",
+        "pybullet_data_meshes", "libero", "metaworld".
     scale: AABB half-diagonal after normalisation [m].
     parts: convex collision pieces in the object frame (origin = AABB centre).
     mass: total mass [kg]; density is derived so that the parts sum to it.

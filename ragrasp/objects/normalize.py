@@ -1,6 +1,6 @@
 """Raw (unnormalised) object records, mesh validation and the protocol's normalisation.
 
-Every source (procedural, mesh folder, pybullet random_urdfs) yields `RawObject`s in arbitrary
+Every source (procedural, mesh folder, pybullet random_urdfs, LIBERO, Meta-World) yields `RawObject`s in arbitrary
 units; this module is the one place that turns them into `ObjectAsset`s, so every object in the
 project obeys the same rule (eval_protocol §3 "Object scale"): centre on the AABB of the whole
 object, scale uniformly so the AABB half-diagonal equals the object scale. Doing it in one place
