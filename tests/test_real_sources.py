@@ -219,3 +219,28 @@ def test_cli_refuses_a_profile_whose_source_package_is_missing(tmp_path):
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip().count("\n") == 0 and "metaworld" in r.stderr and "pip install" in r.stderr
     assert not (tmp_path / "storage").exists()
+
+
+@needs_metaworld
+def test_metaworld_primitives_simulate_where_their_meshes_are():
+    """The hammer's capsule and cylinders become MuJoCo primitives at the pose of their tessellation
+    (a wrong quaternion convention would turn a cylinder off its mesh) and the body weighs 0.1 kg."""
+    import mujoco
+
+    from ragrasp.sim.object_spec import add_object_body
+
+    asset = build_object_set(ObjectSetConfig.from_dict({"source": "metaworld", "names": ["hammer"], "scales": [0.1],
+                                                        "decomposition": "hull"})).get("metaworld_hammer", 0.1)  # fmt: skip
+    spec = mujoco.MjSpec()
+    add_object_body(spec, asset)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    assert model.body_mass[1] == pytest.approx(0.1, rel=0.02)
+    for g, part in enumerate(asset.parts):
+        prim = part.primitive
+        local = (part.vertices - data.geom_xpos[g]) @ data.geom_xmat[g].reshape(3, 3)
+        radial, axial = np.linalg.norm(local[:, :2], axis=1), np.abs(local[:, 2])
+        r, half = prim.size[0], prim.size[1]
+        assert prim.kind in ("capsule", "cylinder") and radial.max() == pytest.approx(r, rel=1e-6)
+        assert axial.max() == pytest.approx(half + (r if prim.kind == "capsule" else 0.0), rel=1e-6)
