@@ -172,6 +172,16 @@ def test_household_profile_loads():
     kinds = [s.source for s in prof.objects.source_list()]
     assert {"libero", "metaworld", "pybullet_random_urdfs", "procedural"} <= set(kinds)
     assert disjointness_problem(prof.objects, prof.test_objects, files_too=False) is None
+    if not (libero.libero_available() and metaworld_set.metaworld_available()):
+        return  # the rest reads the catalogues
+    assert disjointness_problem(prof.objects, prof.test_objects) is None
+
+    def groups(cfg):
+        cats = {"libero": libero.libero_catalogue(), "metaworld": metaworld_set.metaworld_catalogue()}
+        return {o.twin_group for s in cfg.source_list() if s.source in cats for o in cats[s.source].select(s.names)}
+
+    assert not groups(prof.objects) & groups(prof.test_objects)  # every twin group on one side of the split
+    assert len({g for g in groups(prof.test_objects) if g.startswith("libero_")}) == 8
 
 
 def _absent(name):

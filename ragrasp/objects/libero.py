@@ -105,7 +105,8 @@ def _rotation(quat: str | None) -> np.ndarray:
     """The rotation matrix of an MJCF `quat` attribute (w x y z, normalised), identity if absent."""
     if not quat:
         return np.eye(3)
-    w, x, y, z = np.array([float(t) for t in quat.split()]) / np.linalg.norm([float(t) for t in quat.split()])
+    q = np.array([float(t) for t in quat.split()])
+    w, x, y, z = q / np.linalg.norm(q)
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
@@ -113,7 +114,10 @@ def _rotation(quat: str | None) -> np.ndarray:
 
 def _visual_meshes(xml: Path) -> list[tuple[Path, np.ndarray, np.ndarray, np.ndarray, str]]:
     """(mesh file, scale, rotation, position, euler attributes) of every visual mesh geom of one
-    object MJCF, placed through its body chain (`euler` is kept as text: its unit is the file's)."""
+    object MJCF, placed through its body chain (`euler` is kept as text: its unit is the file's).
+
+    Read from the XML, not compiled: LIBERO's object files set `type` and `group` on every geom (no
+    default classes), and the catalogue must stay cheap (it runs at profile load)."""
     root = ET.parse(xml).getroot()
     meshes = {m.get("name"): m for m in root.iter("mesh")}
     out = []
