@@ -1,7 +1,7 @@
 """The optional packages an object set's sources read, checked before any work.
 
 Why a check of its own: the LIBERO, Meta-World and pybullet sources read files of optional wheels.
-Without this, a run on a machine that lacks one fails inside its first Prefect task with a
+Without this, a run on a machine that lacks one fails inside its first pipeline task with a
 traceback; the entry points (`ragrasp ... --profile`, `python -m flows.*`) call
 `check_installed` right after loading the profile, so the user gets one line with the install
 command instead. Profiles themselves stay loadable without the packages (docs, listings, tests).
