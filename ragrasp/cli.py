@@ -297,6 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
     from ragrasp.inference.serve import add_parser as add_serve_parser
 
     add_serve_parser(sub)
+    from ragrasp.bundle.cli import add_parser as add_bundle_parser
+
+    add_bundle_parser(sub)
     p = add("pipeline", cmd_pipeline, "run the Prefect full pipeline")
     p.add_argument("--runner", choices=("process", "dask"), help="override the profile's execution.runner")
     p.add_argument("--dask-address", metavar="ADDR", help="run the fan-outs on this Dask scheduler (tcp://host:8786)")

@@ -45,8 +45,10 @@ from ragrasp.plotting import pyplot, save_png
 from ragrasp.das.data import DasTrainingData, SuccessTable, build_training_data
 from ragrasp.das.model import SelectorConfig, TypeSelectorNet
 from ragrasp.retrieval.index import RetrievalIndex
+from ragrasp.safe_torch import load_torch_file
 
-__all__ = ["CHECKPOINT_NAME", "config_hash", "load_selector", "selector_targets", "split_objects", "train_selector"]
+__all__ = ["CHECKPOINT_NAME", "config_hash", "load_selector", "selector_from_parts", "selector_targets", "split_objects",
+           "train_selector"]
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CHECKPOINT_KIND = "ragrasp.das_selector"
@@ -143,7 +145,7 @@ def _write_curves(history: list[dict], out_dir: Path, title: str) -> None:
 
 
 def _load_state(path: Path) -> dict:
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    state = load_torch_file(path)  # tensors and plain values only: a handed-over checkpoint runs no code
     if not isinstance(state, dict) or state.get("kind") != CHECKPOINT_KIND or state.get("version") != CHECKPOINT_VERSION:
         raise ValueError(f"{path} is not a DAS selector checkpoint ({CHECKPOINT_KIND} v{CHECKPOINT_VERSION})")
     return state
@@ -246,8 +248,13 @@ def load_selector(path: str | os.PathLike) -> TypeSelectorNet:
     if not path.exists():
         raise FileNotFoundError(f"DAS selector checkpoint {path} does not exist")
     state = _load_state(path)
-    cfg = SelectorConfig.model_validate(state["config"])
-    net = TypeSelectorNet(cfg, int(state["feature_dim"]), tuple(state["type_ids"]))
-    net.load_state_dict(state["model"])
+    return selector_from_parts(state["config"], state["feature_dim"], state["type_ids"], state["model"])
+
+
+def selector_from_parts(config: dict, feature_dim: int, type_ids, weights: dict) -> TypeSelectorNet:
+    """The selector (eval mode) from its JSON config, feature size, type axis and weights: what a
+    checkpoint holds, and what a model bundle (`ragrasp.bundle`) stores as JSON + safetensors."""
+    net = TypeSelectorNet(SelectorConfig.model_validate(config), int(feature_dim), tuple(int(t) for t in type_ids))
+    net.load_state_dict(weights)
     net.eval()
     return net

@@ -4,6 +4,10 @@
     ragrasp grasp scan.ply --units mm --up -y -o g.npz  a captured partial cloud
     ragrasp grasp mug.stl --run storage/runs/demo --type 1 -k 20 --verify --table bottom -o g.parquet
     ragrasp grasp toy.obj --size 0.08 -o g.parquet      a mesh of unknown units, rescaled to 8 cm half-diagonal
+    ragrasp grasp mug.obj --bundle models/mine -o g.parquet  the models of a bundle (`ragrasp bundle`)
+
+Models: ``--bundle``, else ``--run``, else the most capable run in storage, else the bundle shipped in
+``ragrasp/pretrained/demo/`` (`ragrasp.inference.sources`); the summary's ``models:`` line says which.
 
 Order of work (`run`): every argument and output path is checked first (`check_args`: values, the
 input file's kind, no output replacing an input or a file this command did not write), then the
@@ -53,6 +57,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("input", help="mesh (OBJ/STL/PLY/GLB/OFF) or partial cloud (PLY/PCD/NPY/XYZ)")
     p.add_argument("--out", "-o", required=True, help="grasp file (.parquet or .npz); sheet/summary/DGB next to it")
     p.add_argument("--run", help="run directory storage/runs/<profile> or its +Comp checkpoint (default: best in storage)")
+    p.add_argument("--bundle", help="model bundle folder made by `ragrasp bundle` (default when no run is found: "
+                                    "the shipped ragrasp/pretrained/demo)")  # fmt: skip
     p.add_argument("--storage", default=None, help="storage root searched when --run is not given (default: ./storage)")
     p.add_argument("--type", dest="type_id", help="one grasp type id for every grasp")
     p.add_argument("--types", help="'all' or distinct comma-separated type ids (grasps split evenly)")
@@ -112,6 +118,10 @@ def check_args(args) -> CheckedArgs:
         from ragrasp.inference.errors import InputError
 
         raise InputError(f"--run {args.run}: no such run directory or checkpoint")
+    if args.bundle is not None and args.run is not None:
+        from ragrasp.inference.errors import InputError
+
+        raise InputError(f"--run {args.run} and --bundle {args.bundle}: expected one of them")
     return CheckedArgs(kind, req, paths, tuple(inputs), storage)
 
 
@@ -129,21 +139,19 @@ def _load_run(args, c: CheckedArgs, companion):
     Without a companion process reading the object, it is read (and checked) first, as the order of errors wants."""
     from ragrasp.inference.outputs import check_outputs
     from ragrasp.inference.request import check_run_types
-    from ragrasp.inference.runs import resolve_run, run_types, stage3_settings
+    from ragrasp.inference.sources import load_source, resolve_source, source_settings, source_types
 
     if not companion.in_child:
         _checked_object(companion, c)
-    run_ = resolve_run(args.run, c.storage)
+    run_ = resolve_source(args.run, args.bundle, c.storage)
     check_outputs(args.out, c.inputs, sheet=not args.no_sheet, dgb=not args.no_dgb, inside_forbidden=[run_.run_dir])
-    check_run_types(c.request, run_.name, run_types(run_))
-    req = c.request.with_settings(stage3_settings(run_))
+    check_run_types(c.request, run_.name, source_types(run_))
+    req = c.request.with_settings(source_settings(run_))
 
     import torch
 
-    from ragrasp.inference.pipeline import load_trained
-
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1") or 1))
-    return run_, req, load_trained(run_)
+    return run_, req, load_source(run_)
 
 
 def run(args) -> int:
@@ -167,8 +175,9 @@ def run(args) -> int:
             raise
         from ragrasp.inference.outputs import summary_text, write_outputs
         from ragrasp.inference.pipeline import grasp_object
+        from ragrasp.inference.sources import storage_for
 
-        res = grasp_object(loaded, obj, req, storage_root=run_.run_dir.parent.parent)
+        res = grasp_object(loaded, obj, req, storage_root=storage_for(run_, c.storage))
         res.timings = {"load run": loaded.seconds, **res.timings}
         paths = write_outputs(res, args.out, sheet=not args.no_sheet, dgb=not args.no_dgb, inputs=c.inputs,
                               inside_forbidden=[run_.run_dir], draw_contact_sheet=companion.contact_sheet)  # fmt: skip

@@ -267,7 +267,7 @@ def summary_text(res: GraspResult, paths: dict[str, Path] | None = None) -> str:
     o = res.obj
     lines = [f"ragrasp grasp: {o.path} ({o.kind}, half-diagonal {o.half_diagonal * 100:.1f} cm, "
              f"origin at {np.round(o.offset, 4).tolist()} m in the input frame)",
-             f"run: {res.run.run_dir} (model {res.run.checkpoint.name}, D^succ {res.run.dsucc_root.name})",
+             f"models: {res.run.describe()}",
              f"types: {res.type_source} -> " + ", ".join(f"{t} {type_name(t)} x{k}" for t, k in sorted(res.plan.items())),
              f"candidates: {res.n_candidates} ranked, " + ", ".join(f"type {t}: {k} from D^succ"
                                                                      for t, k in sorted(res.from_retrieval.items()))]  # fmt: skip

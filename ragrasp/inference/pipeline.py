@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from functools import partial
 
 import numpy as np
@@ -28,7 +29,9 @@ __all__ = ["GraspResult", "LoadedRun", "grasp_object", "load_trained", "type_pla
 
 @dataclass
 class LoadedRun:
-    """A trained run in memory: +Comp model, retrieval index, D^succ bank, ledger types, DAS net."""
+    """A trained run (or a model bundle, `ragrasp.bundle`) in memory: +Comp model, retrieval index, D^succ
+    bank, ledger types, DAS net, and where the training scenes' views come from (inverting a retrieved
+    grasp conditions on its training scene's view)."""
 
     run: TrainedRun
     net: object
@@ -38,6 +41,7 @@ class LoadedRun:
     bank: object
     types: tuple[int, ...]
     das: object | None
+    views_for: Callable[[str], object]
     seconds: float = 0.0
 
 
@@ -60,6 +64,7 @@ def load_trained(run: TrainedRun) -> LoadedRun:
     from ragrasp.gai.retrieve import GraspBank
     from ragrasp.inference.runs import run_types
     from ragrasp.models.sampling import resolve_model
+    from ragrasp.perception.store import read_views
     from ragrasp.retrieval.index import RetrievalIndex
 
     t0 = time.perf_counter()
@@ -76,7 +81,8 @@ def load_trained(run: TrainedRun) -> LoadedRun:
     bank = _load("D^succ store", run.dsucc_root, lambda: GraspBank(run.dsucc_root, index))
     _warm_up()
     _load("+Comp checkpoint", run.checkpoint, net.exact_copy)  # the float64 copy now, not in the per-object timing
-    return LoadedRun(run, net, tag, n_points, index, bank, types, das, time.perf_counter() - t0)
+    views_for = partial(read_views, run.pointcloud_root)
+    return LoadedRun(run, net, tag, n_points, index, bank, types, das, views_for, time.perf_counter() - t0)
 
 
 def _warm_up() -> None:
@@ -214,7 +220,6 @@ def grasp_object(loaded: LoadedRun, obj: UserObject, req: GraspRequest, storage_
     from ragrasp.gai.conditioning import SceneClouds, scene_features
     from ragrasp.gai.retrieve import retrieve
     from ragrasp.gai.sampler import gai_candidates
-    from ragrasp.perception.store import read_views
 
     if req.k < 1:
         raise InputError(f"-k {req.k}: expected at least 1 grasp")
@@ -234,8 +239,7 @@ def grasp_object(loaded: LoadedRun, obj: UserObject, req: GraspRequest, storage_
     timings["view"] = obj.view_seconds if obj.mesh is not None else time.perf_counter() - t0
     sid = f"{object_id(obj.name)}/scale{int(round(obj.half_diagonal * 1000)):03d}"
     own = {sid: obj.points[None]}
-    store_views = partial(read_views, loaded.run.pointcloud_root)
-    clouds = SceneClouds(loaded.net, lambda s: own[s] if s in own else store_views(s), loaded.n_points, req.seed)
+    clouds = SceneClouds(loaded.net, lambda s: own[s] if s in own else loaded.views_for(s), loaded.n_points, req.seed)
 
     t1 = time.perf_counter()
     completed = clouds([sid])[0].numpy()

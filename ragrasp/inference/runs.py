@@ -43,6 +43,10 @@ class TrainedRun:
         """The storage root's view store (``storage/pointclouds``): the training scenes' views."""
         return self.run_dir.parent.parent / "pointclouds"
 
+    def describe(self) -> str:
+        """Which models serve the grasps (printed by `ragrasp grasp` / `serve`)."""
+        return f"run {self.run_dir} (model {self.checkpoint.name}, D^succ {self.dsucc_root.name})"
+
     def missing(self) -> list[str]:
         need = {"+Comp checkpoint": self.checkpoint, "retrieval index": self.index_dir / "index.json",
                 "D^succ": self.dsucc_root, "Stage I ledger": self.ledger}  # fmt: skip

@@ -3,6 +3,7 @@ local HTTP with the work `ragrasp grasp` does, so the per-object cost is the com
 start-up, no imports, no run loading).
 
     ragrasp serve --run storage/runs/demo --port 8765
+    ragrasp serve --bundle models/mine            (no --run / --bundle: best run in storage, else the shipped bundle)
     curl --data-binary @mug.stl 'http://127.0.0.1:8765/grasp?name=mug.stl&units=mm&k=10'
     curl --data-binary @scan.ply -H 'Accept: application/vnd.apache.parquet' \
          'http://127.0.0.1:8765/grasp?name=scan.ply&up=y&types=1,6&seed=3' -o grasps.parquet
@@ -46,7 +47,7 @@ PARQUET = "application/vnd.apache.parquet"
 #: Largest accepted request body [bytes]; a mesh or cloud of a graspable object is far smaller.
 MAX_BODY = 256 * 1024 * 1024
 #: `ragrasp grasp` options that belong to the server, fixed when it starts, not to a request.
-_FIXED = {"out", "o", "run", "storage", "no_sheet", "no-sheet", "no_dgb", "no-dgb", "input"}
+_FIXED = {"out", "o", "run", "bundle", "storage", "no_sheet", "no-sheet", "no_dgb", "no-dgb", "input"}
 #: `ragrasp grasp` options without a value (``?verify=true``).
 _FLAGS = {"verify"}
 
@@ -98,21 +99,21 @@ def _wants_parquet(params: dict[str, list[str]], accept: str) -> bool:
 
 
 class GraspService:
-    """A trained run in memory and the per-object work of `ragrasp grasp` on it."""
+    """A trained run (or a model bundle) in memory and the per-object work of `ragrasp grasp` on it."""
 
     def __init__(self, run, storage_root: Path):
-        from ragrasp.inference.pipeline import load_trained
-        from ragrasp.inference.runs import run_types, stage3_settings
+        from ragrasp.inference.sources import load_source, source_settings, source_types
 
         self.run, self.storage_root = run, Path(storage_root)
-        self.types, self.settings = run_types(run), stage3_settings(run)  # read once, as `run` reads them per call
-        self.loaded = load_trained(run)
+        self.types, self.settings = source_types(run), source_settings(run)  # read once, as `run` reads them per call
+        self.loaded = load_source(run)
         self.parser = _grasp_parser()
         self.lock = threading.Lock()
         self.served = 0
 
     def health(self) -> dict:
-        return {"status": "ok", "run": str(self.run.run_dir), "checkpoint": str(self.run.checkpoint),
+        return {"status": "ok", "run": str(self.run.run_dir), "models": self.run.describe(),
+                "checkpoint": str(self.run.checkpoint),
                 "types": list(self.loaded.types), "das": self.loaded.das is not None,
                 "load_s": round(self.loaded.seconds, 3), "served": self.served}  # fmt: skip
 
@@ -248,6 +249,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                                           "cloud as the body, `ragrasp grasp` options as query parameters) with "
                                           "grasps as JSON or Parquet, on 127.0.0.1 only; GET /health.")  # fmt: skip
     p.add_argument("--run", help="run directory storage/runs/<profile> or its +Comp checkpoint (default: best in storage)")
+    p.add_argument("--bundle", help="model bundle folder made by `ragrasp bundle` (default when no run is found: "
+                                    "the shipped ragrasp/pretrained/demo)")  # fmt: skip
     p.add_argument("--storage", default=None, help="storage root searched when --run is not given (default: ./storage)")
     p.add_argument("--port", type=int, default=8765, help="TCP port on 127.0.0.1 (0: any free port; default 8765)")
     p.set_defaults(fn=run)
@@ -261,12 +264,12 @@ def run(args) -> int:
     import torch
 
     from ragrasp import PROJECT_ROOT
-    from ragrasp.inference.runs import resolve_run
+    from ragrasp.inference.sources import is_bundle, resolve_source, storage_for
 
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1") or 1))
     storage = args.storage or (os.path.join(os.getcwd(), "storage") if os.path.isdir("storage") else PROJECT_ROOT / "storage")
-    run_ = resolve_run(args.run, storage)
-    service = GraspService(run_, run_.run_dir.parent.parent)
+    run_ = resolve_source(args.run, args.bundle, storage)
+    service = GraspService(run_, storage_for(run_, storage))
     try:
         server = make_server(service, args.port)
     except OSError as exc:
@@ -279,7 +282,9 @@ def run(args) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     host, port = server.server_address[:2]
-    print(f"ragrasp serve: run {run_.name} loaded in {service.loaded.seconds:.1f} s; listening on http://{host}:{port} "
+    print(f"ragrasp serve: models: {run_.describe()}", flush=True)
+    what = run_.name if is_bundle(run_) else f"run {run_.name}"
+    print(f"ragrasp serve: {what} loaded in {service.loaded.seconds:.1f} s; listening on http://{host}:{port} "
           "(POST /grasp?name=FILE, GET /health)", flush=True)  # fmt: skip
     try:
         server.serve_forever(poll_interval=0.2)

@@ -8,7 +8,8 @@ network and loads the weights. Checkpoints written before the generator configs 
 (flat ``flow_*`` + ``diffusion_*`` model settings) load unchanged: each kind keeps its own fields.
 
 Completion-network checkpoints (`save_completion_checkpoint` / `load_completion_checkpoint`, version
-1) are read with ``weights_only=True``.
+1) hold only tensors and plain values too. Both kinds are read without unpickling objects
+(`ragrasp.safe_torch.load_torch_file`): a checkpoint someone hands you cannot run code on load.
 
 Must not import the training loop's callers (`ragrasp.models.training`), sampling or evaluation.
 """
@@ -27,6 +28,7 @@ from ragrasp.models.generators import GraspGenerator, build_model
 from ragrasp.models.generators.config import model_config
 from ragrasp.models.nets.completion import CompletionConfig, CompletionNet
 from ragrasp.models.train_config import TrainConfig
+from ragrasp.safe_torch import load_torch_file
 
 __all__ = [
     "CHECKPOINT_NAME",
@@ -68,7 +70,7 @@ def grasp_checkpoint_header(cfg: TrainConfig, model: GraspGenerator, data_meta: 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:
     """The raw checkpoint dict (CPU tensors), after a version check."""
-    state = torch.load(Path(path), map_location="cpu", weights_only=False)
+    state = load_torch_file(path, numpy_arrays=True)  # the loop's numpy RNG state: `ragrasp.safe_torch`
     if not isinstance(state, dict) or state.get("version") != CHECKPOINT_VERSION or state.get("kind") != CHECKPOINT_KIND:
         raise ValueError(f"{path} is not a ragrasp grasp-model checkpoint (version {CHECKPOINT_VERSION})")
     return state
@@ -125,7 +127,7 @@ def save_completion_checkpoint(path: str | os.PathLike, model: CompletionNet, op
 
 def read_completion_state(path: str | os.PathLike) -> dict:
     """The raw completion checkpoint dict after a version check (``weights_only``)."""
-    state = torch.load(Path(path), map_location="cpu", weights_only=True)
+    state = load_torch_file(path)
     if not isinstance(state, dict) or state.get("version") != COMPLETION_CHECKPOINT_VERSION:
         version = state.get("version") if isinstance(state, dict) else None
         raise ValueError(f"{path}: completion checkpoint version {version!r}, expected {COMPLETION_CHECKPOINT_VERSION}")

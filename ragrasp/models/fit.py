@@ -44,6 +44,7 @@ import torch
 from torch import Tensor, nn
 
 from ragrasp.atomic import atomic_path
+from ragrasp.safe_torch import load_torch_file
 
 __all__ = ["FitConfig", "TrainResult", "fit", "list_snapshots", "snapshot_path"]
 
@@ -211,7 +212,7 @@ def fit(
     elapsed = 0.0
 
     if ckpt is not None and ckpt.exists():
-        state = load(ckpt) if load is not None else torch.load(ckpt, map_location="cpu", weights_only=True)
+        state = load(ckpt) if load is not None else load_torch_file(ckpt)
         if accept is not None:
             accept(state)
         trainable.load_state_dict(state["model"])
