@@ -48,9 +48,11 @@ class LoadedRun:
 def _load(what: str, path, fn):
     """``fn()``, any failure of a run file one InputError naming it (a corrupt checkpoint, a half-copied
     index: torch / pickle / numpy / pyarrow raise many types, none of them the user's to read)."""
+    from ragrasp.safe_torch import UnsafeCheckpointError
+
     try:
         return fn()
-    except InputError:
+    except (InputError, UnsafeCheckpointError):  # already one line naming the file
         raise
     except Exception as exc:  # noqa: BLE001 - see above
         msg = " ".join(str(exc).split())[:200]
