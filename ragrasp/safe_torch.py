@@ -47,6 +47,8 @@ def load_torch_file(path: str | os.PathLike, *, numpy_arrays: bool = False) -> A
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
         found = re.search(r"GLOBAL ([\w.]+)", str(exc))
-        what = found.group(1) if found else " ".join(str(exc).split())[:120]
+        if found is None:  # not an object it refused: a damaged or foreign file
+            raise ValueError(f"{path}: not a readable torch checkpoint ({' '.join(str(exc).split())[:120]})") from None
+        what = found.group(1)
         raise UnsafeCheckpointError(f"{path}: refused to load: it holds a pickled Python object ({what}), which could "
                                     "run code; expected a ragrasp checkpoint of tensors and plain values") from None  # fmt: skip
