@@ -171,3 +171,12 @@ def test_bundle_command_refuses_bad_arguments_before_writing(made, tmp_path, cap
         from ragrasp.inference.sources import resolve_source
 
         resolve_source(run_dir, bundle_dir, storage)
+
+
+def test_view_codec_is_bit_exact():
+    from ragrasp.bundle.codec import pack_views, unpack_views
+
+    v = np.random.default_rng(0).normal(0, 0.05, (3, 2, 50, 3)).astype(np.float32)
+    v[0, 0, 0] = (-0.0, np.inf, 1e-42)  # signed zero, inf, a subnormal
+    back = unpack_views(pack_views(v))
+    assert back.dtype == np.float32 and back.shape == v.shape and back.tobytes() == v.tobytes()

@@ -115,6 +115,17 @@ def _das(bundle: Bundle):
     return selector_from_parts(d["config"], d["feature_dim"], d["type_ids"], load_file(str(bundle.das_checkpoint)))
 
 
+def _views(bundle: Bundle, path: Path) -> dict[str, np.ndarray]:
+    from ragrasp.bundle.codec import unpack_views
+
+    with np.load(path, allow_pickle=False) as z:
+        stack = unpack_views(z)
+    sids = bundle.config["views"]["scene_ids"]
+    if len(sids) != len(stack):
+        raise ValueError(f"{len(stack)} scenes of views for {len(sids)} scene ids in config.json")
+    return dict(zip(sids, stack))
+
+
 def load_bundle(bundle: Bundle):
     """The `LoadedRun` of a bundle: what `load_trained` gives for the run it was made from."""
     from safetensors.numpy import load_file as load_arrays
@@ -131,7 +142,7 @@ def load_bundle(bundle: Bundle):
     bank = _load("D^succ arrays", bundle.dsucc_root,
                  lambda: PackedBank(bundle.dsucc_root, index, arrays["squeeze"], arrays["type_id"], arrays["offsets"]))  # fmt: skip
     views_file = bundle.run_dir / FILES["views"]
-    views = _load("training views", views_file, lambda: load_arrays(str(views_file)))
+    views = _load("training views", views_file, lambda: _views(bundle, views_file))
 
     def views_for(scene_id: str) -> np.ndarray:
         if scene_id not in views:

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ragrasp.bundle.codec import pack_views
 from ragrasp.bundle.files import FILES, FORMAT, FORMAT_VERSION, MANIFEST, sha256_file
 from ragrasp.inference.errors import InputError
 
@@ -170,10 +171,19 @@ def make_bundle(run_dir: str | os.PathLike, out: str | os.PathLike) -> tuple[Pat
                              "type_ids": [int(t) for t in das["type_ids"]], "config_hash": das["config_hash"]}  # fmt: skip
         index.save(tmp / "index")
         save_arrays(dsucc, str(tmp / FILES["dsucc"]))
-        save_arrays({s: np.ascontiguousarray(read_views(run.pointcloud_root, s).points) for s in with_grasps},
-                    str(tmp / FILES["views"]))  # fmt: skip
+        views = [read_views(run.pointcloud_root, s).points for s in with_grasps]
+        if len({v.shape for v in views}) > 1:
+            raise InputError(f"{run.pointcloud_root}: the training scenes' views differ in shape "
+                             f"({sorted({v.shape for v in views})}); expected one perception setting per run")  # fmt: skip
+        stack = np.stack(views) if views else np.zeros((0, 1, 1, 3), np.float32)
+        with open(tmp / FILES["views"], "wb") as fh:
+            np.savez_compressed(fh, **pack_views(stack))
+        config["views"] = {"scene_ids": with_grasps, "file": FILES["views"],
+                           "layout": "byte planes of (scenes, views, points, 3) float32 (ragrasp.bundle.codec)"}  # fmt: skip
         shutil.copyfile(run.ledger, tmp / FILES["ledger"])
         (tmp / FILES["config"]).write_text(json.dumps(config, indent=1))
+        for p in tmp.rglob("*"):
+            p.chmod(0o755 if p.is_dir() else 0o644)  # safetensors writes 0600; package data must be readable
         files = {p.relative_to(tmp).as_posix(): {"bytes": p.stat().st_size, "sha256": sha256_file(p)}
                  for p in sorted(tmp.rglob("*")) if p.is_file()}  # fmt: skip
         manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, **_provenance(run_dir),
