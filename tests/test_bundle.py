@@ -178,5 +178,5 @@ def test_view_codec_is_bit_exact():
 
     v = np.random.default_rng(0).normal(0, 0.05, (3, 2, 50, 3)).astype(np.float32)
     v[0, 0, 0] = (-0.0, np.inf, 1e-42)  # signed zero, inf, a subnormal
-    back = unpack_views(pack_views(v))
+    back = unpack_views(pack_views(v), v.shape)
     assert back.dtype == np.float32 and back.shape == v.shape and back.tobytes() == v.tobytes()

@@ -1,7 +1,7 @@
 """A model bundle's layout, its manifest and the sha256 check every load runs first.
 
-A bundle is a folder of plain files, none of them a pickle: safetensors weights, ``.npy`` / ``.npz`` arrays
-(read with ``allow_pickle=False``), Parquet, JSON. ``manifest.json`` lists every other file with its
+A bundle is a folder of plain files, none of them a pickle: safetensors weights, ``.npy`` arrays
+(read with ``allow_pickle=False``), xz-compressed raw bytes (`codec`), Parquet, JSON. ``manifest.json`` lists every other file with its
 size and sha256; `verified_manifest` refuses a bundle whose format it does not know, a missing file, a
 file of another size or hash, or an unlisted file, before anything is read, so a tampered or
 half-copied bundle never reaches the model code.
@@ -29,7 +29,7 @@ FILES = {
     "index_features": "index/features.npy",  # retrieval index (`RetrievalIndex.save`)
     "index_meta": "index/index.json",
     "dsucc": "dsucc.safetensors",  # D^succ's valid grasps per indexed scene (squeeze, type_id, offsets)
-    "views": "views.npz",  # the partial views of the scenes D^succ retrieves from (inversion), `codec`
+    "views": "views.xz",  # the partial views of the scenes D^succ retrieves from (inversion), `codec`
     "ledger": "stage1_ledger.parquet",  # Stage I per-type counts: run types, DAS's retrieved success
 }
 OPTIONAL = ("das",)

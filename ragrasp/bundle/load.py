@@ -118,8 +118,7 @@ def _das(bundle: Bundle):
 def _views(bundle: Bundle, path: Path) -> dict[str, np.ndarray]:
     from ragrasp.bundle.codec import unpack_views
 
-    with np.load(path, allow_pickle=False) as z:
-        stack = unpack_views(z)
+    stack = unpack_views(path.read_bytes(), bundle.config["views"]["shape"])
     sids = bundle.config["views"]["scene_ids"]
     if len(sids) != len(stack):
         raise ValueError(f"{len(stack)} scenes of views for {len(sids)} scene ids in config.json")

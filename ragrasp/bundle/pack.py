@@ -17,6 +17,7 @@ file's size and sha256. Written to a temporary sibling folder, renamed into plac
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 from pathlib import Path
@@ -96,7 +97,8 @@ def _rows(path: Path, keys: tuple[str, ...]) -> list[dict] | None:
     if not path.exists():
         return None
     table = pq.ParquetFile(path).read()
-    return [{k: r[k] for k in keys if k in r} for r in table.to_pylist()]
+    finite = lambda v: None if isinstance(v, float) and not math.isfinite(v) else v  # noqa: E731 - JSON has no NaN
+    return [{k: finite(r[k]) for k in keys if k in r} for r in table.to_pylist()]
 
 
 def _headline(run_dir: Path) -> dict:
@@ -176,10 +178,10 @@ def make_bundle(run_dir: str | os.PathLike, out: str | os.PathLike) -> tuple[Pat
             raise InputError(f"{run.pointcloud_root}: the training scenes' views differ in shape "
                              f"({sorted({v.shape for v in views})}); expected one perception setting per run")  # fmt: skip
         stack = np.stack(views) if views else np.zeros((0, 1, 1, 3), np.float32)
-        with open(tmp / FILES["views"], "wb") as fh:
-            np.savez_compressed(fh, **pack_views(stack))
-        config["views"] = {"scene_ids": with_grasps, "file": FILES["views"],
-                           "layout": "byte planes of (scenes, views, points, 3) float32 (ragrasp.bundle.codec)"}  # fmt: skip
+        (tmp / FILES["views"]).write_bytes(pack_views(stack))
+        config["views"] = {"scene_ids": with_grasps, "shape": list(stack.shape),
+                           "layout": "xz of per-coordinate byte planes of (scenes, views, points, 3) float32 "
+                                     "(ragrasp.bundle.codec)"}  # fmt: skip
         shutil.copyfile(run.ledger, tmp / FILES["ledger"])
         (tmp / FILES["config"]).write_text(json.dumps(config, indent=1))
         for p in tmp.rglob("*"):
@@ -192,7 +194,7 @@ def make_bundle(run_dir: str | os.PathLike, out: str | os.PathLike) -> tuple[Pat
                                  "scenes_with_views": len(with_grasps)},
                     "training_objects": _training_objects(run_dir, index.object_ids), "headline": _headline(run_dir),
                     "total_bytes": sum(f["bytes"] for f in files.values()), "files": files}  # fmt: skip
-        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1, allow_nan=False) + "\n")
         if out.exists():
             out.rmdir()  # the empty folder `_check_out` accepted
         os.replace(tmp, out)
