@@ -162,11 +162,13 @@ def test_bundle_command_refuses_bad_arguments_before_writing(made, tmp_path, cap
     for argv, expect in ((["--run", str(tmp_path / "nope"), "-o", str(tmp_path / "x")], "no such run directory"),
                          (["--run", str(run_dir), "-o", str(bundle_dir)], "already exists"),
                          (["--run", str(run_dir), "-o", str(run_dir / "b")], "overlaps the run"),
-                         (["--run", str(storage), "-o", str(tmp_path / "y")], "not a trained GAI run")):  # fmt: skip
+                         (["--run", str(storage), "-o", str(tmp_path / "y")], "not a trained GAI run"),
+                         (["--run", str(run_dir), "-o", str(tmp_path / "z"), "--max-mb", "0.5"], "over --max-mb 0.5")):  # fmt: skip
         assert cli_main(["bundle", *argv]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and expect in err, err
-    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists() and not (run_dir / "b").exists()
+    assert not any((tmp_path / d).exists() for d in ("x", "y", "z")) and not (run_dir / "b").exists()
+    assert [p.name for p in tmp_path.iterdir()] == []  # no temporary folder left behind
     with pytest.raises(InputError, match="expected one of them"):
         from ragrasp.inference.sources import resolve_source
 

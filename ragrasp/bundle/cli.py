@@ -1,6 +1,6 @@
 """`ragrasp bundle` argparse wiring (stdlib imports only, so `ragrasp --help` stays fast).
 
-    ragrasp bundle --run storage/runs/demo -o ragrasp/pretrained/demo
+    ragrasp bundle --run storage/runs/demo -o ragrasp/pretrained/demo --max-mb 25
 
 Packs a finished run's inference models into a checksummed bundle (`ragrasp.bundle.pack`) that
 `ragrasp grasp --bundle DIR` / `ragrasp serve --bundle DIR` read, and prints its size and contents.
@@ -22,6 +22,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                                           "files and a manifest.json with every file's sha256.")  # fmt: skip
     p.add_argument("--run", required=True, help="the finished run's folder, storage/runs/<profile>")
     p.add_argument("--out", "-o", required=True, help="new (or empty) folder for the bundle")
+    p.add_argument("--max-mb", type=float, help="refuse (nothing written) a bundle over this many MB (10^6 bytes), "
+                                                "e.g. 25 for the shipped one")  # fmt: skip
     p.set_defaults(fn=run)
     return p
 
@@ -29,7 +31,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args) -> int:
     from ragrasp.bundle.pack import make_bundle
 
-    out, manifest = make_bundle(args.run, args.out)
+    out, manifest = make_bundle(args.run, args.out, args.max_mb)
     c, size = manifest["contents"], manifest["total_bytes"]
     print(f"ragrasp bundle: {out} ({size / 1e6:.2f} MB, {len(manifest['files'])} files + manifest.json): profile "
           f"{manifest['profile']}, run commit {manifest['run_commit'] or 'unknown'}, types {c['types']}, "

@@ -123,10 +123,11 @@ def _dsucc_arrays(bank, index) -> dict[str, np.ndarray]:
             "type_id": np.concatenate(types), "offsets": np.asarray(offsets, dtype=np.int64)}  # fmt: skip
 
 
-def make_bundle(run_dir: str | os.PathLike, out: str | os.PathLike) -> tuple[Path, dict]:
+def make_bundle(run_dir: str | os.PathLike, out: str | os.PathLike, max_mb: float | None = None) -> tuple[Path, dict]:
     """Pack the trained run ``run_dir`` (``storage/runs/<profile>``) into the new folder ``out``;
     returns (``out``, its manifest). InputError (one line) for a run that is not a trained GAI run
-    or an ``out`` that exists or overlaps the run, before anything is written."""
+    or an ``out`` that exists or overlaps the run, before anything is written; and for a bundle over
+    ``max_mb`` megabytes (10^6 bytes; the shipped one must stay within 25), with nothing left behind."""
     import torch  # noqa: F401 - safetensors.torch needs it loaded
     from safetensors.numpy import save_file as save_arrays
     from safetensors.torch import save_file as save_tensors
@@ -195,6 +196,11 @@ def make_bundle(run_dir: str | os.PathLike, out: str | os.PathLike) -> tuple[Pat
                     "training_objects": _training_objects(run_dir, index.object_ids), "headline": _headline(run_dir),
                     "total_bytes": sum(f["bytes"] for f in files.values()), "files": files}  # fmt: skip
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1, allow_nan=False) + "\n")
+        size = sum(p.stat().st_size for p in tmp.rglob("*") if p.is_file())
+        if max_mb is not None and size > max_mb * 1e6:
+            biggest = sorted(files.items(), key=lambda kv: -kv[1]["bytes"])[:3]
+            raise InputError(f"-o {out}: the bundle would be {size / 1e6:.2f} MB, over --max-mb {max_mb:g} (largest: "
+                             + ", ".join(f"{n} {f['bytes'] / 1e6:.2f} MB" for n, f in biggest) + "); nothing written")  # fmt: skip
         if out.exists():
             out.rmdir()  # the empty folder `_check_out` accepted
         os.replace(tmp, out)
