@@ -115,7 +115,7 @@ def test_manifest_checksums_and_inference_weights_only(made):
     assert not any(word in text for word in ("optimizer", "scheduler", "torch_rng", "numpy_rng", "history"))
 
 
-@pytest.mark.parametrize("damage", ["flip a byte", "extra file", "missing file", "format version"])
+@pytest.mark.parametrize("damage", ["flip a byte", "extra file", "missing file", "format version", "no manifest"])
 def test_a_damaged_bundle_is_refused_in_one_line(made, mesh_file, tmp_path, capsys, damage):
     _, _, bundle_dir = made
     bad = tmp_path / "bad"
@@ -131,6 +131,9 @@ def test_a_damaged_bundle_is_refused_in_one_line(made, mesh_file, tmp_path, caps
     elif damage == "missing file":
         (bad / FILES["views"]).unlink()
         expect = f"{bad / FILES['views']}: missing"
+    elif damage == "no manifest":
+        (bad / MANIFEST).unlink()
+        expect = f"--bundle {bad}: no manifest.json there"
     else:
         m = json.loads((bad / MANIFEST).read_text())
         (bad / MANIFEST).write_text(json.dumps({**m, "format_version": 99}))

@@ -132,7 +132,7 @@ def make_bundle(run_dir: str | os.PathLike, out: str | os.PathLike, max_mb: floa
     from safetensors.numpy import save_file as save_arrays
     from safetensors.torch import save_file as save_tensors
 
-    from ragrasp.das.train import _load_state
+    from ragrasp.das.train import selector_state
     from ragrasp.gai.retrieve import GraspBank
     from ragrasp.inference.runs import resolve_run, run_types, stage3_settings
     from ragrasp.models.checkpoints import load_checkpoint, train_config_of
@@ -168,7 +168,7 @@ def make_bundle(run_dir: str | os.PathLike, out: str | os.PathLike, max_mb: floa
                   "hand": HAND, "evaluator": {**EvalProtocol().model_dump(mode="json"),
                                               "version_hash": EvalProtocol().version_hash()}}  # fmt: skip
         if run.das_checkpoint is not None:
-            das = _load_state(run.das_checkpoint)
+            das = selector_state(run.das_checkpoint)
             save_tensors(_contiguous(das["model"]), str(tmp / FILES["das"]))
             config["das"] = {"config": das["config"], "feature_dim": int(das["feature_dim"]),
                              "type_ids": [int(t) for t in das["type_ids"]], "config_hash": das["config_hash"]}  # fmt: skip

@@ -47,7 +47,7 @@ from ragrasp.das.model import SelectorConfig, TypeSelectorNet
 from ragrasp.retrieval.index import RetrievalIndex
 from ragrasp.safe_torch import load_torch_file
 
-__all__ = ["CHECKPOINT_NAME", "config_hash", "load_selector", "selector_from_parts", "selector_targets", "split_objects",
+__all__ = ["CHECKPOINT_NAME", "config_hash", "load_selector", "selector_from_parts", "selector_state", "selector_targets", "split_objects",
            "train_selector"]
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -144,7 +144,8 @@ def _write_curves(history: list[dict], out_dir: Path, title: str) -> None:
         save_png(plt, fig, out_dir / PLOT_NAME, dpi=90)
 
 
-def _load_state(path: Path) -> dict:
+def selector_state(path: str | os.PathLike) -> dict:
+    """The raw selector checkpoint dict (tensors and plain values, read without pickle), kind and version checked."""
     state = load_torch_file(path)  # tensors and plain values only: a handed-over checkpoint runs no code
     if not isinstance(state, dict) or state.get("kind") != CHECKPOINT_KIND or state.get("version") != CHECKPOINT_VERSION:
         raise ValueError(f"{path} is not a DAS selector checkpoint ({CHECKPOINT_KIND} v{CHECKPOINT_VERSION})")
@@ -183,7 +184,7 @@ def train_selector(
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(cfg.max_iter, 1), eta_min=cfg.lr_min)
     step, history, elapsed = 0, [], 0.0
     if ckpt.exists():
-        state = _load_state(ckpt)
+        state = selector_state(ckpt)
         if state["config_hash"] != config_hash(cfg):
             raise ValueError(f"{ckpt} was trained with another selector config ({state['config_hash']} != "
                              f"{config_hash(cfg)}); use another out_dir")  # fmt: skip
@@ -247,7 +248,7 @@ def load_selector(path: str | os.PathLike) -> TypeSelectorNet:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"DAS selector checkpoint {path} does not exist")
-    state = _load_state(path)
+    state = selector_state(path)
     return selector_from_parts(state["config"], state["feature_dim"], state["type_ids"], state["model"])
 
 

@@ -122,6 +122,10 @@ def check_args(args) -> CheckedArgs:
         from ragrasp.inference.errors import InputError
 
         raise InputError(f"--run {args.run} and --bundle {args.bundle}: expected one of them")
+    if args.bundle is not None and not (Path(args.bundle) / "manifest.json").is_file():
+        from ragrasp.inference.errors import InputError
+
+        raise InputError(f"--bundle {args.bundle}: no manifest.json there; expected a folder made by `ragrasp bundle`")
     return CheckedArgs(kind, req, paths, tuple(inputs), storage)
 
 
