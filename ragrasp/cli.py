@@ -5,12 +5,14 @@ are checked before that, so `ragrasp --help` and argument errors cost a fraction
 
     ragrasp objects  --profile tiny                 build the object set, write its manifest
     ragrasp views    --profile tiny                 render partial point clouds into storage/
-    ragrasp grasps   --profile tiny -o g.parquet    the built-in heuristic grasp set
+    ragrasp heuristic-grasps --profile tiny -o g.parquet  the built-in heuristic grasp set (not `grasp`)
     ragrasp evaluate g.parquet --profile tiny       physics test + metrics -> results Parquet
     ragrasp render   g.parquet --index 0 -o a.png   PNG of a grasp (hand + object)
     ragrasp import dgb SRC --root R [--profile P --revalidate N|all]  peer files -> store (+ verdicts)
     ragrasp evaluate ROOT --profile P                judge a store's unjudged grasps, verdicts -> its shards
-    ragrasp export --root R -o OUT                  store -> DexGraspBench layout
+    ragrasp export --root R -o OUT [--format dgb]   store -> DexGraspBench layout
+    ragrasp export --root R -o OUT --format hf      store -> Parquet + card (datasets.load_dataset reads it)
+    ragrasp dataset validate|upgrade|describe ROOT  check a store against meta/info.json / convert / re-describe
     ragrasp grasp mesh.obj -o g.parquet             grasps for your own object (ragrasp.inference)
     ragrasp serve --run R --port 8765               the same over local HTTP, run loaded once (robot cells)
     ragrasp pipeline --profile tiny [--runner dask --dask-address ADDR]   python -m flows.full_pipeline
@@ -30,8 +32,11 @@ from ragrasp.errors import RagraspError, one_line
 
 def _profile(args):
     from ragrasp.config import load_profile
+    from ragrasp.objects.packages import check_installed
 
-    return load_profile(args.profile)
+    prof = load_profile(args.profile)
+    check_installed(prof.objects)  # a source's missing package: one line and exit 2 before any work
+    return prof
 
 
 def cmd_objects(args) -> int:
@@ -62,7 +67,7 @@ def cmd_views(args) -> int:
     return 0
 
 
-def cmd_grasps(args) -> int:
+def cmd_heuristic_grasps(args) -> int:
     from ragrasp.objects.library import build_object_set
     from ragrasp.sim.grasp_set import GraspSet, save_grasp_set
     from ragrasp.synthesis.heuristic import power_grasps
@@ -209,10 +214,30 @@ def cmd_import(args) -> int:
 
 
 def cmd_export(args) -> int:
+    if args.format == "hf":
+        from ragrasp.dataset.hf_export import export_hf
+
+        info = export_hf(args.root, args.out, only_valid=args.only_valid)
+        print(f"{info['counts']['n_rows']} grasps from {info['counts']['n_scenes']} scenes -> {args.out} "
+              "(Parquet + card: datasets.load_dataset('parquet', data_files=OUT/data/grasps-*.parquet))")  # fmt: skip
+        return 0
     from ragrasp.dataset.exporters import export_dgb
 
     written = export_dgb(args.root, args.out, only_valid=args.only_valid)
     print(f"{sum(len(v) for v in written.values())} grasps from {len(written)} shards -> {args.out} (DexGraspBench layout)")
+    return 0
+
+
+def cmd_dataset(args) -> int:
+    """validate: exit 2 with the first mismatch; upgrade: convert an old format; describe: re-describe."""
+    if args.action == "validate":
+        from ragrasp.dataset.validate import validate_store
+
+        print(validate_store(args.root).line())
+        return 0
+    from ragrasp.dataset.upgrade import describe, upgrade_store
+
+    print(upgrade_store(args.root) if args.action == "upgrade" else describe(args.root))
     return 0
 
 
@@ -249,19 +274,22 @@ def cmd_bench(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from ragrasp.profiles import profile_help  # light: the names of the YAML files, nothing parsed
+
     ap = argparse.ArgumentParser(prog="ragrasp", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
 
     def add(name, fn, help_):
         p = sub.add_parser(name, help=help_)
         p.set_defaults(fn=fn)
-        if name not in ("bench",):
-            p.add_argument("--profile", default="tiny", help="built-in profile name (tiny, gai, demo, full) or a path to a .yaml file")
+        if name not in ("bench", "dataset"):  # a store carries its own description: no profile to read
+            p.add_argument("--profile", default="tiny", help=profile_help())
         return p
 
     add("objects", cmd_objects, "build the object set and its Parquet manifest").add_argument("--out", "-o")
     add("views", cmd_views, "render partial point clouds").add_argument("--out", "-o", help="point-cloud root")
-    add("grasps", cmd_grasps, "write the built-in heuristic grasp set").add_argument("--out", "-o", required=True)
+    p = add("heuristic-grasps", cmd_heuristic_grasps, "write the built-in heuristic grasp set (close-until-contact power grasps)")
+    p.add_argument("--out", "-o", required=True)
     p = add("evaluate", cmd_evaluate, "evaluate a grasp file/folder, or a dataset root (verdicts written back), in MuJoCo")
     p.add_argument("grasps", help="grasp file/folder, or a dataset root (shards/): its unjudged grasps are evaluated once")
     p.add_argument("--out", "-o")
@@ -287,16 +315,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--type", type=int, help="grasp type id (1-33) for grasps whose files carry no type label")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(profile=None)
-    p = add("export", cmd_export, "export a dataset root to the DexGraspBench layout")
+    p = add("export", cmd_export, "export a dataset root: DexGraspBench layout (dgb) or Parquet + dataset card (hf)")
     p.add_argument("--root", required=True)
     p.add_argument("--out", "-o", required=True)
+    p.add_argument("--format", choices=("dgb", "hf"), default="dgb",
+                   help="dgb (default): DexGraspBench per-grasp .npy files; hf: Parquet + card for datasets.load_dataset")
     p.add_argument("--only-valid", action="store_true")
+    p.set_defaults(profile=None)
+    p = add("dataset", cmd_dataset, "check a dataset store against its description, convert an old format, re-describe")
+    p.add_argument("action", choices=("validate", "upgrade", "describe"),
+                   help="validate: sha256, counts, dtypes and shapes vs meta/info.json (exit 2 on a mismatch); "
+                        "upgrade: convert an old format version; describe: rewrite meta/info.json + README.md")
+    p.add_argument("root", help="dataset root (holds shards/, the manifests, meta/info.json)")
     from ragrasp.inference.cli import add_parser as add_grasp_parser
 
     add_grasp_parser(sub)
     from ragrasp.inference.serve import add_parser as add_serve_parser
 
     add_serve_parser(sub)
+    from ragrasp.bundle.cli import add_parser as add_bundle_parser
+
+    add_bundle_parser(sub)
     p = add("pipeline", cmd_pipeline, "run the Prefect full pipeline")
     p.add_argument("--runner", choices=("process", "dask"), help="override the profile's execution.runner")
     p.add_argument("--dask-address", metavar="ADDR", help="run the fan-outs on this Dask scheduler (tcp://host:8786)")
