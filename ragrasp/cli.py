@@ -162,11 +162,21 @@ def _results_path(grasps: Path, out: Path | None) -> Path:
     return out
 
 
+def _render_out(value: str) -> Path:
+    """`render -o`: the format comes from the suffix (.png picture, .glb 3D scene); anything else fails first."""
+    out = Path(value)
+    if out.suffix.lower() not in (".png", ".glb"):
+        raise RagraspError(f"-o {out}: expected a .png (picture) or .glb (glTF binary 3D scene) file name")
+    if out.is_dir():
+        raise RagraspError(f"-o {out}: is a directory; expected a .png or .glb file name")
+    return out
+
+
 def cmd_render(args) -> int:
     _grasp_path(args.grasps)
+    out_path = _render_out(args.out)
     from ragrasp.objects.library import build_object_set
     from ragrasp.sim.grasp_set import load_grasp_set
-    from ragrasp.sim.render import save_grasp_png
 
     prof = _profile(args)
     grasps = load_grasp_set(args.grasps)
@@ -181,7 +191,16 @@ def cmd_render(args) -> int:
             raise RagraspError(f"{args.grasps}: index {index} out of range (0..{len(grasps) - 1})")
     asset = build_object_set(prof.objects).get(str(grasps.object_ids[index]), float(grasps.scales[index]))
     pose = getattr(grasps, args.pose)[index]
-    out = save_grasp_png(asset, pose, args.out, size=(args.size, args.size))
+    if out_path.suffix.lower() == ".glb":
+        from ragrasp.sim.grasp_mesh import save_grasp_glb
+
+        meta = {"record_id": str(grasps.record_ids[index]), "object_id": asset.object_id, "scale": asset.scale,
+                "pose": args.pose, "source": str(args.grasps), "units": "m", "frame": "object frame, +z up"}  # fmt: skip
+        out = save_grasp_glb(asset, pose, out_path, meta)
+    else:
+        from ragrasp.sim.render import save_grasp_png
+
+        out = save_grasp_png(asset, pose, out_path, size=(args.size, args.size))
     print(f"{grasps.record_ids[index]} ({args.pose}) -> {out}")
     return 0
 
@@ -269,13 +288,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sample", type=int, help="dataset root only: evaluate a seeded sample of N unjudged grasps")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar (it is also off when stderr is not a terminal)")
-    p = add("render", cmd_render, "render a grasp to PNG")
+    p = add("render", cmd_render, "render a grasp to PNG, or write it as a glTF 3D scene (-o x.glb)")
     p.add_argument("grasps")
     p.add_argument("--index", type=int, default=0)
     p.add_argument("--record")
     p.add_argument("--pose", choices=("pregrasp", "grasp", "squeeze"), default="squeeze")
-    p.add_argument("--size", type=int, default=320)
-    p.add_argument("--out", "-o", required=True)
+    p.add_argument("--size", type=int, default=320, help="PNG only: pixels per view")
+    p.add_argument("--out", "-o", required=True, help="a.png (4 views side by side) or a.glb (hand + object, glTF binary)")
     p = add("import", cmd_import, "import DexGraspBench / Dexonomy / BODex grasp files into a dataset root")
     p.add_argument("format", choices=("dgb", "dexonomy", "bodex"))
     p.add_argument("src")

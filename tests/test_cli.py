@@ -17,6 +17,13 @@ def test_cli_grasps_evaluate_render(tmp_path, tiny_profile_yaml, capsys):
     img = Image.open(png)
     assert img.size == (4 * 64, 64)  # four viewpoints side by side
     assert len(set(img.getdata())) > 10  # not a blank image
+    glb = tmp_path / "a.glb"  # the same grasp as a 3D scene: the format comes from the suffix
+    assert main(["render", str(grasps), "--profile", str(tiny_profile_yaml), "--index", "1", "-o", str(glb)]) == 0
+    import trimesh
+
+    scene = trimesh.load(glb)
+    assert any(n.startswith("object/") for n in scene.graph.nodes_geometry)
+    assert "hand/robot0:V_palm" in scene.graph.nodes_geometry and scene.metadata["record_id"]
 
 
 def test_cli_errors_are_clear(tmp_path, tiny_profile_yaml, capsys):

@@ -68,6 +68,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", default="0", help="random seed, 0-4294967295 (default 0)")
     p.add_argument("--no-sheet", action="store_true", help="skip the PNG contact sheet")
     p.add_argument("--no-dgb", action="store_true", help="skip the DexGraspBench layout")
+    p.add_argument("--glb", metavar="DIR", help="also write one glTF binary 3D scene per grasp (hand + object) into DIR")
     p.set_defaults(fn=run)
     return p
 
@@ -106,7 +107,7 @@ def check_args(args) -> CheckedArgs:
     inputs = [Path(args.input)]
     if args.camera is not None and Path(args.camera).is_file():
         inputs.append(Path(args.camera))
-    paths = check_outputs(args.out, inputs, sheet=not args.no_sheet, dgb=not args.no_dgb)
+    paths = check_outputs(args.out, inputs, sheet=not args.no_sheet, dgb=not args.no_dgb, glb=args.glb)
     storage = _storage(args.storage)
     if args.run is not None and not Path(args.run).exists():
         from ragrasp.inference.errors import InputError
@@ -134,7 +135,8 @@ def _load_run(args, c: CheckedArgs, companion):
     if not companion.in_child:
         _checked_object(companion, c)
     run_ = resolve_run(args.run, c.storage)
-    check_outputs(args.out, c.inputs, sheet=not args.no_sheet, dgb=not args.no_dgb, inside_forbidden=[run_.run_dir])
+    check_outputs(args.out, c.inputs, sheet=not args.no_sheet, dgb=not args.no_dgb, inside_forbidden=[run_.run_dir],
+                  glb=args.glb)  # fmt: skip
     check_run_types(c.request, run_.name, run_types(run_))
     req = c.request.with_settings(stage3_settings(run_))
 
@@ -171,7 +173,8 @@ def run(args) -> int:
         res = grasp_object(loaded, obj, req, storage_root=run_.run_dir.parent.parent)
         res.timings = {"load run": loaded.seconds, **res.timings}
         paths = write_outputs(res, args.out, sheet=not args.no_sheet, dgb=not args.no_dgb, inputs=c.inputs,
-                              inside_forbidden=[run_.run_dir], draw_contact_sheet=companion.contact_sheet)  # fmt: skip
+                              inside_forbidden=[run_.run_dir], draw_contact_sheet=companion.contact_sheet,
+                              glb=args.glb)  # fmt: skip
     finally:
         companion.close()
     print(summary_text(res, paths))

@@ -39,11 +39,14 @@ __all__ = ["DGB_MARKER", "check_outputs", "contact_sheet", "output_paths", "summ
 META_KEY = "ragrasp_grasp"
 DGB_MARKER = ".ragrasp_grasp"
 SUMMARY_HEAD = "ragrasp grasp: "
+#: Outputs that are folders, replaced whole on every run, recognised by the `DGB_MARKER` file in them.
+FOLDERS = {"dgb": "the DexGraspBench output", "glb": "the --glb folder of 3D scenes"}
 
 
-def output_paths(out: str | os.PathLike, sheet: bool = True, dgb: bool = True) -> dict[str, Path]:
+def output_paths(out: str | os.PathLike, sheet: bool = True, dgb: bool = True,
+                 glb: str | os.PathLike | None = None) -> dict[str, Path]:  # fmt: skip
     """grasps file (OUT, .parquet or .npz), ``<stem>_sheet.png``, ``<stem>_summary.txt``, ``<stem>_dgb/``
-    (without the sheet / DGB folder when they are not asked for)."""
+    (without the sheet / DGB folder when they are not asked for), and the ``--glb`` folder when given."""
     out = Path(out)
     if out.suffix not in (".parquet", ".npz"):
         raise InputError(f"-o {out}: expected a .parquet or .npz file name")
@@ -54,13 +57,15 @@ def output_paths(out: str | os.PathLike, sheet: bool = True, dgb: bool = True) -
         paths.pop("sheet")
     if not dgb:
         paths.pop("dgb")
+    if glb is not None:
+        paths["glb"] = Path(glb)
     return paths
 
 
 def written_by_grasp(what: str, path: Path) -> bool:
     """Does ``path`` (an existing output of kind ``what``) carry the mark of an earlier `ragrasp grasp`?"""
     try:
-        if what == "dgb":
+        if what in FOLDERS:
             return path.is_dir() and (path / DGB_MARKER).is_file()
         if not path.is_file():
             return False
@@ -92,16 +97,17 @@ def _same(a: Path, b: Path) -> bool:
 
 
 def check_outputs(out: str | os.PathLike, inputs: Iterable[str | os.PathLike] = (), *, sheet: bool = True,
-                  dgb: bool = True, inside_forbidden: Iterable[str | os.PathLike] = ()) -> dict[str, Path]:  # fmt: skip
+                  dgb: bool = True, inside_forbidden: Iterable[str | os.PathLike] = (),
+                  glb: str | os.PathLike | None = None) -> dict[str, Path]:  # fmt: skip
     """The output paths for ``-o OUT`` after every no-data-loss check (module docstring); raises InputError.
 
     ``inputs``: files the command reads (never replaced, never inside the replaced ``_dgb`` folder);
     ``inside_forbidden``: folders no output may go into (the run)."""
-    paths = output_paths(out, sheet, dgb)
+    paths = output_paths(out, sheet, dgb, glb)
     out = paths["grasps"]
     ins = [Path(p) for p in inputs if p is not None]
     for what, path in paths.items():
-        flag = f"-o {out}" + ("" if what == "grasps" else f": the {what} output {path}")
+        flag = f"--glb {path}" if what == "glb" else f"-o {out}" + ("" if what == "grasps" else f": the {what} output {path}")
         for parent in path.parents:
             if parent.exists():
                 if not parent.is_dir():
@@ -112,22 +118,28 @@ def check_outputs(out: str | os.PathLike, inputs: Iterable[str | os.PathLike] = 
         for src in ins:
             if _same(path, src):
                 raise InputError(f"{flag}: is the input {src}; it would be overwritten (choose another -o)")
-            if what == "dgb" and path.resolve() in src.resolve().parents:
+            if what in FOLDERS and path.resolve() in src.resolve().parents:
                 raise InputError(f"{flag}: holds the input {src}; the folder is replaced on every run (choose another -o)")
         for run_dir in inside_forbidden:
             if Path(run_dir).resolve() in path.resolve().parents:
                 raise InputError(f"{flag}: is inside the run {run_dir}; write outputs outside the run folder")
         if path.exists() or path.is_symlink():
-            if what != "dgb" and path.is_dir():
+            if what not in FOLDERS and path.is_dir():
                 raise InputError(f"{flag}: is a directory; expected a file name")
-            if what == "dgb" and not path.is_dir():
-                raise InputError(f"{flag}: exists and is a file; the DexGraspBench output is a folder "
-                                 "(choose another -o, or pass --no-dgb)")  # fmt: skip
+            if what in FOLDERS and not path.is_dir():
+                undo = "choose another --glb" if what == "glb" else "choose another -o, or pass --no-dgb"
+                raise InputError(f"{flag}: exists and is a file; {FOLDERS[what]} is a folder ({undo})")
             if not written_by_grasp(what, path):
-                kind = "folder" if what == "dgb" else "file"
-                mark = f" (no {DGB_MARKER} marker)" if what == "dgb" else ""
+                kind = "folder" if what in FOLDERS else "file"
+                mark = f" (no {DGB_MARKER} marker)" if what in FOLDERS else ""
                 raise InputError(f"{flag}: an existing {kind} not written by ragrasp grasp{mark}; it would be "
                                  "replaced (choose another -o, or move it away)")  # fmt: skip
+    if "glb" in paths:  # the folder is replaced whole: no other output may live in it
+        folder = paths["glb"].resolve()
+        for what, path in paths.items():
+            if what != "glb" and (path.resolve() == folder or folder in path.resolve().parents):
+                raise InputError(f"--glb {paths['glb']}: would hold the {what} output {path}; the folder is replaced "
+                                 "on every run (choose a folder of its own)")  # fmt: skip
     return paths
 
 
@@ -200,6 +212,39 @@ def _write_dgb(res: GraspResult, folder: Path) -> None:
         export_shard_dgb(shard, tmp, obj_path=str(res.obj.path))
         (tmp / DGB_MARKER).write_text(f"written by ragrasp grasp for {res.obj.path}; the whole folder is replaced "
                                       "by the next run with this -o\n")  # fmt: skip
+
+    publish_dir(folder, build, overwrite=True, is_complete=lambda: False)
+
+
+def glb_name(rank: int) -> str:
+    """The file of the grasp of ``rank`` in the ``--glb`` folder (ranks sort by name)."""
+    return f"grasp_{rank:03d}.glb"
+
+
+def _write_glb(res: GraspResult, folder: Path) -> None:
+    """One glTF binary per grasp (hand at the squeeze pose + the object, object frame), the folder
+    replaced whole and marked as ours like the DexGraspBench folder."""
+    from ragrasp.atomic import publish_dir
+    from ragrasp.dataset.schema import type_name
+    from ragrasp.sim.grasp_mesh import GraspMeshes, write_glb
+
+    meshes = GraspMeshes(res.asset)
+    verdicts = list(zip(res.verdicts.column("success").to_pylist(), res.verdicts.column("fail_stage").to_pylist())) \
+        if res.verdicts is not None else None  # fmt: skip
+
+    def build(tmp: Path) -> None:
+        tmp.mkdir()
+        for i in range(len(res)):
+            t = int(res.type_id[i])
+            meta = {"writer": "ragrasp grasp", "input": str(res.obj.path), "run": str(res.run.run_dir),
+                    "record_id": res.record_ids[i], "rank": i, "type_id": t, "type_name": type_name(t),
+                    "log_prob": float(res.log_prob[i]), "pose": "squeeze", "units": "m",
+                    "frame": "object frame (AABB centre, +z up); the node 'grasp' turns +z to glTF's +y"}  # fmt: skip
+            if verdicts is not None:
+                meta.update(success=bool(verdicts[i][0]), fail_stage=verdicts[i][1] or "")
+            write_glb(meshes.parts(res.squeeze[i]), tmp / glb_name(i), meta)
+        (tmp / DGB_MARKER).write_text(f"written by ragrasp grasp for {res.obj.path}; the whole folder is replaced "
+                                      "by the next run with this --glb\n")  # fmt: skip
 
     publish_dir(folder, build, overwrite=True, is_complete=lambda: False)
 
@@ -304,17 +349,19 @@ def summary_text(res: GraspResult, paths: dict[str, Path] | None = None) -> str:
 
 def write_outputs(res: GraspResult, out: str | os.PathLike, sheet: bool = True, dgb: bool = True,
                   inputs: Iterable[str | os.PathLike] = (), inside_forbidden: Iterable[str | os.PathLike] = (),
-                  draw_contact_sheet=contact_sheet) -> dict[str, Path]:  # fmt: skip
+                  draw_contact_sheet=contact_sheet, glb: str | os.PathLike | None = None) -> dict[str, Path]:  # fmt: skip
     """Write everything for ``-o OUT``; returns {what: path}. The output checks run again first (the
     files may have changed since the command started); the object file is always one of the inputs.
     ``draw_contact_sheet(res, path)`` writes the sheet (`ragrasp grasp` passes its companion's)."""
     from ragrasp.atomic import write_text
 
-    paths = check_outputs(out, [res.obj.path, *inputs], sheet=sheet, dgb=dgb, inside_forbidden=inside_forbidden)
+    paths = check_outputs(out, [res.obj.path, *inputs], sheet=sheet, dgb=dgb, inside_forbidden=inside_forbidden, glb=glb)
     paths["grasps"].parent.mkdir(parents=True, exist_ok=True)
     _write_grasps(res, paths["grasps"])
     if "dgb" in paths:
         _write_dgb(res, paths["dgb"])
+    if "glb" in paths:
+        _write_glb(res, paths["glb"])
     if "sheet" in paths:
         draw_contact_sheet(res, paths["sheet"])
     write_text(summary_text(res, paths) + "\n", paths["summary"])

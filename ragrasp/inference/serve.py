@@ -46,7 +46,7 @@ PARQUET = "application/vnd.apache.parquet"
 #: Largest accepted request body [bytes]; a mesh or cloud of a graspable object is far smaller.
 MAX_BODY = 256 * 1024 * 1024
 #: `ragrasp grasp` options that belong to the server, fixed when it starts, not to a request.
-_FIXED = {"out", "o", "run", "storage", "no_sheet", "no-sheet", "no_dgb", "no-dgb", "input"}
+_FIXED = {"out", "o", "run", "storage", "no_sheet", "no-sheet", "no_dgb", "no-dgb", "input", "glb"}
 #: `ragrasp grasp` options without a value (``?verify=true``).
 _FLAGS = {"verify"}
 
