@@ -145,3 +145,34 @@ def test_cli_writes_grasps_for_a_mesh(storage, mesh_file, tmp_path, capsys):
         assert z["squeeze"].shape == (4, 29) and sorted(set(z["type_id"].tolist())) == [1, 2]
     assert not (tmp_path / "cli" / "g_sheet.png").exists() and (tmp_path / "cli" / "g_dgb").is_dir()
     assert check_outputs(out, [mesh_file], sheet=False)["grasps"] == out  # the .npz is recognised as ours too
+
+
+def test_cli_glb_folder_holds_one_3d_scene_per_grasp_and_refuses_a_foreign_folder(storage, mesh_file, tmp_path, capsys):
+    out, scenes = tmp_path / "o" / "g.parquet", tmp_path / "scenes"
+    argv = ["grasp", str(mesh_file), "--units", "mm", "--run", str(storage / "runs" / "plain"), "--types", "1,2",
+            "-k", "3", "--no-sheet", "--no-dgb", "-o", str(out)]  # fmt: skip
+    assert cli_main([*argv, "--glb", str(scenes)]) == 0
+    files = sorted(scenes.glob("*.glb"))
+    assert [f.name for f in files] == ["grasp_000.glb", "grasp_001.glb", "grasp_002.glb"]
+    squeeze = pq.read_table(out).column("squeeze").to_pylist()
+    for rank, f in enumerate(files):
+        scene = trimesh.load(f)
+        assert scene.metadata["rank"] == rank and scene.metadata["type_id"] in (1, 2)
+        assert "hand/robot0:V_palm" in scene.graph.nodes_geometry
+        assert any(n.startswith("object/") for n in scene.graph.nodes_geometry)
+        palm, _ = scene.graph.get("hand/robot0:V_palm")
+        x, y, z = palm[:3, 3]
+        near = np.linalg.norm(np.asarray(squeeze)[:, :3] - [x, -z, y], axis=1)  # glTF y-up -> object frame
+        assert near.argmin() == rank and near[rank] < 0.12  # each file holds its own grasp's hand
+    assert cli_main([*argv, "--glb", str(scenes)]) == 0  # ours (marked): a re-run replaces it
+    capsys.readouterr()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "keep.txt").write_text("mine")
+    out.unlink()
+    assert cli_main([*argv, "--glb", str(mine)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"--glb {mine}" in err and "not written by ragrasp grasp" in err
+    assert (mine / "keep.txt").read_text() == "mine" and not out.exists()  # nothing written, nothing replaced
+    assert cli_main([*argv[:-1], str(scenes / "g.parquet"), "--glb", str(scenes)]) == 2  # -o inside the folder
+    assert "would hold the grasps output" in capsys.readouterr().err
