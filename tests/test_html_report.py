@@ -131,3 +131,33 @@ def test_table4_rows_name_each_row_by_its_label_and_keep_labels_out_of_the_type_
     assert head[0]["Method"] == per_type[0]["Method"] == row["label"]
     assert head[0]["GSR↑ %"] == "42.5 [34.6, 50.0]"
     assert set(per_type[0]) == {"Method", "Avg. success %", "1 %"}
+
+
+@needs_chromium
+def test_report_3d_viewer_shows_hand_and_object_side_by_side_offline(small_run, tmp_path):
+    """The report's 3D viewer: Base and GAI panels on the best and the worst held-out scene, the page
+    loads from disk with no console error and no request outside its folder, a screenshot of a panel
+    shows the hand (pixels change when it is hidden) and the object, ▶ shows the next grasp."""
+    from ragrasp.reports.html_check import browser_page
+    from tests.viewer_pixels import assert_shows_hand_and_object, canvas_shot, changed
+
+    run, objects = small_run
+    rep = write_html_report(run, tmp_path / "r", lookup=objects.get, title="small")
+    assert "3D grasp viewer" in rep.sections
+    assert {p.name for p in rep.scripts} >= {"three.min.js", "OrbitControls.js", "viewer.js", "scenes.js"}
+    rows = rep.tables["viewer"]
+    assert {r["row"] for r in rows} == {"Base", "GAI (Base+Comp+Data+Ret)"} and {r["object"] for r in rows} == {"best", "worst"}
+    assert all(r["verdict"] and r["type"] for r in rows)
+    with browser_page(rep.page) as page:
+        page.wait_for("window.ragraspViewerReady === true")
+        assert page.evaluate("RagraspViewer.panels.length") == 4  # 2 scenes x (Base, GAI)
+        assert page.console_errors() == []
+        assert all(u.startswith(rep.page.parent.as_uri()) for u in page.requests())  # offline: nothing fetched
+        assert_shows_hand_and_object(page, 0)
+        assert_shows_hand_and_object(page, 1)
+        first = canvas_shot(page, 1)
+        caption = page.evaluate("RagraspViewer.panels[1].caption.textContent")
+        page.evaluate("RagraspViewer.panels[1].next.click()")
+        assert changed(first, canvas_shot(page, 1)).mean() > 0.005  # another grasp is drawn
+        assert "verdict" in caption and "type" in caption
+        assert page.console_errors() == []

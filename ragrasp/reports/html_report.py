@@ -1,10 +1,12 @@
 """The static HTML run report: ``storage/reports/<run>/index.html`` with its images alongside.
 
 Built only from a run directory's artifacts (the same ones `run_report` turns into Markdown), so it
-can be regenerated at any time and opened from disk: no server, no network, no scripts. Sections
+can be regenerated at any time and opened from disk: no server, no network. Sections
 appear when their artifacts exist: objects (thumbnails), Stage 0 yield per type, training curves,
 Table 4 first (the paper's form: GSR % [lo, hi], one unit per column; rendered grasps of the best and
-worst held-out objects) + Fig. 5 (GAI), Table 3 (per type), Table 2 + Fig. 6 (DAS), a gallery of rendered grasps per
+worst held-out objects) + Fig. 5 (GAI), a 3D viewer of grasps on the best and the worst held-out
+object, side by side per Table 4 row (`_viewer`: three.js copied into ``viewer/``, the only scripts of the
+page, run from disk), Table 3 (per type), Table 2 + Fig. 6 (DAS), a gallery of rendered grasps per
 type (successes and typical failures with the force direction they failed under), wall time. The
 function also returns the tables as plain rows, so the pipeline can publish the same content as
 Prefect artifacts (`tasks.reports`).
@@ -42,6 +44,7 @@ class HtmlReport:
 
     page: Path
     images: list[Path] = field(default_factory=list)
+    scripts: list[Path] = field(default_factory=list)  # the 3D viewer's JavaScript and scene data
     tables: dict[str, list[dict]] = field(default_factory=dict)
     sections: list[str] = field(default_factory=list)
 
@@ -76,6 +79,7 @@ class _Builder:
     def __init__(self, run_dir: Path, out_dir: Path):
         self.run_dir, self.out_dir = run_dir, out_dir
         self.parts: list[str] = []
+        self.head_scripts = ""  # the 3D viewer's <script> tags, when the page has one
         self.report = HtmlReport(out_dir / "index.html")
 
     def copy(self, src: Path, name: str) -> str:
@@ -268,6 +272,76 @@ def _table4(b: _Builder, lookup) -> None:
     b.section("Table 4: GAI ablation (held-out objects)", body)
 
 
+#: Table 4 rows the 3D viewer puts side by side: the first baseline that has results, then GAI.
+_VIEW_BASELINES = ("Base", "Base+Comp", "Base+Comp+Ret")
+_VIEW_GAI = "Base+Comp+Data+Ret"
+
+
+def _results_file(run_dir: Path, method: str) -> Path:
+    return run_dir / "gai" / f"results_{method.replace('+', '_').lower()}.parquet"
+
+
+def _view_info(r: dict) -> dict[str, str]:
+    """The caption rows of one evaluated grasp: type, verdict, the Table 4 distances in mm, contacts."""
+    info = {"type": f"{int(r['type_id'])} {type_name(int(r['type_id']))}",
+            "verdict": "success" if r["success"] else _describe(r["fail_stage"] or "")}  # fmt: skip
+    for key, label in (("pd", "PD mm"), ("spd", "SPD mm"), ("cdc", "CDC mm")):
+        if r.get(key) is not None and math.isfinite(r[key]):
+            info[label] = f"{1000 * r[key]:.1f}"
+    if r.get("contact_num") is not None:
+        info["contacts"] = str(r["contact_num"])
+    return info
+
+
+def _viewer(b: _Builder, lookup, per_panel: int = 4) -> None:
+    """Interactive 3D scenes of grasps on the best and the worst held-out scene under GAI, the baseline's
+    grasps on the same scene beside them (successes first, then failures)."""
+    if lookup is None:
+        return
+    gai_path = _results_file(b.run_dir, _VIEW_GAI)
+    base = next((m for m in _VIEW_BASELINES if _results_file(b.run_dir, m).exists()), None)
+    if not gai_path.exists():
+        return
+    from ragrasp.reports.viewer import ViewScene, copy_assets, payload, script_tags, write_scenes_js
+    from ragrasp.sim.grasp_mesh import GraspMeshes
+
+    cols = ["scene_id", "object_id", "scale", "success", "fail_stage", "grasp", "type_id", "pd", "spd", "cdc", "contact_num"]
+    methods = [m for m in (base, _VIEW_GAI) if m is not None]
+    rows = {}
+    for m in methods:
+        t = pq.read_table(_results_file(b.run_dir, m))
+        rows[m] = pq.read_table(_results_file(b.run_dir, m), columns=[c for c in cols if c in t.column_names]).to_pylist()
+    by_scene: dict[str, list[dict]] = {}
+    for r in rows[_VIEW_GAI]:
+        by_scene.setdefault(r["scene_id"], []).append(r)
+    if not by_scene:
+        return
+    gsr = {sid: 100.0 * sum(bool(r["success"]) for r in rs) / len(rs) for sid, rs in by_scene.items()}
+    order = sorted(gsr, key=lambda sid: (-gsr[sid], sid))
+    picks = [("Best", order[0])] + ([("Worst", order[-1])] if len(order) > 1 else [])
+    groups, table = [], []
+    for label, sid in picks:
+        first = by_scene[sid][0]
+        meshes = GraspMeshes(lookup(first["object_id"], float(first["scale"])))
+        panels = []
+        for m in methods:
+            rs = sorted((r for r in rows[m] if r["scene_id"] == sid), key=lambda r: not r["success"])[:per_panel]
+            scenes = [ViewScene(f"{sid} #{k}", _view_info(r), meshes.parts(np.asarray(r["grasp"]))) for k, r in enumerate(rs)]
+            name = "GAI (Base+Comp+Data+Ret)" if m == _VIEW_GAI else m
+            panels.append((name, scenes))
+            table += [{"object": label.lower(), "scene": sid, "row": name, **s.info} for s in scenes]
+        groups.append((f"{label} held-out scene under GAI: {sid} (GSR {gsr[sid]:.1f} %)", panels))
+    folder = b.out_dir / "viewer"
+    b.report.scripts += copy_assets(folder)
+    b.report.scripts.append(write_scenes_js(payload(groups), folder / "scenes.js"))
+    b.report.tables["viewer"] = table
+    b.head_scripts = script_tags("viewer/") + '<script src="viewer/scenes.js"></script>'
+    b.section("3D grasp viewer", "<p>Drag to turn, scroll to zoom, ◀ ▶ for the next grasp; hand at the evaluated "
+              "grasp pose, object frame. Side by side: the baseline and GAI on the same scene.</p>"
+              '<div id="grasp-viewer"></div><script>ragraspViewerMount(document.getElementById("grasp-viewer"), '
+              "window.RAGRASP_SCENES);</script>")  # fmt: skip
+
+
 def _gallery_items(run_dir: Path, per_type: int = 2):
     """Per type: up to ``per_type`` successes (model results first, then Stage 0's validated grasps)
     and ``per_type`` failures of the type's most common failing stage, from the evaluated results."""
@@ -374,6 +448,7 @@ def write_html_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike | N
     b = _Builder(run_dir, out_dir)
     models = run_dir / "models"
     _table4(b, lookup)  # the headline result leads
+    _viewer(b, lookup)
     _objects(b, lookup)
     _stage0(b)
     _curves(b)
@@ -387,7 +462,9 @@ def write_html_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike | N
     _gallery(b, lookup)
     _timings(b)
     head = f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title or run_dir.name)}</title>"
-    page = (f"{head}<style>{STYLE}</style></head><body><h1>{html.escape(title or 'Run report: ' + run_dir.name)}</h1>"
+    from ragrasp.reports.viewer import STYLE as VIEWER_STYLE
+
+    page = (f"{head}<style>{STYLE}\n{VIEWER_STYLE}</style>{b.head_scripts}</head><body><h1>{html.escape(title or 'Run report: ' + run_dir.name)}</h1>"
             f"<p>Built from <code>{html.escape(str(run_dir))}</code> by <code>ragrasp.reports.html_report</code>.</p>"
             + "\n".join(b.parts) + "</body></html>\n")  # fmt: skip
     write_text(page, b.report.page)
