@@ -23,8 +23,8 @@
       g.computeVertexNormals();
       g.computeBoundingSphere();
       const c = m.color || [0.6, 0.6, 0.6, 1];
-      const mat = new THREE.MeshStandardMaterial({color: new THREE.Color(c[0], c[1], c[2]), roughness: 0.6,
-                                                  metalness: 0.05, flatShading: key.startsWith("object:")});
+      // Lambert shading: a fraction of the standard material's shader, which CPU WebGL (SwiftShader) compiles slowly
+      const mat = new THREE.MeshLambertMaterial({color: new THREE.Color(c[0], c[1], c[2])});
       out[key] = {geometry: g, material: mat};
     }
     return out;
@@ -57,9 +57,8 @@
       this.caption = el("table", "rv-info");
       box.appendChild(this.caption);
       parent.appendChild(box);
-      this.renderer = new THREE.WebGLRenderer({canvas: this.canvas, antialias: true, preserveDrawingBuffer: true});
-      this.renderer.setSize(size[0], size[1], false);
-      this.renderer.setClearColor(0xffffff, 1);
+      this.ctx = this.canvas.getContext("2d");
+      this.renderer = sharedRenderer(size);
       this.scene = new THREE.Scene();
       this.scene.add(new THREE.HemisphereLight(0xffffff, 0x8080a0, 0.9));
       const sun = new THREE.DirectionalLight(0xffffff, 0.8);
@@ -109,7 +108,22 @@
 
     setVisible(group, on) { this.groups[group].visible = on; this.draw(); }
 
-    draw() { this.renderer.render(this.scene, this.camera); }
+    draw() {
+      this.renderer.render(this.scene, this.camera);
+      this.ctx.drawImage(this.renderer.domElement, 0, 0);
+    }
+  }
+
+  // One WebGL renderer draws every panel and each panel copies the frame into its own 2D canvas: one
+  // context and one shader compile per page instead of one per panel (seconds each on a CPU renderer).
+  let shared = null;
+  function sharedRenderer(size) {
+    if (!shared) {
+      shared = new THREE.WebGLRenderer({antialias: true, preserveDrawingBuffer: true});
+      shared.setClearColor(0xffffff, 1);
+    }
+    shared.setSize(size[0], size[1], false);
+    return shared;
   }
 
   function mount(root, payload, size) {
