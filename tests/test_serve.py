@@ -8,6 +8,7 @@ import io
 import json
 import os
 import queue
+import shutil
 import signal
 import subprocess
 import sys
@@ -135,3 +136,37 @@ def test_request_options_map_to_the_grasp_command_line(tmp_path):
         request_argv(tmp_path / "a.ply", tmp_path / "g.parquet", {"run": ["elsewhere"]})
     with pytest.raises(RequestError, match=r"\?verify=maybe: expected true or false"):
         request_argv(tmp_path / "a.ply", tmp_path / "g.parquet", {"verify": ["maybe"]})
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium not installed (scripts/setup.sh)")
+def test_serve_view_page_shows_the_users_object_and_grasps_in_3d(run_dir, objects):
+    """``GET /view`` in headless Chromium: the page posts a mesh to ``/grasp?format=view`` (as its file
+    picker does), then shows one panel per grasp type; no console error, nothing fetched from anywhere
+    but the server, and a screenshot of a panel shows the hand and the object."""
+    import base64
+
+    from ragrasp.reports.html_check import browser_page
+    from tests.viewer_pixels import assert_shows_hand_and_object
+
+    proc, url, reader, _ = _start(run_dir)
+    try:
+        with pytest.raises(urllib.error.HTTPError) as missing:
+            urllib.request.urlopen(f"{url}/viewer/../../pyproject.toml", timeout=30)
+        with browser_page(f"{url}/view") as page:
+            mesh = base64.b64encode((objects / "carton.obj").read_bytes()).decode()
+            shown = page.evaluate(f"""ragraspUpload(new File([Uint8Array.from(atob("{mesh}"), c => c.charCodeAt(0))],
+                                      "carton.obj"), {{k: "4", types: "1,2", seed: "5"}})""")  # fmt: skip
+            assert shown is True, page.evaluate("document.getElementById('status').textContent")
+            page.wait_for("window.ragraspViewerReady === true")
+            titles = page.evaluate("RagraspViewer.panels.map(p => p.spec.title)")
+            assert titles == ["type 1 Large_Diameter", "type 2 Small_Diameter"]  # side by side, one per type
+            assert "4 grasps for carton.obj" in page.evaluate("document.getElementById('status').textContent")
+            assert "log-likelihood" in page.evaluate("RagraspViewer.panels[0].caption.textContent")
+            assert_shows_hand_and_object(page, 0)
+            assert page.console_errors() == []
+            assert all(u.startswith(url + "/") for u in page.requests())  # the server only: offline
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
+        reader.join(timeout=10)
+    assert missing.value.code == 404

@@ -17,6 +17,9 @@ start-up, no imports, no run loading).
   frame metadata; or, with ``?format=parquet`` or ``Accept: application/vnd.apache.parquet``, the very
   Parquet file `ragrasp grasp -o g.parquet` writes.
 - Bad input: HTTP 400, JSON ``{"error": "ragrasp grasp: error: <the CLI's one line>"}``; nothing is kept.
+- ``?format=view``: JSON whose ``view`` is the 3D viewer's scene data (`ragrasp.inference.serve_view`).
+- ``GET /view``: a page to pick a mesh and see its grasps in 3D (orbit / zoom, one panel per type);
+  ``GET /viewer/<file>``: the viewer's JavaScript (the project's pinned three.js, nothing from the network).
 - ``GET /health``: run, types, load seconds, requests served.
 - Binds 127.0.0.1 only. SIGTERM / Ctrl-C stop it after the request in flight. One object is computed at a
   time (a lock): the model and its seeded sampling are not shared between concurrent requests.
@@ -90,11 +93,12 @@ def request_argv(path: Path, out: Path, params: dict[str, list[str]]) -> list[st
     return argv
 
 
-def _wants_parquet(params: dict[str, list[str]], accept: str) -> bool:
+def _reply_format(params: dict[str, list[str]], accept: str) -> str:
+    """'json', 'parquet' or 'view' (the 3D viewer's scene data) from ``?format=`` or the Accept header."""
     fmt = (params.get("format") or [""])[-1].lower()
-    if fmt not in ("", "json", "parquet"):
-        raise RequestError(f"?format={fmt}: expected json or parquet")
-    return fmt == "parquet" or (not fmt and PARQUET in accept)
+    if fmt not in ("", "json", "parquet", "view"):
+        raise RequestError(f"?format={fmt}: expected json, parquet or view")
+    return fmt or ("parquet" if PARQUET in accept else "json")
 
 
 class GraspService:
@@ -132,7 +136,7 @@ class GraspService:
         if name in ("", ".", "..") or "\x00" in name:
             raise RequestError(f"?name={names[-1]}: expected the posted file's name (its extension says the format), "
                                "e.g. ?name=mug.stl")  # fmt: skip
-        parquet = _wants_parquet(params, accept)
+        fmt = _reply_format(params, accept)
         with tempfile.TemporaryDirectory(prefix="ragrasp-serve-") as tmp:
             src, out = Path(tmp) / name, Path(tmp) / "out" / "grasps.parquet"
             try:
@@ -149,13 +153,21 @@ class GraspService:
                 with self.lock:
                     res = grasp_object(self.loaded, obj, req, storage_root=self.storage_root)
                     self.served += 1
+                if fmt == "view":
+                    from ragrasp.inference.serve_view import view_payload
+
+                    reply = {"input": name, "n_grasps": len(res), "type_source": res.type_source,
+                             "run": str(self.run.run_dir), "view": view_payload(res)}  # fmt: skip
+                    reply["seconds"] = round(time.perf_counter() - t0, 3)
+                    info = {"name": name, "n_grasps": len(res), "seconds": reply["seconds"]}
+                    return "application/json", json.dumps(reply).encode(), info
                 paths = write_outputs(res, out, sheet=False, dgb=False)
             except RagraspError as exc:
                 raise RequestError(str(exc).replace(str(src), name).replace(tmp + os.sep, "")) from None
             data = paths["grasps"].read_bytes()
             seconds = time.perf_counter() - t0
         info = {"name": name, "n_grasps": len(res), "seconds": round(seconds, 3)}
-        if parquet:
+        if fmt == "parquet":
             return PARQUET, data, info
         import io
 
@@ -185,10 +197,26 @@ class _Handler(BaseHTTPRequestHandler):
         self._send(status, "application/json", json.dumps(obj).encode())
 
     def do_GET(self) -> None:  # noqa: N802 (http.server's naming)
-        if urlsplit(self.path).path == "/health":
+        path = urlsplit(self.path).path
+        if path == "/health":
             self._json(200, self.server.service.health())
+        elif path == "/view":
+            from ragrasp.inference.serve_view import viewer_page
+
+            self._send(200, "text/html; charset=utf-8", viewer_page(self.server.service.run.name))
+        elif path.startswith("/viewer/") and (found := self._viewer_file(path.removeprefix("/viewer/"))):
+            self._send(200, *found)
         else:
-            self._json(404, {"error": f"no such endpoint {urlsplit(self.path).path}; GET /health, POST /grasp?name=FILE"})
+            self._json(404, {"error": f"no such endpoint {path}; GET /health, GET /view, POST /grasp?name=FILE"})
+
+    def _viewer_file(self, name: str) -> tuple[str, bytes] | None:
+        from ragrasp.inference.serve_view import viewer_asset
+
+        try:
+            return viewer_asset(name)
+        except RagraspError as exc:  # three.js not installed: say so, as the page would not
+            self.log_message("%s", exc)
+            return None
 
     def do_POST(self) -> None:  # noqa: N802
         from ragrasp.errors import one_line
@@ -280,7 +308,7 @@ def run(args) -> int:
     signal.signal(signal.SIGINT, stop)
     host, port = server.server_address[:2]
     print(f"ragrasp serve: run {run_.name} loaded in {service.loaded.seconds:.1f} s; listening on http://{host}:{port} "
-          "(POST /grasp?name=FILE, GET /health)", flush=True)  # fmt: skip
+          "(POST /grasp?name=FILE, GET /view, GET /health)", flush=True)  # fmt: skip
     try:
         server.serve_forever(poll_interval=0.2)
     finally:
