@@ -161,3 +161,14 @@ def test_report_3d_viewer_shows_hand_and_object_side_by_side_offline(small_run, 
         assert changed(first, canvas_shot(page, 1)).mean() > 0.005  # another grasp is drawn
         assert "verdict" in caption and "type" in caption
         assert page.console_errors() == []
+
+
+def test_report_without_three_js_says_why_it_has_no_viewer(small_run, tmp_path, monkeypatch):
+    """three.js not installed (scripts/setup.sh not run): the report is still written, and its viewer
+    section names the missing folder and the command that installs it."""
+    monkeypatch.setenv("RAGRASP_NODE_MODULES", str(tmp_path / "nowhere"))
+    run, objects = small_run
+    rep = write_html_report(run, tmp_path / "r", lookup=objects.get, title="small")
+    page = rep.page.read_text()
+    assert "3D grasp viewer" in rep.sections and "Not shown:" in page and "scripts/setup.sh" in page
+    assert rep.scripts == [] and not (tmp_path / "r" / "viewer").exists() and "three.min.js" not in page

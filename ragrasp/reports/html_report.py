@@ -302,7 +302,7 @@ def _viewer(b: _Builder, lookup, per_panel: int = 4) -> None:
     base = next((m for m in _VIEW_BASELINES if _results_file(b.run_dir, m).exists()), None)
     if not gai_path.exists():
         return
-    from ragrasp.reports.viewer import ViewScene, copy_assets, payload, script_tags, write_scenes_js
+    from ragrasp.reports.viewer import ViewerAssetsMissing, ViewScene, copy_assets, payload, script_tags, write_scenes_js
     from ragrasp.sim.grasp_mesh import GraspMeshes
 
     cols = ["scene_id", "object_id", "scale", "success", "fail_stage", "grasp", "type_id", "pd", "spd", "cdc", "contact_num"]
@@ -332,7 +332,11 @@ def _viewer(b: _Builder, lookup, per_panel: int = 4) -> None:
             table += [{"object": label.lower(), "scene": sid, "row": name, **s.info} for s in scenes]
         groups.append((f"{label} held-out scene under GAI: {sid} (GSR {gsr[sid]:.1f} %)", panels))
     folder = b.out_dir / "viewer"
-    b.report.scripts += copy_assets(folder)
+    try:
+        b.report.scripts += copy_assets(folder)
+    except ViewerAssetsMissing as exc:  # the page says why it has no viewer; the rest of the report stands
+        b.section("3D grasp viewer", f'<p class="fail">Not shown: {html.escape(str(exc))}</p>')
+        return
     b.report.scripts.append(write_scenes_js(payload(groups), folder / "scenes.js"))
     b.report.tables["viewer"] = table
     b.head_scripts = script_tags("viewer/") + '<script src="viewer/scenes.js"></script>'

@@ -26,7 +26,7 @@ import numpy as np
 
 from ragrasp.errors import RagraspError
 
-__all__ = ["THREE_VERSION", "ViewScene", "asset_files", "copy_assets", "payload", "script_tags", "write_scenes_js"]
+__all__ = ["THREE_VERSION", "ViewScene", "ViewerAssetsMissing", "asset_files", "copy_assets", "payload", "script_tags", "write_scenes_js"]
 
 #: three.js release the viewer is written against; ``package.json`` pins the same.
 THREE_VERSION = "0.147.0"
