@@ -25,6 +25,6 @@ fi
 .venv/bin/python -m pip install -q --no-deps gymnasium-robotics==1.4.2
 .venv/bin/python -c "import ragrasp.hand.assets as a; a.gymnasium_robotics_assets()"
 # the 3D grasp viewer's three.js, exactly as package-lock.json pins it (copied next to the pages that use it)
-.venv/bin/python -c "from ragrasp.reports.viewer import three_dir; three_dir()" >/dev/null 2>&1 \
+.venv/bin/python -c "from ragrasp.viewer.assets import three_dir; three_dir()" >/dev/null 2>&1 \
   || npm ci --no-audit --no-fund --loglevel=error
 echo "setup: ok ($(.venv/bin/python --version), $(.venv/bin/python -c 'import mujoco,torch,prefect; print("mujoco", mujoco.__version__, "torch", torch.__version__, "prefect", prefect.__version__)'))"

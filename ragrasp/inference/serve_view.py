@@ -1,7 +1,7 @@
 """`ragrasp serve`'s 3D viewer: ``GET /view`` is a page where a person picks a mesh, the page posts it
 to ``/grasp?format=view`` and shows the grasps in 3D (one panel per grasp type, side by side, one grasp
 at a time with its rank, type, likelihood and, with verify, the verdict); ``GET /viewer/<file>`` serves
-the viewer's JavaScript from the project's pinned three.js install (`ragrasp.reports.viewer`), so the
+the viewer's JavaScript from the project's pinned three.js install (`ragrasp.viewer.assets`), so the
 page needs nothing but the server.
 """
 
@@ -65,14 +65,14 @@ document.getElementById("ask").onsubmit = (ev) => {{
 
 def viewer_page(run_name: str) -> bytes:
     """The ``/view`` page (the viewer's scripts from ``/viewer/``)."""
-    from ragrasp.reports.viewer import STYLE, script_tags
+    from ragrasp.viewer.assets import STYLE, script_tags
 
     return _PAGE.format(style=STYLE, scripts=script_tags("/viewer/"), run=html.escape(run_name)).encode()
 
 
 def viewer_asset(name: str) -> tuple[str, bytes] | None:
     """(content type, bytes) of ``/viewer/<name>``; None for a name that is not one of the viewer's files."""
-    from ragrasp.reports.viewer import asset_files
+    from ragrasp.viewer.assets import asset_files
 
     src: Path | None = asset_files().get(name)
     if src is None:
@@ -85,7 +85,7 @@ def view_payload(res: GraspResult) -> dict:
     """The viewer's data for one answered object: a panel per grasp type (by type id, grasps in rank
     order), hand at the squeeze pose on the object (object frame)."""
     from ragrasp.dataset.schema import type_name
-    from ragrasp.reports.viewer import ViewScene, payload
+    from ragrasp.viewer.assets import ViewScene, payload
     from ragrasp.sim.grasp_mesh import GraspMeshes
 
     meshes = GraspMeshes(res.asset)

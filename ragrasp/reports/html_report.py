@@ -302,7 +302,7 @@ def _viewer(b: _Builder, lookup, per_panel: int = 4) -> None:
     base = next((m for m in _VIEW_BASELINES if _results_file(b.run_dir, m).exists()), None)
     if not gai_path.exists():
         return
-    from ragrasp.reports.viewer import ViewerAssetsMissing, ViewScene, copy_assets, payload, script_tags, write_scenes_js
+    from ragrasp.viewer.assets import ViewerAssetsMissing, ViewScene, copy_assets, payload, script_tags, write_scenes_js
     from ragrasp.sim.grasp_mesh import GraspMeshes
 
     cols = ["scene_id", "object_id", "scale", "success", "fail_stage", "grasp", "type_id", "pd", "spd", "cdc", "contact_num"]
@@ -466,7 +466,7 @@ def write_html_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike | N
     _gallery(b, lookup)
     _timings(b)
     head = f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title or run_dir.name)}</title>"
-    from ragrasp.reports.viewer import STYLE as VIEWER_STYLE
+    from ragrasp.viewer.assets import STYLE as VIEWER_STYLE
 
     page = (f"{head}<style>{STYLE}\n{VIEWER_STYLE}</style>{b.head_scripts}</head><body><h1>{html.escape(title or 'Run report: ' + run_dir.name)}</h1>"
             f"<p>Built from <code>{html.escape(str(run_dir))}</code> by <code>ragrasp.reports.html_report</code>.</p>"

@@ -1,6 +1,6 @@
 """A grasp as triangle meshes: every visual geom of the hand at the grasp pose plus the object, each a
 mesh in its own frame and a 4x4 world transform; written as glTF binary (``.glb``) or handed to the
-browser viewer (`ragrasp.reports.viewer`).
+browser viewer (`ragrasp.viewer.assets`).
 
 Why MuJoCo's compiled model and forward kinematics rather than our own chain: they are exactly what
 the evaluator simulates and what `ragrasp.sim.render` pictures (same visual group, same mesh

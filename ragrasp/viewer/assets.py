@@ -7,7 +7,7 @@ pose's forward kinematics, the same as the ``.glb`` files and the PNG pictures) 
 per geometry key, so many grasps of one hand cost a transform each.
 
 Offline by construction: the JavaScript is three.js from npm (pinned in ``package.json``, installed by
-``scripts/setup.sh`` with ``npm ci``) plus our ``viewer_app/viewer.js``, copied next to the page; the
+``scripts/setup.sh`` with ``npm ci``) plus our ``app/viewer.js``, copied next to the page; the
 scene data is a plain script (``scenes.js``) because a page opened from disk may not fetch files.
 """
 
@@ -32,7 +32,7 @@ __all__ = ["THREE_VERSION", "ViewScene", "ViewerAssetsMissing", "asset_files", "
 THREE_VERSION = "0.147.0"
 _THREE_FILES = {"three.min.js": "build/three.min.js", "OrbitControls.js": "examples/js/controls/OrbitControls.js",
                 "three-LICENSE.txt": "LICENSE"}  # fmt: skip
-APP_DIR = Path(__file__).with_name("viewer_app")
+APP_DIR = Path(__file__).with_name("app")
 #: Page styles of the viewer's panels (class names used by ``viewer.js``).
 STYLE = """.rv-row{display:flex;flex-wrap:wrap;gap:12px}.rv-panel{border:1px solid #ccc;padding:6px;font-size:12px}
 .rv-title{font-weight:600;margin-bottom:4px}.rv-canvas{display:block;border:1px solid #eee;cursor:grab}

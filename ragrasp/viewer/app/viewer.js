@@ -1,6 +1,6 @@
 /* ragrasp's 3D grasp viewer: panels of grasp scenes (hand + object), orbit / zoom, one grasp at a time
    with its type, verdict and metrics. Plain script over three's classic build (THREE, THREE.OrbitControls)
-   so a page opened from disk works; the scene data is a payload object (ragrasp.reports.viewer.payload):
+   so a page opened from disk works; the scene data is a payload object (ragrasp.viewer.assets.payload):
    {meshes: {key: {positions: base64 float32, indices: base64 uint32, color: [r, g, b, a]}},
     groups: [{title, panels: [{title, scenes: [{title, info: {label: value}, nodes: [{name, group, mesh, matrix}]}]}]}]}
    Frames render on demand (a camera move, a new grasp), never in a loop: headless and CPU-only browsers stay idle. */
