@@ -274,7 +274,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("serve", help="load a run once, answer grasp requests over local HTTP (robot cells)",
                               description="Load a trained run once, then answer POST /grasp?name=FILE (the mesh or "
                                           "cloud as the body, `ragrasp grasp` options as query parameters) with "
-                                          "grasps as JSON or Parquet, on 127.0.0.1 only; GET /health.")  # fmt: skip
+                                          "grasps as JSON or Parquet, on 127.0.0.1 only; GET /view: the grasps in 3D "
+                                          "in a browser; GET /health.")  # fmt: skip
     p.add_argument("--run", help="run directory storage/runs/<profile> or its +Comp checkpoint (default: best in storage)")
     p.add_argument("--storage", default=None, help="storage root searched when --run is not given (default: ./storage)")
     p.add_argument("--port", type=int, default=8765, help="TCP port on 127.0.0.1 (0: any free port; default 8765)")

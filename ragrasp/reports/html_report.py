@@ -309,8 +309,9 @@ def _viewer(b: _Builder, lookup, per_panel: int = 4) -> None:
     methods = [m for m in (base, _VIEW_GAI) if m is not None]
     rows = {}
     for m in methods:
-        t = pq.read_table(_results_file(b.run_dir, m))
-        rows[m] = pq.read_table(_results_file(b.run_dir, m), columns=[c for c in cols if c in t.column_names]).to_pylist()
+        path = _results_file(b.run_dir, m)
+        have = pq.read_schema(path).names
+        rows[m] = pq.read_table(path, columns=[c for c in cols if c in have]).to_pylist()
     by_scene: dict[str, list[dict]] = {}
     for r in rows[_VIEW_GAI]:
         by_scene.setdefault(r["scene_id"], []).append(r)

@@ -33,6 +33,7 @@ __all__ = ["GraspMeshes", "ScenePart", "grasp_parts", "grasp_scene", "save_grasp
 #: is the collision hull set.
 VISUAL_GROUPS = (0, 1, 2)
 HAND_COLOR = (0.62, 0.64, 0.68, 1.0)
+OBJECT_COLOR = (0.85, 0.55, 0.25, 1.0)  # the object geom's colour in the MuJoCo scene
 #: glTF's +y is up, ours +z: the ``grasp`` node (the object frame) is turned so that tools show the
 #: object standing; its children keep the object-frame coordinates every grasp file uses.
 Z_UP_TO_Y_UP = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
@@ -114,7 +115,7 @@ class GraspMeshes:
         obj, verts, faces = self._object
         oid = self.asset.object_id
         out.append(ScenePart(f"object/{oid}", "object", f"object:{oid}:{self.asset.scale:g}", verts, faces,
-                             _matrix(d.xpos[obj], d.xmat[obj]), (0.85, 0.55, 0.25, 1.0)))  # fmt: skip
+                             _matrix(d.xpos[obj], d.xmat[obj]), OBJECT_COLOR))  # fmt: skip
         return out
 
 
