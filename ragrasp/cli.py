@@ -32,8 +32,11 @@ from ragrasp.errors import RagraspError, one_line
 
 def _profile(args):
     from ragrasp.config import load_profile
+    from ragrasp.objects.packages import check_installed
 
-    return load_profile(args.profile)
+    prof = load_profile(args.profile)
+    check_installed(prof.objects)  # a source's missing package: one line and exit 2 before any work
+    return prof
 
 
 def cmd_objects(args) -> int:
@@ -349,6 +352,9 @@ def build_parser() -> argparse.ArgumentParser:
     from ragrasp.inference.serve import add_parser as add_serve_parser
 
     add_serve_parser(sub)
+    from ragrasp.bundle.cli import add_parser as add_bundle_parser
+
+    add_bundle_parser(sub)
     p = add("pipeline", cmd_pipeline, "run the Prefect full pipeline")
     p.add_argument("--runner", choices=("process", "dask"), help="override the profile's execution.runner")
     p.add_argument("--dask-address", metavar="ADDR", help="run the fan-outs on this Dask scheduler (tcp://host:8786)")
