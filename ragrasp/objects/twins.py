@@ -22,7 +22,7 @@ identical shapes score below 1e-12; different products of one packaging shape (L
 cream cheese, orange juice and milk) 0.002-0.008; the pybullet football against a procedural sphere
 0.0008; two procedural cylinders of close aspect ratio can score 0.001, which is what they are to a
 hand. Distinct shapes score above it: the closest pairs of different procedural kinds in the demo
-(a box and a rounded box, an ellipsoid and a superquadric) 0.02-0.03, the household meshes against
+(a box and a rounded box, a rounded box and a cylinder) 0.017-0.03, the household meshes against
 any procedural shape 0.05 and more. 0.01 sits above the packaging pairs (one shape to a hand and to
 the evaluator's mm-scale contact tolerance) and a factor 2 below the nearest distinct shapes.
 
