@@ -381,8 +381,15 @@ def _check(prof: Profile, ledger: Path) -> None:
     ledger_lines(ledger)
     # by shape too, last (it builds every raw object, seconds): a test object whose normalised shape is a
     # run object's (ragrasp/objects/twins.py)
+    from ragrasp.errors import AssetNotFoundError
+    from ragrasp.objects.packages import check_installed
     from ragrasp.objects.twins import set_twin_problem
 
+    try:  # the measure reads every mesh: a source's missing package is one line, not a traceback
+        check_installed(prof.objects)
+        check_installed(prof.test_objects, "test_objects")
+    except AssetNotFoundError as e:
+        raise ConfigError(f"profile {prof.name!r}: {e}") from None
     problem = set_twin_problem(prof.objects, prof.test_objects)
     if problem:
         raise ConfigError(f"profile {prof.name!r}: {problem}")
