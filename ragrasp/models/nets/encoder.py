@@ -63,6 +63,8 @@ __all__ = [
 ]
 
 _FPS_WEIGHTS = (1.0, math.pi, math.e)
+#: distance entries per coordinate computed at once by `knn_indices` (256 Ki floats: 1 MiB, cache-sized)
+_KNN_CHUNK = 1 << 18
 
 
 def gather_points(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
@@ -82,23 +84,56 @@ def farthest_point_sample(xyz: torch.Tensor, m: int) -> torch.Tensor:
     b, n, _ = xyz.shape
     if not 1 <= m <= n:
         raise ValueError(f"cannot sample {m} of {n} points")
-    w = torch.tensor(_FPS_WEIGHTS, dtype=xyz.dtype, device=xyz.device)
-    cur = (xyz * w).sum(-1).argmax(-1)  # (B,)
-    ar = torch.arange(b, device=xyz.device)
-    idx = torch.empty(b, m, dtype=torch.long, device=xyz.device)
-    dist = torch.full((b, n), float("inf"), dtype=xyz.dtype, device=xyz.device)
-    for i in range(m):
-        idx[:, i] = cur
-        d = ((xyz - xyz[ar, cur][:, None, :]) ** 2).sum(-1)
-        dist = torch.minimum(dist, d)
-        cur = dist.argmax(-1)
+    with torch.no_grad():  # indices only: nothing to differentiate
+        w = torch.tensor(_FPS_WEIGHTS, dtype=xyz.dtype, device=xyz.device)
+        cur = (xyz * w).sum(-1).argmax(-1)  # (B,)
+        ar = torch.arange(b, device=xyz.device)
+        idx = torch.empty(b, m, dtype=torch.long, device=xyz.device)
+        dist = torch.full((b, n), float("inf"), dtype=xyz.dtype, device=xyz.device)
+        coords = xyz.unbind(-1)  # x, y, z (B, N) views
+        d, tmp = torch.empty_like(dist), torch.empty_like(dist)
+        for i in range(m):
+            idx[:, i] = cur
+            _squared_distance(coords, xyz[ar, cur][:, None, :].unbind(-1), d, tmp)
+            torch.minimum(dist, d, out=dist)
+            cur = dist.argmax(-1)
     return idx
 
 
+def _squared_distance(a: tuple[torch.Tensor, ...], b: tuple[torch.Tensor, ...], out: torch.Tensor,
+                      tmp: torch.Tensor) -> torch.Tensor:  # fmt: skip
+    """``out`` = ((ax - bx)² + (ay - by)²) + (az - bz)², per coordinate (broadcast), in place.
+
+    Why per coordinate: the same floats as ``((a - b) ** 2).sum(-1)`` -- a 3-term sum is added in
+    that order, checked bitwise in tests/test_encoder_speed.py -- without materialising the
+    (..., 3) difference, which made k-NN grouping the largest part of a demo training step."""
+    torch.sub(a[0], b[0], out=out)
+    out.mul_(out)
+    for ac, bc in zip(a[1:], b[1:]):
+        torch.sub(ac, bc, out=tmp)
+        out.add_(tmp.mul_(tmp))  # square then add (no fused multiply-add: that would round differently)
+    return out
+
+
 def knn_indices(query: torch.Tensor, points: torch.Tensor, k: int) -> torch.Tensor:
-    """Indices (B,M,k) of the k nearest points (B,N,3) of every query (B,M,3), nearest first."""
-    d = ((query[:, :, None, :] - points[:, None, :, :]) ** 2).sum(-1)  # (B,M,N)
-    return d.topk(k, dim=-1, largest=False, sorted=True).indices
+    """Indices (B,M,k) of the k nearest points (B,N,3) of every query (B,M,3), nearest first.
+
+    Computed a few batch rows at a time (``_KNN_CHUNK`` distance entries per coordinate): the (B,M,N)
+    distance block of a demo batch (128 x 64 x 1024) does not fit a CPU cache; row by row it does,
+    with the same floats (`_squared_distance`) and the same top-k per row (3-4x faster on one core)."""
+    b, m, n = query.shape[0], query.shape[1], points.shape[1]
+    rows = max(1, _KNN_CHUNK // max(m * n, 1))
+    out = torch.empty((b, m, k), dtype=torch.long, device=query.device)
+    with torch.no_grad():  # indices only: nothing to differentiate
+        d = torch.empty((min(rows, b), m, n), dtype=query.dtype, device=query.device)
+        tmp = torch.empty_like(d)
+        for lo in range(0, b, rows):
+            hi = min(lo + rows, b)
+            q = query[lo:hi, :, None, :].unbind(-1)
+            p = points[lo:hi, None, :, :].unbind(-1)
+            dd, tt = d[: hi - lo], tmp[: hi - lo]
+            out[lo:hi] = _squared_distance(q, p, dd, tt).topk(k, dim=-1, largest=False, sorted=True).indices
+    return out
 
 
 def _mlp(widths: tuple[int, ...], final_act: bool = True) -> nn.Sequential:
