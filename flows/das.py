@@ -24,6 +24,7 @@ from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.das import SelectorConfig
 from ragrasp.das.validate import can_validate
+from ragrasp.models.device import resolve_device
 from ragrasp.models.sampling import parse_scene_id
 from ragrasp.stage2.plans import plan_hash
 from ragrasp.validation import validate_config
@@ -39,7 +40,8 @@ def stage2_stage(prof: Profile, run: LearningRun, s1: Stage1Outputs, oracle_resu
         print("stage 2: skipped (leave-self-out training needs >= 2 training objects)")
         return None
     t = stage_tasks(prof.root)
-    sel = {kind: validate_config(SelectorConfig, {**cfg.selector, "kind": kind, "seed": cfg.seed}, "stage2.selector")
+    sel = {kind: validate_config(SelectorConfig, {**cfg.selector, "kind": kind, "seed": cfg.seed,
+                                                  "device": resolve_device(prof.learning.device)}, "stage2.selector")
            for kind in ("das", "single")}  # fmt: skip
     ckpts = {k: t.train_selector.submit(c, s1.index, s1.ledger, out / k) for k, c in sel.items()}
     train_objects = [parse_scene_id(s)[0] for s in run.train_scenes]

@@ -19,6 +19,7 @@ from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.dataset.store import list_shards
+from ragrasp.models.device import resolve_device
 from ragrasp.models.training import TrainConfig
 from tasks.bound import stage_tasks
 from tasks.inputs import SampleSpec, TrainData
@@ -45,9 +46,12 @@ class LearningRun:
 
 
 def train_configs(prof: Profile) -> dict[str, TrainConfig]:
-    """One TrainConfig per method: the profile's preset with its typed ``train_overrides``."""
+    """One TrainConfig per method: the profile's preset with its typed ``train_overrides``, on the
+    profile's resolved ``learning.device`` (`ragrasp.models.device.resolve_device`)."""
     cfg = prof.learning
-    return {m: TrainConfig.from_overrides(cfg.preset, cfg.train_overrides, m) for m in cfg.methods}
+    device = resolve_device(cfg.device)
+    return {m: TrainConfig.from_overrides(cfg.preset, cfg.train_overrides, m).model_copy(update={"device": device})
+            for m in cfg.methods}  # fmt: skip
 
 
 def training_views(prof: Profile) -> list:

@@ -33,6 +33,7 @@ from ragrasp.config import Profile, load_profile
 from ragrasp.das import SelectorConfig
 from ragrasp.das.validate import can_validate
 from ragrasp.gai.ablation import BASE, BASE1, BASE_COMP, GAI, GAI1, GT_RET, PAPER_GAI, PAPER_STAGE3
+from ragrasp.models.device import resolve_device
 from ragrasp.models.sampling import parse_scene_id
 from ragrasp.stage2.plans import plan_hash
 from ragrasp.validation import validate_config
@@ -93,7 +94,8 @@ def selector_results(prof: Profile, run, s1, scenes: list[str], gai_results: Pat
     if not cfg.enabled or len({parse_scene_id(s)[0] for s in run.train_scenes}) < 2:
         return {}, {}
     out, t = prof.run_dir / "das", stage_tasks(prof.root)
-    sel = {kind: validate_config(SelectorConfig, {**cfg.selector, "kind": kind, "seed": cfg.seed}, "stage2.selector")
+    sel = {kind: validate_config(SelectorConfig, {**cfg.selector, "kind": kind, "seed": cfg.seed,
+                                                  "device": resolve_device(prof.learning.device)}, "stage2.selector")
            for kind in ("das", "single")}  # fmt: skip
     ckpts = {k: t.train_selector.submit(c, s1.index, s1.ledger, out / k) for k, c in sel.items()}
     points = None

@@ -133,6 +133,10 @@ class LearningConfig(BaseModel):
     # than one thread pays only while it trains alone: next to a running evaluation two threads on one
     # free core were 3x slower than one (the demo's profile notes). Fixed per profile (`TrainSettings.threads`).
     comp_threads: int = Field(1, ge=1, le=64)
+    # where training, sampling, inversion and DAS training compute: "auto" = CUDA when torch sees a GPU.
+    # "cpu" is the tested default and is left out of the profile hash (`Profile.hash_payload`); the
+    # resolved device goes into each training / selector config (`ragrasp.models.device`).
+    device: Literal["auto", "cpu", "cuda"] = "cpu"
 
 
 class ExecutionConfig(BaseModel):
@@ -248,7 +252,10 @@ class Profile(Versioned, BaseModel):
             exclude.add("flywheel")
         if self.test_objects is None:
             exclude.add("test_objects")
-        return self.model_dump(mode="json", exclude=exclude)
+        payload = self.model_dump(mode="json", exclude=exclude)
+        if payload["learning"].get("device") == "cpu":  # profiles from before `learning.device` keep their hash
+            payload["learning"].pop("device")
+        return payload
 
     @property
     def root(self) -> Path:

@@ -13,7 +13,7 @@ explicit taxonomy ids ``type_ids`` (stored in the checkpoint).
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -57,6 +57,15 @@ class SelectorConfig(Versioned, BaseModel):
     split_seed: int = 0
     val_every: int = Field(100, ge=1)
     ckpt_every: int = Field(500, ge=1)
+    #: where the selector trains (the profile's resolved ``learning.device``); "cpu" is left out of the
+    #: hash so CPU runs keep the hash they had before devices (`ragrasp.models.train_settings`, same rule)
+    device: Literal["cpu", "cuda"] = "cpu"
+
+    def hash_payload(self) -> Any:
+        payload = self.model_dump(mode="json")
+        if payload.get("device") == "cpu":
+            payload.pop("device")
+        return payload
 
 
 class _Block(nn.Module):

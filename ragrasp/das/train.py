@@ -112,7 +112,7 @@ def _tensors(data: DasTrainingData, tg: dict[str, np.ndarray]) -> dict[str, torc
 
 
 def _take(all_rows: dict[str, torch.Tensor], rows: np.ndarray) -> dict[str, torch.Tensor]:
-    idx = torch.as_tensor(rows, dtype=torch.long)
+    idx = torch.as_tensor(rows, dtype=torch.long, device=next(iter(all_rows.values())).device)
     return {k: v.index_select(0, idx) for k, v in all_rows.items()}
 
 
@@ -176,6 +176,7 @@ def train_selector(
     torch.manual_seed(cfg.seed)
     net = TypeSelectorNet(cfg, data.features.shape[1], data.type_ids)
     net.set_normalisation(data.features[tr_rows], data.rates[tr_rows])
+    net.to(cfg.device)  # a no-op on the CPU; batches follow (`_tensors`)
     net.train()
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(cfg.max_iter, 1), eta_min=cfg.lr_min)
@@ -210,7 +211,7 @@ def train_selector(
     write_text(cfg.model_dump_json(indent=2), out_dir / "selector_config.json")
     if step >= cfg.max_iter:
         return ckpt
-    all_rows = _tensors(data, tg)
+    all_rows = {k: v.to(cfg.device) for k, v in _tensors(data, tg).items()}
     val_batch = _take(all_rows, va_rows) if len(va_rows) else None
     end = cfg.max_iter if stop_after is None else min(cfg.max_iter, int(stop_after))
     while step < end:
@@ -248,6 +249,6 @@ def load_selector(path: str | os.PathLike) -> TypeSelectorNet:
     state = _load_state(path)
     cfg = SelectorConfig.model_validate(state["config"])
     net = TypeSelectorNet(cfg, int(state["feature_dim"]), tuple(state["type_ids"]))
-    net.load_state_dict(state["model"])
+    net.load_state_dict(state["model"])  # on the CPU wherever it trained: selecting is a few small matmuls
     net.eval()
     return net

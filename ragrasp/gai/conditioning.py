@@ -58,7 +58,7 @@ def scene_features(model, clouds: SceneClouds, scene_ids: Iterable[str], batch: 
     """(n, F) float32 global features f_i = encoder(completed cloud) of the given scenes."""
     sids = list(scene_ids)
     exact = model.exact_copy()
-    out = [exact.encoder(clouds(sids[i : i + batch])).numpy() for i in range(0, len(sids), batch)]
+    out = [exact.encoder(clouds(sids[i : i + batch])).cpu().numpy() for i in range(0, len(sids), batch)]
     return np.concatenate(out).astype(np.float32) if out else np.zeros((0, exact.encoder.out_dim), np.float32)
 
 

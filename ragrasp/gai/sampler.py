@@ -33,6 +33,7 @@ import torch
 from ragrasp.dataset.store import is_complete, write_shard
 from ragrasp.gai.conditioning import SceneClouds
 from ragrasp.gai.retrieve import GraspBank, Retrieved, retrieve
+from ragrasp.models.device import randn
 from ragrasp.models.nets.flow.so3 import exp_map
 from ragrasp.models.sampling import parse_scene_id, samples_shard
 from ragrasp.perception.partial_cloud import derive_seed
@@ -102,9 +103,9 @@ def gai_candidates(model, clouds: SceneClouds, test_scene: str, retrieved: Retri
         if jittered:
             src = torch.arange(n - k) % k  # cycle over the retrieved latents in retrieval (pi) order
             rot, trans = torch.cat(zr)[src], torch.cat(zt)[src]
-            w = jitter * torch.randn((n - k, 3), generator=gen, dtype=torch.float64)
+            w = jitter * randn((n - k, 3), gen, torch.float64, rot.device)
             zr.append(rot @ exp_map(w))
-            zt.append(trans + jitter * torch.randn(trans.shape, generator=gen, dtype=torch.float64))
+            zt.append(trans + jitter * randn(trans.shape, gen, torch.float64, trans.device))
         else:
             z = model.flow.sample_latent((n - k,), gen)
             zr.append(z.rot.to(torch.float64))
@@ -114,7 +115,7 @@ def gai_candidates(model, clouds: SceneClouds, test_scene: str, retrieved: Retri
     order = torch.argsort(lp, descending=True, stable=True)[:keep]
     arrays = {"pregrasp": out.pregrasp[0][order], "grasp": out.grasp[0][order], "squeeze": out.squeeze[0][order],
               "log_prob": lp[order], "from_retrieval": order < k}  # fmt: skip
-    arrays = {key: v.numpy() for key, v in arrays.items()}
+    arrays = {key: v.cpu().numpy() for key, v in arrays.items()}
     arrays["origin"] = np.where(arrays["from_retrieval"], "retrieved", "jittered" if jittered else "random")
     return arrays, k
 

@@ -88,12 +88,20 @@ def model_from_state(state: dict) -> GraspGenerator:
     return model
 
 
-def load_model(path: str | os.PathLike) -> tuple[GraspGenerator, TrainConfig]:
-    """(model in eval mode, its TrainConfig) from a checkpoint of `train_model` (or a snapshot)."""
+def load_model(path: str | os.PathLike, device: str | None = None) -> tuple[GraspGenerator, TrainConfig]:
+    """(model in eval mode, its TrainConfig) from a checkpoint of `train_model` (or a snapshot).
+
+    ``device``: where the model goes; None = where it was trained (its config's ``device``) when that
+    device exists here, else the CPU -- so Stage I / III sample and invert on the run's device, and a
+    GPU-trained checkpoint still loads on a machine without one (e.g. ``ragrasp grasp`` on a laptop)."""
     state = load_checkpoint(path)
     model = model_from_state(state)
+    cfg = train_config_of(state)
+    if device is None:
+        device = cfg.device if cfg.device == "cpu" or torch.cuda.is_available() else "cpu"
+    model.to(device)
     model.eval()
-    return model, train_config_of(state)
+    return model, cfg
 
 
 # ------------------------------------------------------------------------------------------------

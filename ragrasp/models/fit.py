@@ -44,6 +44,7 @@ import torch
 from torch import Tensor, nn
 
 from ragrasp.atomic import atomic_path
+from ragrasp.models.device import to_device
 
 __all__ = ["FitConfig", "TrainResult", "fit", "list_snapshots", "snapshot_path"]
 
@@ -61,7 +62,8 @@ class FitConfig:
     """The loop's settings (module docstring). ``ckpt_every`` None: checkpoint only at the end.
     ``time_budget_s``: stop (with a checkpoint) at the first iteration boundary past it -- such a
     run is not reproducible in its step count. ``save_rng``: also store the global torch / numpy /
-    Python RNG states (for trainables that draw from them)."""
+    Python RNG states (for trainables that draw from them). ``device``: where the trainable and
+    every batch are put (`ragrasp.models.device`; the loss generator stays on the CPU)."""
 
     max_iter: int
     lr: float = 1e-3
@@ -76,6 +78,7 @@ class FitConfig:
     schedule: Literal["cosine_annealing", "cosine"] = "cosine_annealing"
     time_budget_s: float | None = None
     save_rng: bool = True
+    device: str = "cpu"
 
 
 @dataclass
@@ -161,7 +164,8 @@ def _validate(trainable: nn.Module, val: BatchSource | None, cfg: FitConfig, ste
     try:
         with torch.no_grad():
             for j in range(cfg.val_batches):
-                loss, parts = trainable.loss(val.batch(j), gen)
+                batch = val.batch(j) if cfg.device == "cpu" else to_device(val.batch(j), cfg.device)
+                loss, parts = trainable.loss(batch, gen)
                 rows.append({"loss": float(loss), **_floats(parts)})
     finally:
         trainable.train()
@@ -202,6 +206,8 @@ def fit(
     """
     t_wall = time.perf_counter()
     ckpt = Path(checkpoint_path) if checkpoint_path is not None else None
+    device = torch.device(cfg.device)
+    trainable.to(device)  # before the optimiser sees the parameters (a no-op on the CPU)
     params = _parameters(trainable)
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(cfg.max_iter - 1, 1), eta_min=cfg.lr_min)
@@ -268,7 +274,7 @@ def fit(
                 for group in opt.param_groups:
                     group["lr"] = _cosine(cfg, step)
             lr = float(opt.param_groups[0]["lr"])
-            batch = data.batch(step)
+            batch = data.batch(step) if device.type == "cpu" else to_device(data.batch(step), device)
             if step == 0 and cfg.init_batch:
                 with torch.no_grad():  # data-dependent init (ActNorm / normaliser); no optimiser step
                     loss, parts = trainable.loss(batch, gen)

@@ -62,4 +62,4 @@ class TrainConfig(TrainSettings):
         return FitConfig(max_iter=self.max_iter, lr=self.lr, lr_min=self.lr_min, weight_decay=self.weight_decay,
                          grad_clip=self.grad_clip, seed=self.seed, val_every=self.val_every,
                          val_batches=self.val_batches, ckpt_every=self.ckpt_every, init_batch=True,
-                         schedule="cosine_annealing", save_rng=True)  # fmt: skip
+                         schedule="cosine_annealing", save_rng=True, device=self.device)  # fmt: skip

@@ -72,6 +72,16 @@ class TrainSettings(Versioned, BaseModel):
     # from the machine's load: a parallel reduction sums in an order that depends on the thread count,
     # so the same run on 1 and 2 threads gives (slightly) different weights.
     threads: int = Field(1, ge=1, le=64)
+    # where the run computes (resolved from the profile's ``learning.device``, `ragrasp.models.device`): a
+    # CUDA run gives other floats than the CPU run, so it is part of the hash -- except "cpu", left out so
+    # every CPU run keeps the hash (cache keys, checkpoint acceptance, model tags) it had before devices.
+    device: Literal["cpu", "cuda"] = "cpu"
+
+    def hash_payload(self) -> Any:
+        payload = self.model_dump(mode="json")
+        if payload.get("device") == "cpu":
+            payload.pop("device")
+        return payload
 
 
 def _optional(name: str) -> tuple[Any, Any]:
@@ -89,10 +99,11 @@ class _OverridesBase(BaseModel):
         return self.model_dump(exclude_none=True)
 
 
-#: A profile's ``learning.train_overrides``: any `TrainSettings` field but ``preset`` (validated with
+#: A profile's ``learning.train_overrides``: any `TrainSettings` field but ``preset`` and ``device`` (the
+#: profile's ``learning.device`` sets that one for every model of the run; validated with
 #: its type and bounds; ``model`` a flat generator-settings dict); unset fields keep the preset's value. Built from
 #: `TrainSettings` so the two can never list different fields.
 TrainOverrides = create_model(
     "TrainOverrides", __base__=_OverridesBase,
-    **{name: _optional(name) for name in TrainSettings.model_fields if name != "preset"},
+    **{name: _optional(name) for name in TrainSettings.model_fields if name not in ("preset", "device")},
 )  # fmt: skip

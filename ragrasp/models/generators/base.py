@@ -277,8 +277,8 @@ class GraspGenerator(nn.Module, abc.ABC):
         return state
 
 
-def _tensor(x: Any, dtype: torch.dtype) -> Tensor:
-    return torch.as_tensor(np.asarray(x) if not isinstance(x, Tensor) else x, dtype=dtype)
+def _tensor(x: Any, dtype: torch.dtype, device: torch.device | None = None) -> Tensor:
+    return torch.as_tensor(np.asarray(x) if not isinstance(x, Tensor) else x, dtype=dtype, device=device)
 
 
 class Conditioned:
@@ -298,8 +298,9 @@ class Conditioned:
 
     def _rt(self, grasps) -> tuple[Tensor, Tensor]:
         if isinstance(grasps, (tuple, list)):
-            return _tensor(grasps[0], self.context.dtype), _tensor(grasps[1], self.context.dtype)
-        R, t, _ = pose_to_rt(_tensor(grasps, self.context.dtype))
+            dt, dev = self.context.dtype, self.context.device
+            return _tensor(grasps[0], dt, dev), _tensor(grasps[1], dt, dev)
+        R, t, _ = pose_to_rt(_tensor(grasps, self.context.dtype, self.context.device))
         return R, t
 
     @torch.no_grad()

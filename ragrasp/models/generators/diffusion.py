@@ -36,6 +36,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from ragrasp.models.device import randint, randn
 from ragrasp.models.generators.base import GraspBatch, GraspGenerator, GraspSamples, Generators, draw_per_row, topk
 from ragrasp.models.generators.config import DiffusionConfig, model_config
 from ragrasp.models.nets.denoiser import X_DIM, Denoiser, cosine_betas, sinusoidal_embedding
@@ -105,8 +106,8 @@ class GraspDiffusionModel(GraspGenerator):
             self._update_norm(x0)
         x0n = (x0 - self.norm_mean) / self.norm_std
         B = x0n.shape[0]
-        t = torch.randint(0, self.T, (B,), generator=generator, device=ctx.device)
-        eps = torch.randn(x0n.shape, generator=generator, dtype=ctx.dtype, device=ctx.device)
+        t = randint(self.T, (B,), generator, ctx.device)
+        eps = randn(x0n.shape, generator, ctx.dtype, ctx.device)
         ab = self.alphas_cumprod[t].to(ctx.dtype)[:, None]
         xt = ab.sqrt() * x0n + (1 - ab).sqrt() * eps
         v_target = ab.sqrt() * eps - (1 - ab).sqrt() * x0n
@@ -125,7 +126,7 @@ class GraspDiffusionModel(GraspGenerator):
         return sorted({min(k * ratio, self.T - 1) for k in range(S)}, reverse=True)
 
     def _noise(self, shape: tuple[int, ...], generator: torch.Generator | None, dtype: torch.dtype) -> Tensor:
-        return torch.randn(tuple(shape) + (X_DIM,), generator=generator, dtype=dtype, device=self.device)
+        return randn(tuple(shape) + (X_DIM,), generator, dtype, self.device)
 
     @torch.no_grad()
     def ode_sample(self, ctx: Tensor, n: int, generator: Generators = None) -> tuple[Tensor, Tensor]:

@@ -65,7 +65,7 @@ class GraspFlowModel(GraspGenerator):
 
     def log_prob_context(self, ctx: Tensor, R_s: Tensor, t_s: Tensor) -> Tensor:
         R_s = torch.as_tensor(R_s, dtype=ctx.dtype, device=ctx.device)
-        return self.flow.log_prob(R_s, torch.as_tensor(t_s, dtype=ctx.dtype), align(ctx, R_s.dim() - 2))
+        return self.flow.log_prob(R_s, torch.as_tensor(t_s, dtype=ctx.dtype, device=ctx.device), align(ctx, R_s.dim() - 2))
 
     def log_prob(self, points, type_ids, R_s: Tensor, t_s: Tensor, *, complete: bool = False) -> Tensor:
         """log p(R_s, t_s | object, type): R_s (B, ..., 3, 3), t_s (B, ..., 3) -> (B, ...)."""
@@ -98,8 +98,8 @@ class GraspFlowModel(GraspGenerator):
         return self.flow.forward_to_latent(R_s, t_s, align(ctx, R_s.dim() - 2))
 
     def decode_context(self, ctx: Tensor, latents: FlowLatent | tuple[Tensor, Tensor]) -> GraspSamples:
-        zr = torch.as_tensor(latents[0], dtype=ctx.dtype)
-        zt = torch.as_tensor(latents[1], dtype=ctx.dtype)
+        zr = torch.as_tensor(latents[0], dtype=ctx.dtype, device=ctx.device)
+        zt = torch.as_tensor(latents[1], dtype=ctx.dtype, device=ctx.device)
         ctx = align(ctx, zr.dim() - 2)
         R, t, lp = self.flow.from_latent((zr, zt), ctx, return_log_prob=True)
         pre, grasp, sq = self.complete_grasps(ctx, R, t)
@@ -118,6 +118,7 @@ class GraspFlowModel(GraspGenerator):
             g = torch.as_tensor(np.asarray(grasps) if not isinstance(grasps, Tensor) else grasps, dtype=torch.float64)
             R, t, _ = pose_to_rt(g)
         model = self.exact_copy()
+        R, t = R.to(model.device), t.to(model.device)
         return model.latents_context(model.context(points, type_ids, complete=complete), R, t)
 
     @torch.no_grad()

@@ -44,6 +44,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from ragrasp.models.device import randn
 from ragrasp.models.nets.flow.so3 import random_rotation
 from ragrasp.models.nets.flow.transforms import (
     ActNorm,
@@ -223,7 +224,7 @@ class ConditionalSO3R3Flow(nn.Module):
         """Base samples: Haar-uniform rotations (*shape, 3, 3) and N(0, I) translations (*shape, n)."""
         Rz = random_rotation(shape, generator, self.dtype, self.device)
         shape = tuple(shape) + (self.translation_dim,)
-        zt = torch.randn(shape, generator=generator, dtype=self.dtype, device=self.device)
+        zt = randn(shape, generator, self.dtype, self.device)
         return FlowLatent(Rz, zt)
 
     def sample(self, n: int, context: Tensor, generator: torch.Generator | None = None):

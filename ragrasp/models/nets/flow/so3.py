@@ -20,6 +20,8 @@ import math
 import torch
 from torch import Tensor
 
+from ragrasp.models.device import randn
+
 #: log of the Riemannian volume of SO(3) (8 pi^2) under the angle metric.
 LOG_SO3_VOLUME = math.log(8.0 * math.pi**2)
 
@@ -82,7 +84,7 @@ def random_quaternion(
     """Unit quaternions (*shape, 4), uniform on S^3 (normalised Gaussian), hence Haar on SO(3)."""
     if isinstance(shape, int):
         shape = (shape,)
-    q = torch.randn(tuple(shape) + (4,), generator=generator, dtype=dtype, device=device)
+    q = randn(tuple(shape) + (4,), generator, dtype, device)  # drawn on the generator's device, then moved
     # a Gaussian 4-vector of norm < 1e-6 has probability ~1e-25; guard anyway
     q = torch.where(q.norm(dim=-1, keepdim=True) < 1e-6, torch.ones_like(q), q)
     return q / q.norm(dim=-1, keepdim=True)
