@@ -15,6 +15,7 @@ from __future__ import annotations
 import ast
 import hashlib
 import os
+import platform
 import subprocess
 from functools import lru_cache
 from pathlib import Path
@@ -189,3 +190,63 @@ def git_head(root: str | os.PathLike, short: int | bool = False) -> tuple[str, b
         return git("rev-parse", *abbrev, "HEAD"), bool(git("status", "--porcelain", "--untracked-files=no"))
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+# ------------------------------------------------------------------------------------------------
+# the machine a run ran on
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; `platform.processor()` elsewhere), e.g. 'AMD EPYC 7B13'."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def _cpu_flags() -> list[str]:
+    """The vector-ISA flags that decide which BLAS / torch kernels run (a subset of /proc/cpuinfo's)."""
+    wanted = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_bf16", "avx512_vnni", "amx_tile")
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                have = set(line.split(":", 1)[1].split())
+                return [f for f in wanted if f in have]
+    except OSError:
+        pass
+    return []
+
+
+def machine_provenance() -> dict:
+    """What a figure's floats may depend on besides code and seeds (issue #34, item 5): CPU model and
+    vector flags, the BLAS libraries numpy (and torch) loaded with their kernel ("architecture") and
+    thread counts (threadpoolctl), torch's version, CPU capability (the ATen kernel it dispatches to)
+    and thread counts. Two machines with different entries here may give different figures from the
+    same code and seeds (BLAS kernels sum in different orders); a report carries this so a later
+    machine can tell whether its figures are comparable. Imports numpy / torch / threadpoolctl lazily."""
+    import numpy as np
+    from threadpoolctl import threadpool_info
+
+    out: dict = {"cpu_model": cpu_model(), "cpu_flags": _cpu_flags(), "machine": platform.machine(),
+                 "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__}  # fmt: skip
+    try:
+        import torch
+
+        out["torch"] = {"version": torch.__version__, "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+                        "num_threads": torch.get_num_threads(), "num_interop_threads": torch.get_num_interop_threads(),
+                        "cuda": torch.version.cuda, "cuda_available": bool(torch.cuda.is_available())}  # fmt: skip
+    except ImportError:  # pragma: no cover - torch is a dependency
+        out["torch"] = None
+    out["threadpools"] = [{k: info.get(k) for k in ("user_api", "internal_api", "version", "architecture", "num_threads",
+                                                     "threading_layer")} | {"library": Path(info.get("filepath", "")).name}
+                          for info in threadpool_info()]  # fmt: skip
+    blas = [t for t in out["threadpools"] if t["user_api"] == "blas"]
+    out["blas"] = ", ".join(f"{t['internal_api']} {t['version']} ({t['architecture']}, {t['num_threads']} threads)"
+                            for t in blas) or "none loaded"  # fmt: skip
+    out["env"] = {k: os.environ[k] for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                                             "OPENBLAS_CORETYPE", "MKL_CBWR", "ATEN_CPU_CAPABILITY") if k in os.environ}  # fmt: skip
+    out["platform"] = f"{platform.system()} {platform.release()}"
+    return out

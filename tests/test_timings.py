@@ -71,3 +71,24 @@ def test_stage_records_count_the_cpu_of_reaped_and_live_worker_processes(tmp_pat
     section = "\n".join(_timing_section(tmp_path))
     assert "Core utilisation per stage" in section and f"| {rec['cores']} | {u['two workers']:.2f} |" in section
     assert utilisation({"stages_s": {"a": 1.0}, "total_s": 1.0}) == {}  # records from before the field
+
+
+def test_every_record_names_its_machine_and_the_report_shows_it(tmp_path):
+    """Issue #34 item 5: CPU model, BLAS library / kernel / threads and torch's CPU kernel / threads in
+    every run's record, so figures that differ across machines can be traced to the machine."""
+    import torch
+    from threadpoolctl import threadpool_info
+
+    clock = StageClock(tmp_path, "p")
+    with clock.stage("stage 0"):
+        pass
+    m = read_timings(tmp_path)[0]["machine"]
+    assert m["cpu_model"] and m["cpu_model"] != "unknown"
+    assert m["torch"]["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert m["torch"]["num_threads"] == torch.get_num_threads()
+    blas = [i for i in threadpool_info() if i["user_api"] == "blas"]
+    assert [t["internal_api"] for t in m["threadpools"] if t["user_api"] == "blas"] == [i["internal_api"] for i in blas]
+    assert all(t["architecture"] in m["blas"] for t in m["threadpools"] if t["user_api"] == "blas")
+    section = "\n".join(_timing_section(tmp_path))
+    assert "Machine of each run" in section and m["cpu_model"] in section and m["blas"] in section
+    assert m["torch"]["cpu_capability"] in section

@@ -75,7 +75,23 @@ def _timing_section(run_dir: Path) -> list[str]:
         cells = [f"{r['stages_s'][s] / 60:.1f}" if s in r["stages_s"] else "–" for s in stages]
         mark = "" if r.get("complete", True) else " *interrupted*"
         lines.append(f"| {r['started']}{mark} | `{r['commit']}` | " + " | ".join(cells) + f" | {r['total_s'] / 60:.1f} |")
-    return lines + [""] + _utilisation_lines(runs, stages)
+    return lines + [""] + _utilisation_lines(runs, stages) + _machine_lines(runs)
+
+
+def _machine_lines(runs: list[dict]) -> list[str]:
+    """The machine of every run that recorded one (CPU, BLAS kernel, torch kernel and threads): the
+    same code and seeds gave different figures on different CPUs (issue #34), so a figure names its machine."""
+    rows = [r for r in runs if isinstance(r.get("machine"), dict) and "cpu_model" in r["machine"]]
+    if not rows:
+        return []
+    lines = ["Machine of each run (what the floats may depend on besides code and seeds):", "",
+             "| started (UTC) | CPU | vector flags | BLAS (kernel, threads) | torch (CPU kernel, threads) |", "|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        m, t = r["machine"], r["machine"].get("torch") or {}
+        torch_cell = f"{t.get('version', '?')} ({t.get('cpu_capability', '?')}, {t.get('num_threads', '?')})" if t else "–"
+        lines.append(f"| {r['started']} | {m['cpu_model']} ({m.get('cores', '?')} cores) | {' '.join(m.get('cpu_flags', []))} "
+                     f"| {m.get('blas', '?')} | {torch_cell} |")  # fmt: skip
+    return lines + [""]
 
 
 def _utilisation_lines(runs: list[dict], stages: list[str]) -> list[str]:

@@ -12,6 +12,10 @@ evaluation pools -- and every descendant already reaped), and the record keeps t
 count, so `utilisation` = CPU seconds / (wall seconds x cores) says how much of the machine a stage
 kept busy (1.0: every core all the time; 0.5 on 2 cores: one core idle on average). Work on a remote
 Dask cluster is not in this process tree, so there the figure covers the local side only.
+
+Machine (issue #34, item 5): each record also keeps `ragrasp.provenance.machine_provenance` (CPU model
+and vector flags, BLAS library / kernel / threads, torch's CPU capability and threads), so a figure
+that differs on another machine can be traced to the machine it came from.
 """
 
 from __future__ import annotations
@@ -90,6 +94,16 @@ def utilisation(record: dict) -> dict[str, float]:
     return {s: round(cpu[s] / (w * cores), 3) for s, w in record["stages_s"].items() if s in cpu and w > 0}
 
 
+def _machine() -> dict:
+    """`ragrasp.provenance.machine_provenance`, or the reason it could not be read (a report must not fail on it)."""
+    from ragrasp.provenance import machine_provenance
+
+    try:
+        return machine_provenance()
+    except Exception as exc:  # noqa: BLE001 - provenance is best effort, the run is not
+        return {"error": f"{type(exc).__name__}: {exc}"}
+
+
 class StageClock:
     """Times named stages of one run; `save` appends this run to the run directory's history."""
 
@@ -101,6 +115,7 @@ class StageClock:
         self.cpu: dict[str, float] = {}  # CPU seconds of the process tree per stage
         self.cores = usable_cores()
         self.run_id = uuid.uuid4().hex[:12]  # this run's record, rewritten after each stage
+        self.machine = _machine()
         self._t0 = time.perf_counter()
 
     @contextmanager
@@ -116,7 +131,8 @@ class StageClock:
     def record(self, complete: bool = True) -> dict:
         return {"profile": self.profile, "started": self.started, "commit": self.commit, "stages_s": dict(self.stages),
                 "stages_cpu_s": dict(self.cpu), "cores": self.cores,
-                "total_s": round(time.perf_counter() - self._t0, 2), "complete": complete, "run_id": self.run_id}  # fmt: skip
+                "total_s": round(time.perf_counter() - self._t0, 2), "complete": complete, "run_id": self.run_id,
+                "machine": self.machine}  # fmt: skip
 
     def save(self) -> Path:
         """This run's final record (``complete: true``)."""
