@@ -27,6 +27,7 @@ synthesis:
   seed: 0
 learning:
   preset: demo
+  device: cpu  # auto | cpu | cuda (auto: CUDA when torch sees one); cpu is the tested default
   methods: [nflow, diffusion]
   train_overrides: {batch_size: 64, n_points: 512, max_iter: 1500, val_every: 250, val_batches: 2, ckpt_every: 375}
   n_candidates: 100

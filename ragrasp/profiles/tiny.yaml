@@ -21,6 +21,7 @@ synthesis:
   seed: 0
 learning:
   preset: tiny
+  device: cpu  # auto | cpu | cuda (auto: CUDA when torch sees one); cpu is the tested default
   methods: [nflow, diffusion]
   n_candidates: 100
   keep: 10

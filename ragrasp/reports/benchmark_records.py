@@ -71,8 +71,10 @@ def parse_target(text: str, where: str) -> tuple[str, Decimal]:
 #: the benchmarks ``--record`` takes (each prints its summary as its last JSON line; module in brackets):
 #: evaluator (ragrasp.bench.evaluator), stage1 (bench.stage1), gai_chain (bench.gai), sampler (bench.sampler),
 #: completion (bench.completion), synthesis and synthesis_funnel (bench.synthesis), grasp (bench.grasp),
-#: runners (flows.runners_bench). The other ids in the file are one-off studies recorded by hand.
-IDS = ("evaluator", "stage1", "gai_chain", "sampler", "completion", "synthesis", "synthesis_funnel", "grasp", "runners")
+#: runners (flows.runners_bench), learning (bench.learning). The other ids in the file are one-off studies
+#: recorded by hand.
+IDS = ("evaluator", "stage1", "gai_chain", "sampler", "completion", "synthesis", "synthesis_funnel", "grasp", "runners",
+       "learning")  # fmt: skip
 
 
 # ---------------------------------------------------------------- recording a new measurement

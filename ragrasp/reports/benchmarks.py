@@ -425,10 +425,42 @@ def measured(records: list[dict]) -> str:
                      + _each(records, "html_report", html_report))  # fmt: skip
 
 
+def learning(records: list[dict]) -> str:
+    """``ragrasp.bench.learning``: per learned stage the time per unit of work and where it goes (issue #34)."""
+
+    def shares(sh: dict) -> str:
+        return ", ".join(f"{k} {num(round(100 * v))} %" for k, v in sh.items())
+
+    def sentence(r: dict) -> str:
+        f = r["figures"]
+        head = (f"- {when(r)}, `{r['command']}`, {r['conditions']}: training (demo shapes, {num(f['iters'])} iterations, "
+                f"one thread) **{num(f['train_it_per_s'])} it/s** Base nflow, {num(f['train_comp_it_per_s'])} it/s +Comp")  # fmt: skip
+        if "train_speedup" in f:
+            head += (f"; the previous code (`{f['baseline_commit']}`) in the same run {num(f['baseline_train_it_per_s'])} / "
+                     f"{num(f['baseline_train_comp_it_per_s'])} it/s: **{num(f['train_speedup'])}×** / "
+                     f"{num(f['train_comp_speedup'])}× by wall time, {num(f['train_cpu_speedup'])}× / "
+                     f"{num(f['train_comp_cpu_speedup'])}× per CPU second; checkpoints identical: "
+                     f"{num(f['identical_to_baseline'])}")  # fmt: skip
+        s = f["sampling"]
+        rows = [head + ".", "", "  | stage | per unit | share of its time |", "  |---|---|---|",
+                f"  | training step, Base nflow | {num(f['train']['s_per_it'])} s/it | {shares(f['train']['shares'])} |",
+                f"  | training step, +Comp nflow | {num(f['train_comp']['s_per_it'])} s/it | {shares(f['train_comp']['shares'])} |",
+                f"  | sampling (Base) | {num(round(1e3 * s['s_per_candidate'], 4))} ms/candidate | {shares(s['shares'])} |",
+                f"  | Stage III, inversion + decoding | {num(round(1e3 * s['stage3_model_s_per_candidate'], 4))} ms/candidate | "
+                f"{shares(s['stage3_model_shares'])} |"]  # fmt: skip
+        if f.get("stage1"):
+            s1 = f["stage1"]
+            rows.append(f"  | Stage I ({s1['profile']} run, {num(s1['scenes'])} scenes) | {num(s1['s_per_grasp'])} s/grasp | "
+                        f"{shares(s1['shares'])} |")  # fmt: skip
+        return "\n".join(rows)
+
+    return "\n".join(_each(records, "learning", sentence))
+
+
 #: block name in docs/performance.md -> renderer of the records
 RENDERERS: dict[str, Callable[[list[dict]], str]] = {
     "bench_evaluator": evaluator, "bench_stage1": stage1, "bench_gai_chain": gai_chain, "bench_sampler": sampler,
     "bench_completion": completion, "bench_synthesis": synthesis, "bench_synthesis_labels": synthesis_labels,
     "bench_synthesis_diagnosis": synthesis_diagnosis,
-    "bench_grasp": grasp, "bench_funnel": funnel, "bench_measured": measured,
+    "bench_grasp": grasp, "bench_funnel": funnel, "bench_measured": measured, "bench_learning": learning,
 }  # fmt: skip
