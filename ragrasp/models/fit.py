@@ -172,6 +172,24 @@ def _validate(trainable: nn.Module, val: BatchSource | None, cfg: FitConfig, ste
     return {"step": step, "split": "val", **{k: float(np.mean([r[k] for r in rows])) for k in rows[0]}}
 
 
+def _clip_finite(params: list[nn.Parameter], max_norm: float) -> float:
+    """Zero every gradient tensor holding a NaN / inf, then clip the gradient norm at ``max_norm``; the norm.
+
+    The total norm is computed first (what `clip_grad_norm_` computes): it is finite exactly when every
+    gradient is, so the usual step checks nothing per tensor (a demo flow has ~300 parameter tensors:
+    three small ops and a sync each) and clips with that norm, the same floats as before. Only a step
+    with a non-finite gradient takes the per-tensor path."""
+    grads = [p.grad for p in params if p.grad is not None]
+    total = torch.nn.utils.get_total_norm(grads)
+    if bool(torch.isfinite(total)):
+        torch.nn.utils.clip_grads_with_norm_(params, max_norm, total)
+        return float(total)
+    for g in grads:
+        if not bool(torch.isfinite(g).all()):
+            g.zero_()
+    return float(torch.nn.utils.clip_grad_norm_(params, max_norm))
+
+
 def _cosine(cfg: FitConfig, step: int) -> float:
     t = min(step / max(cfg.max_iter, 1), 1.0)
     return cfg.lr_min + 0.5 * (cfg.lr - cfg.lr_min) * (1.0 + math.cos(math.pi * t))
@@ -283,10 +301,7 @@ def fit(
                 loss, parts = trainable.loss(batch, gen)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
-                for p in params:
-                    if p.grad is not None and not bool(torch.isfinite(p.grad).all()):
-                        p.grad.zero_()
-                grad_norm = float(torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip or math.inf))
+                grad_norm = _clip_finite(params, cfg.grad_clip or math.inf)
                 opt.step()
                 if sched is not None:
                     sched.step()
