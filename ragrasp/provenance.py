@@ -220,6 +220,15 @@ def _cpu_flags() -> list[str]:
     return []
 
 
+def _torch_build_setting(torch, key: str) -> str | None:
+    """One ``KEY=value`` of torch's build settings, e.g. BLAS_INFO=mkl: torch links its BLAS statically, so
+    threadpoolctl does not list it, yet its GEMM kernel choice (per CPU) decides the floats of every layer."""
+    import re
+
+    found = re.search(rf"\b{key}=([^,\s]+)", torch.__config__.show())
+    return found.group(1) if found else None
+
+
 def machine_provenance() -> dict:
     """What a figure's floats may depend on besides code and seeds (issue #34, item 5): CPU model and
     vector flags, the BLAS libraries numpy (and torch) loaded with their kernel ("architecture") and
@@ -237,7 +246,8 @@ def machine_provenance() -> dict:
 
         out["torch"] = {"version": torch.__version__, "cpu_capability": torch.backends.cpu.get_cpu_capability(),
                         "num_threads": torch.get_num_threads(), "num_interop_threads": torch.get_num_interop_threads(),
-                        "cuda": torch.version.cuda, "cuda_available": bool(torch.cuda.is_available())}  # fmt: skip
+                        "cuda": torch.version.cuda, "cuda_available": bool(torch.cuda.is_available()),
+                        "blas": _torch_build_setting(torch, "BLAS_INFO")}  # fmt: skip
     except ImportError:  # pragma: no cover - torch is a dependency
         out["torch"] = None
     out["threadpools"] = [{k: info.get(k) for k in ("user_api", "internal_api", "version", "architecture", "num_threads",
@@ -247,6 +257,7 @@ def machine_provenance() -> dict:
     out["blas"] = ", ".join(f"{t['internal_api']} {t['version']} ({t['architecture']}, {t['num_threads']} threads)"
                             for t in blas) or "none loaded"  # fmt: skip
     out["env"] = {k: os.environ[k] for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                                             "OPENBLAS_CORETYPE", "MKL_CBWR", "ATEN_CPU_CAPABILITY") if k in os.environ}  # fmt: skip
+                                             "OPENBLAS_CORETYPE", "MKL_CBWR", "MKL_ENABLE_INSTRUCTIONS",
+                                             "ATEN_CPU_CAPABILITY") if k in os.environ}  # fmt: skip
     out["platform"] = f"{platform.system()} {platform.release()}"
     return out

@@ -76,6 +76,8 @@ def test_stage_records_count_the_cpu_of_reaped_and_live_worker_processes(tmp_pat
 def test_every_record_names_its_machine_and_the_report_shows_it(tmp_path):
     """Issue #34 item 5: CPU model, BLAS library / kernel / threads and torch's CPU kernel / threads in
     every run's record, so figures that differ across machines can be traced to the machine."""
+    import re
+
     import torch
     from threadpoolctl import threadpool_info
 
@@ -86,6 +88,8 @@ def test_every_record_names_its_machine_and_the_report_shows_it(tmp_path):
     assert m["cpu_model"] and m["cpu_model"] != "unknown"
     assert m["torch"]["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
     assert m["torch"]["num_threads"] == torch.get_num_threads()
+    want = re.search(r"BLAS_INFO=([^,\s]+)", torch.__config__.show())  # torch's own (static) BLAS: mkl on x86 wheels
+    assert m["torch"]["blas"] == (want.group(1) if want else None)
     blas = [i for i in threadpool_info() if i["user_api"] == "blas"]
     assert [t["internal_api"] for t in m["threadpools"] if t["user_api"] == "blas"] == [i["internal_api"] for i in blas]
     assert all(t["architecture"] in m["blas"] for t in m["threadpools"] if t["user_api"] == "blas")

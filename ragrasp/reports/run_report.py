@@ -88,7 +88,8 @@ def _machine_lines(runs: list[dict]) -> list[str]:
              "| started (UTC) | CPU | vector flags | BLAS (kernel, threads) | torch (CPU kernel, threads) |", "|---|---|---|---|---|"]  # fmt: skip
     for r in rows:
         m, t = r["machine"], r["machine"].get("torch") or {}
-        torch_cell = f"{t.get('version', '?')} ({t.get('cpu_capability', '?')}, {t.get('num_threads', '?')})" if t else "–"
+        torch_cell = (f"{t.get('version', '?')} ({t.get('cpu_capability', '?')}, BLAS {t.get('blas') or '?'}, "
+                      f"{t.get('num_threads', '?')} threads)") if t else "–"  # fmt: skip
         lines.append(f"| {r['started']} | {m['cpu_model']} ({m.get('cores', '?')} cores) | {' '.join(m.get('cpu_flags', []))} "
                      f"| {m.get('blas', '?')} | {torch_cell} |")  # fmt: skip
     return lines + [""]
