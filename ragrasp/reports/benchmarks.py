@@ -429,7 +429,7 @@ def learning(records: list[dict]) -> str:
     """``ragrasp.bench.learning``: per learned stage the time per unit of work and where it goes (issue #34)."""
 
     def shares(sh: dict) -> str:
-        return ", ".join(f"{k} {num(round(100 * v))} %" for k, v in sh.items())
+        return ", ".join(f"{k} {round(100 * float(v))} %" for k, v in sh.items())
 
     def sentence(r: dict) -> str:
         f = r["figures"]
@@ -440,13 +440,13 @@ def learning(records: list[dict]) -> str:
                      f"{num(f['baseline_train_comp_it_per_s'])} it/s: **{num(f['train_speedup'])}×** / "
                      f"{num(f['train_comp_speedup'])}× by wall time, {num(f['train_cpu_speedup'])}× / "
                      f"{num(f['train_comp_cpu_speedup'])}× per CPU second; checkpoints identical: "
-                     f"{num(f['identical_to_baseline'])}")  # fmt: skip
+                     f"{num(f['identical_to_baseline'])}; target {verdicts(r, {'train_cpu_speedup': 'per CPU second'})}")  # fmt: skip
         s = f["sampling"]
         rows = [head + ".", "", "  | stage | per unit | share of its time |", "  |---|---|---|",
                 f"  | training step, Base nflow | {num(f['train']['s_per_it'])} s/it | {shares(f['train']['shares'])} |",
                 f"  | training step, +Comp nflow | {num(f['train_comp']['s_per_it'])} s/it | {shares(f['train_comp']['shares'])} |",
-                f"  | sampling (Base) | {num(round(1e3 * s['s_per_candidate'], 4))} ms/candidate | {shares(s['shares'])} |",
-                f"  | Stage III, inversion + decoding | {num(round(1e3 * s['stage3_model_s_per_candidate'], 4))} ms/candidate | "
+                f"  | sampling (Base) | {1e3 * float(s['s_per_candidate']):.3f} ms/candidate | {shares(s['shares'])} |",
+                f"  | Stage III, inversion + decoding | {1e3 * float(s['stage3_model_s_per_candidate']):.3f} ms/candidate | "
                 f"{shares(s['stage3_model_shares'])} |"]  # fmt: skip
         if f.get("stage1"):
             s1 = f["stage1"]
