@@ -177,8 +177,7 @@ def measure_training(iters: int, root: Path, out: Path, comp: bool) -> dict:
         batches.batch = batches.batch.__wrapped__
     hist = [r for r in torch.load(ckpt, map_location="cpu", weights_only=False)["history"] if r["split"] == "train"]
     step_s = hist[-1]["time_s"] - hist[0]["time_s"]  # iterations 1..n-1: iteration 0 is the init batch
-    # every timed part minus what iteration 0 spent (its forward without backward is not a training step)
-    total = hist[-1]["time_s"]
+    total = hist[-1]["time_s"]  # the shares are of every iteration's time, iteration 0 (forward only) included
     cpu_s = cpu_marks[-1] - cpu_marks[1]  # iterations 1 .. n-2, whole (the last one ends with the save)
     return {"it_per_s": round((len(hist) - 1) / step_s, 4), "s_per_it": round(step_s / (len(hist) - 1), 4),
             "cpu_it_per_s": round((len(cpu_marks) - 2) / cpu_s, 4) if len(cpu_marks) > 2 else None,
