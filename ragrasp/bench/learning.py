@@ -126,9 +126,9 @@ def _completion_checkpoint(path: Path) -> str:
 
 
 def _digest(ckpt: Path) -> str:
-    import torch
+    from ragrasp.models.training import load_checkpoint
 
-    state = torch.load(ckpt, map_location="cpu", weights_only=False)
+    state = load_checkpoint(ckpt)
     h = hashlib.sha256()
     for k in sorted(state["model"]):
         h.update(k.encode())
@@ -139,8 +139,6 @@ def _digest(ckpt: Path) -> str:
 
 def measure_training(iters: int, root: Path, out: Path, comp: bool) -> dict:
     """One short demo-shaped training (Base nflow, or +Comp with ``comp``): it/s, shares, digest."""
-    import torch
-
     import ragrasp.models.training as training
 
     timers = Timers()
@@ -175,7 +173,7 @@ def measure_training(iters: int, root: Path, out: Path, comp: bool) -> dict:
     finally:
         training.build_model = build
         batches.batch = batches.batch.__wrapped__
-    hist = [r for r in torch.load(ckpt, map_location="cpu", weights_only=False)["history"] if r["split"] == "train"]
+    hist = [r for r in training.load_checkpoint(ckpt)["history"] if r["split"] == "train"]
     step_s = hist[-1]["time_s"] - hist[0]["time_s"]  # iterations 1..n-1: iteration 0 is the init batch
     total = hist[-1]["time_s"]  # the shares are of every iteration's time, iteration 0 (forward only) included
     cpu_s = cpu_marks[-1] - cpu_marks[1]  # iterations 1 .. n-2, whole (the last one ends with the save)

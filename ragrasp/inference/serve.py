@@ -3,6 +3,7 @@ local HTTP with the work `ragrasp grasp` does, so the per-object cost is the com
 start-up, no imports, no run loading).
 
     ragrasp serve --run storage/runs/demo --port 8765
+    ragrasp serve --bundle models/mine            (no --run / --bundle: best run in storage, else the shipped bundle)
     curl --data-binary @mug.stl 'http://127.0.0.1:8765/grasp?name=mug.stl&units=mm&k=10'
     curl --data-binary @scan.ply -H 'Accept: application/vnd.apache.parquet' \
          'http://127.0.0.1:8765/grasp?name=scan.ply&up=y&types=1,6&seed=3' -o grasps.parquet
@@ -17,6 +18,9 @@ start-up, no imports, no run loading).
   frame metadata; or, with ``?format=parquet`` or ``Accept: application/vnd.apache.parquet``, the very
   Parquet file `ragrasp grasp -o g.parquet` writes.
 - Bad input: HTTP 400, JSON ``{"error": "ragrasp grasp: error: <the CLI's one line>"}``; nothing is kept.
+- ``?format=view``: JSON whose ``view`` is the 3D viewer's scene data (`ragrasp.inference.serve_view`).
+- ``GET /view``: a page to pick a mesh and see its grasps in 3D (orbit / zoom, one panel per type);
+  ``GET /viewer/<file>``: the viewer's JavaScript (the project's pinned three.js, nothing from the network).
 - ``GET /health``: run, types, load seconds, requests served.
 - Binds 127.0.0.1 only. SIGTERM / Ctrl-C stop it after the request in flight. One object is computed at a
   time (a lock): the model and its seeded sampling are not shared between concurrent requests.
@@ -46,7 +50,7 @@ PARQUET = "application/vnd.apache.parquet"
 #: Largest accepted request body [bytes]; a mesh or cloud of a graspable object is far smaller.
 MAX_BODY = 256 * 1024 * 1024
 #: `ragrasp grasp` options that belong to the server, fixed when it starts, not to a request.
-_FIXED = {"out", "o", "run", "storage", "no_sheet", "no-sheet", "no_dgb", "no-dgb", "input"}
+_FIXED = {"out", "o", "run", "bundle", "storage", "no_sheet", "no-sheet", "no_dgb", "no-dgb", "input", "glb"}
 #: `ragrasp grasp` options without a value (``?verify=true``).
 _FLAGS = {"verify"}
 
@@ -90,29 +94,30 @@ def request_argv(path: Path, out: Path, params: dict[str, list[str]]) -> list[st
     return argv
 
 
-def _wants_parquet(params: dict[str, list[str]], accept: str) -> bool:
+def _reply_format(params: dict[str, list[str]], accept: str) -> str:
+    """'json', 'parquet' or 'view' (the 3D viewer's scene data) from ``?format=`` or the Accept header."""
     fmt = (params.get("format") or [""])[-1].lower()
-    if fmt not in ("", "json", "parquet"):
-        raise RequestError(f"?format={fmt}: expected json or parquet")
-    return fmt == "parquet" or (not fmt and PARQUET in accept)
+    if fmt not in ("", "json", "parquet", "view"):
+        raise RequestError(f"?format={fmt}: expected json, parquet or view")
+    return fmt or ("parquet" if PARQUET in accept else "json")
 
 
 class GraspService:
-    """A trained run in memory and the per-object work of `ragrasp grasp` on it."""
+    """A trained run (or a model bundle) in memory and the per-object work of `ragrasp grasp` on it."""
 
     def __init__(self, run, storage_root: Path):
-        from ragrasp.inference.pipeline import load_trained
-        from ragrasp.inference.runs import run_types, stage3_settings
+        from ragrasp.inference.sources import load_source, source_settings, source_types
 
         self.run, self.storage_root = run, Path(storage_root)
-        self.types, self.settings = run_types(run), stage3_settings(run)  # read once, as `run` reads them per call
-        self.loaded = load_trained(run)
+        self.types, self.settings = source_types(run), source_settings(run)  # read once, as `run` reads them per call
+        self.loaded = load_source(run)
         self.parser = _grasp_parser()
         self.lock = threading.Lock()
         self.served = 0
 
     def health(self) -> dict:
-        return {"status": "ok", "run": str(self.run.run_dir), "checkpoint": str(self.run.checkpoint),
+        return {"status": "ok", "run": str(self.run.run_dir), "models": self.run.describe(),
+                "checkpoint": str(self.run.checkpoint),
                 "types": list(self.loaded.types), "das": self.loaded.das is not None,
                 "load_s": round(self.loaded.seconds, 3), "served": self.served}  # fmt: skip
 
@@ -132,7 +137,7 @@ class GraspService:
         if name in ("", ".", "..") or "\x00" in name:
             raise RequestError(f"?name={names[-1]}: expected the posted file's name (its extension says the format), "
                                "e.g. ?name=mug.stl")  # fmt: skip
-        parquet = _wants_parquet(params, accept)
+        fmt = _reply_format(params, accept)
         with tempfile.TemporaryDirectory(prefix="ragrasp-serve-") as tmp:
             src, out = Path(tmp) / name, Path(tmp) / "out" / "grasps.parquet"
             try:
@@ -149,13 +154,21 @@ class GraspService:
                 with self.lock:
                     res = grasp_object(self.loaded, obj, req, storage_root=self.storage_root)
                     self.served += 1
+                if fmt == "view":
+                    from ragrasp.inference.serve_view import view_payload
+
+                    reply = {"input": name, "n_grasps": len(res), "type_source": res.type_source,
+                             "run": str(self.run.run_dir), "view": view_payload(res)}  # fmt: skip
+                    reply["seconds"] = round(time.perf_counter() - t0, 3)
+                    info = {"name": name, "n_grasps": len(res), "seconds": reply["seconds"]}
+                    return "application/json", json.dumps(reply).encode(), info
                 paths = write_outputs(res, out, sheet=False, dgb=False)
             except RagraspError as exc:
                 raise RequestError(str(exc).replace(str(src), name).replace(tmp + os.sep, "")) from None
             data = paths["grasps"].read_bytes()
             seconds = time.perf_counter() - t0
         info = {"name": name, "n_grasps": len(res), "seconds": round(seconds, 3)}
-        if parquet:
+        if fmt == "parquet":
             return PARQUET, data, info
         import io
 
@@ -185,10 +198,26 @@ class _Handler(BaseHTTPRequestHandler):
         self._send(status, "application/json", json.dumps(obj).encode())
 
     def do_GET(self) -> None:  # noqa: N802 (http.server's naming)
-        if urlsplit(self.path).path == "/health":
+        path = urlsplit(self.path).path
+        if path == "/health":
             self._json(200, self.server.service.health())
+        elif path == "/view":
+            from ragrasp.inference.serve_view import viewer_page
+
+            self._send(200, "text/html; charset=utf-8", viewer_page(self.server.service.run.name))
+        elif path.startswith("/viewer/") and (found := self._viewer_file(path.removeprefix("/viewer/"))):
+            self._send(200, *found)
         else:
-            self._json(404, {"error": f"no such endpoint {urlsplit(self.path).path}; GET /health, POST /grasp?name=FILE"})
+            self._json(404, {"error": f"no such endpoint {path}; GET /health, GET /view, POST /grasp?name=FILE"})
+
+    def _viewer_file(self, name: str) -> tuple[str, bytes] | None:
+        from ragrasp.inference.serve_view import viewer_asset
+
+        try:
+            return viewer_asset(name)
+        except RagraspError as exc:  # three.js not installed: say so, as the page would not
+            self.log_message("%s", exc)
+            return None
 
     def do_POST(self) -> None:  # noqa: N802
         from ragrasp.errors import one_line
@@ -246,8 +275,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("serve", help="load a run once, answer grasp requests over local HTTP (robot cells)",
                               description="Load a trained run once, then answer POST /grasp?name=FILE (the mesh or "
                                           "cloud as the body, `ragrasp grasp` options as query parameters) with "
-                                          "grasps as JSON or Parquet, on 127.0.0.1 only; GET /health.")  # fmt: skip
+                                          "grasps as JSON or Parquet, on 127.0.0.1 only; GET /view: the grasps in 3D "
+                                          "in a browser; GET /health.")  # fmt: skip
     p.add_argument("--run", help="run directory storage/runs/<profile> or its +Comp checkpoint (default: best in storage)")
+    p.add_argument("--bundle", help="model bundle folder made by `ragrasp bundle` (default when no run is found: "
+                                    "the shipped ragrasp/pretrained/demo)")  # fmt: skip
     p.add_argument("--storage", default=None, help="storage root searched when --run is not given (default: ./storage)")
     p.add_argument("--port", type=int, default=8765, help="TCP port on 127.0.0.1 (0: any free port; default 8765)")
     p.set_defaults(fn=run)
@@ -261,12 +293,12 @@ def run(args) -> int:
     import torch
 
     from ragrasp import PROJECT_ROOT
-    from ragrasp.inference.runs import resolve_run
+    from ragrasp.inference.sources import is_bundle, resolve_source, storage_for
 
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1") or 1))
     storage = args.storage or (os.path.join(os.getcwd(), "storage") if os.path.isdir("storage") else PROJECT_ROOT / "storage")
-    run_ = resolve_run(args.run, storage)
-    service = GraspService(run_, run_.run_dir.parent.parent)
+    run_ = resolve_source(args.run, args.bundle, storage)
+    service = GraspService(run_, storage_for(run_, storage))
     try:
         server = make_server(service, args.port)
     except OSError as exc:
@@ -279,8 +311,10 @@ def run(args) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     host, port = server.server_address[:2]
-    print(f"ragrasp serve: run {run_.name} loaded in {service.loaded.seconds:.1f} s; listening on http://{host}:{port} "
-          "(POST /grasp?name=FILE, GET /health)", flush=True)  # fmt: skip
+    print(f"ragrasp serve: models: {run_.describe()}", flush=True)
+    what = run_.name if is_bundle(run_) else f"run {run_.name}"
+    print(f"ragrasp serve: {what} loaded in {service.loaded.seconds:.1f} s; listening on http://{host}:{port} "
+          "(POST /grasp?name=FILE, GET /view, GET /health)", flush=True)  # fmt: skip
     try:
         server.serve_forever(poll_interval=0.2)
     finally:
