@@ -32,13 +32,13 @@ CHECKS = (
 )
 
 
-def _train(kind: str, device: str, iters: int, root: Path, data: Path):
+def _train(kind: str, device: str, iters: int, root: Path, data: Path, name: str):
     from ragrasp.models.training import TrainConfig, train_model
     from ragrasp.testing.model_fingerprint import TINY
 
     cfg = TrainConfig.preset_config("tiny", **{**TINY, "max_iter": iters, "device": device,
                                                "model": {**TINY["model"], "kind": kind}})  # fmt: skip
-    ckpt = train_model(cfg, data / "ds", data / "pc", root / f"{kind}-{device}", progress=False)
+    ckpt = train_model(cfg, data / "ds", data / "pc", root / f"{kind}-{name}", progress=False)  # own folders: never a resume
     from ragrasp.models.training import load_checkpoint
 
     return ckpt, iters / max(load_checkpoint(ckpt)["history"][-1]["time_s"], 1e-9)  # the loop's own time
@@ -78,7 +78,8 @@ def run_checks(iters: int, loss_tol: float, pose_tol: float, device: str = "cuda
         synthetic_fixture(root / "ds", root / "pc", n_objects=4, grasps_per_type=6, n_views=2, n_points_view=128)
         ckpts = {}
         for kind in ("nflow", "diffusion"):
-            (c_cpu, r_cpu), (c_gpu, r_gpu) = (_train(kind, dev, iters, root / "runs", root) for dev in ("cpu", device))
+            (c_cpu, r_cpu), (c_gpu, r_gpu) = (_train(kind, dev, iters, root / "runs", root, name)
+                                          for dev, name in (("cpu", "reference"), (device, "device")))
             good, worst = _compare_losses(_losses(c_cpu), _losses(c_gpu), loss_tol)
             print(f"training {kind}: worst relative loss difference {worst:.2e} (tolerance {loss_tol:g}) "
                   f"{'ok' if good else 'FAIL'}; {r_cpu:.1f} it/s cpu, {r_gpu:.1f} it/s {device}")  # fmt: skip
