@@ -114,7 +114,7 @@ def _tensors(data: DasTrainingData, tg: dict[str, np.ndarray]) -> dict[str, torc
 
 
 def _take(all_rows: dict[str, torch.Tensor], rows: np.ndarray) -> dict[str, torch.Tensor]:
-    idx = torch.as_tensor(rows, dtype=torch.long)
+    idx = torch.as_tensor(rows, dtype=torch.long, device=next(iter(all_rows.values())).device)
     return {k: v.index_select(0, idx) for k, v in all_rows.items()}
 
 
@@ -179,6 +179,7 @@ def train_selector(
     torch.manual_seed(cfg.seed)
     net = TypeSelectorNet(cfg, data.features.shape[1], data.type_ids)
     net.set_normalisation(data.features[tr_rows], data.rates[tr_rows])
+    net.to(cfg.device)  # a no-op on the CPU; batches follow (`_tensors`)
     net.train()
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(cfg.max_iter, 1), eta_min=cfg.lr_min)
@@ -213,7 +214,7 @@ def train_selector(
     write_text(cfg.model_dump_json(indent=2), out_dir / "selector_config.json")
     if step >= cfg.max_iter:
         return ckpt
-    all_rows = _tensors(data, tg)
+    all_rows = {k: v.to(cfg.device) for k, v in _tensors(data, tg).items()}
     val_batch = _take(all_rows, va_rows) if len(va_rows) else None
     end = cfg.max_iter if stop_after is None else min(cfg.max_iter, int(stop_after))
     while step < end:
@@ -256,6 +257,6 @@ def selector_from_parts(config: dict, feature_dim: int, type_ids, weights: dict)
     """The selector (eval mode) from its JSON config, feature size, type axis and weights: what a
     checkpoint holds, and what a model bundle (`ragrasp.bundle`) stores as JSON + safetensors."""
     net = TypeSelectorNet(SelectorConfig.model_validate(config), int(feature_dim), tuple(int(t) for t in type_ids))
-    net.load_state_dict(weights)
+    net.load_state_dict(weights)  # on the CPU wherever it trained: selecting is a few small matmuls
     net.eval()
     return net

@@ -44,6 +44,7 @@ import torch
 from torch import Tensor, nn
 
 from ragrasp.atomic import atomic_path
+from ragrasp.models.device import to_device
 from ragrasp.safe_torch import load_torch_file
 
 __all__ = ["FitConfig", "TrainResult", "fit", "list_snapshots", "snapshot_path"]
@@ -62,7 +63,8 @@ class FitConfig:
     """The loop's settings (module docstring). ``ckpt_every`` None: checkpoint only at the end.
     ``time_budget_s``: stop (with a checkpoint) at the first iteration boundary past it -- such a
     run is not reproducible in its step count. ``save_rng``: also store the global torch / numpy /
-    Python RNG states (for trainables that draw from them)."""
+    Python RNG states (for trainables that draw from them). ``device``: where the trainable and
+    every batch are put (`ragrasp.models.device`; the loss generator stays on the CPU)."""
 
     max_iter: int
     lr: float = 1e-3
@@ -77,6 +79,7 @@ class FitConfig:
     schedule: Literal["cosine_annealing", "cosine"] = "cosine_annealing"
     time_budget_s: float | None = None
     save_rng: bool = True
+    device: str = "cpu"
 
 
 @dataclass
@@ -162,11 +165,30 @@ def _validate(trainable: nn.Module, val: BatchSource | None, cfg: FitConfig, ste
     try:
         with torch.no_grad():
             for j in range(cfg.val_batches):
-                loss, parts = trainable.loss(val.batch(j), gen)
+                batch = val.batch(j) if cfg.device == "cpu" else to_device(val.batch(j), cfg.device)
+                loss, parts = trainable.loss(batch, gen)
                 rows.append({"loss": float(loss), **_floats(parts)})
     finally:
         trainable.train()
     return {"step": step, "split": "val", **{k: float(np.mean([r[k] for r in rows])) for k in rows[0]}}
+
+
+def _clip_finite(params: list[nn.Parameter], max_norm: float) -> float:
+    """Zero every gradient tensor holding a NaN / inf, then clip the gradient norm at ``max_norm``; the norm.
+
+    The total norm is computed first (what `clip_grad_norm_` computes): it is finite exactly when every
+    gradient is, so the usual step checks nothing per tensor (a demo flow has ~300 parameter tensors:
+    three small ops and a sync each) and clips with that norm, the same floats as before. Only a step
+    with a non-finite gradient takes the per-tensor path."""
+    grads = [p.grad for p in params if p.grad is not None]
+    total = torch.nn.utils.get_total_norm(grads)
+    if bool(torch.isfinite(total)):
+        torch.nn.utils.clip_grads_with_norm_(params, max_norm, total)
+        return float(total)
+    for g in grads:
+        if not bool(torch.isfinite(g).all()):
+            g.zero_()
+    return float(torch.nn.utils.clip_grad_norm_(params, max_norm))
 
 
 def _cosine(cfg: FitConfig, step: int) -> float:
@@ -203,6 +225,8 @@ def fit(
     """
     t_wall = time.perf_counter()
     ckpt = Path(checkpoint_path) if checkpoint_path is not None else None
+    device = torch.device(cfg.device)
+    trainable.to(device)  # before the optimiser sees the parameters (a no-op on the CPU)
     params = _parameters(trainable)
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(cfg.max_iter - 1, 1), eta_min=cfg.lr_min)
@@ -269,7 +293,7 @@ def fit(
                 for group in opt.param_groups:
                     group["lr"] = _cosine(cfg, step)
             lr = float(opt.param_groups[0]["lr"])
-            batch = data.batch(step)
+            batch = data.batch(step) if device.type == "cpu" else to_device(data.batch(step), device)
             if step == 0 and cfg.init_batch:
                 with torch.no_grad():  # data-dependent init (ActNorm / normaliser); no optimiser step
                     loss, parts = trainable.loss(batch, gen)
@@ -278,10 +302,7 @@ def fit(
                 loss, parts = trainable.loss(batch, gen)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
-                for p in params:
-                    if p.grad is not None and not bool(torch.isfinite(p.grad).all()):
-                        p.grad.zero_()
-                grad_norm = float(torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip or math.inf))
+                grad_norm = _clip_finite(params, cfg.grad_clip or math.inf)
                 opt.step()
                 if sched is not None:
                     sched.step()
