@@ -1,8 +1,8 @@
 """Flow `test-set`: a finished run's models on the profile's test object set (`test_objects`).
 
-    python -m flows.testset --profile tiny --out results.json   # called by python -m ragrasp.bench.test
+    python -m flows.testset --profile tiny --out results.json   # called by python -m ragrasp.testset.read
 
-Only `ragrasp.bench.test` should call this: every call is a read of the test set, and the benchmark
+Only `ragrasp.testset.read` should call this: every call is a read of the test set, and the benchmark
 records each one in the profile's test ledger. Everything is cached and resumable like the pipeline:
 objects -> views -> the Table 4 rows (Base, +Comp, Stage 0 dataset retrieval, GAI at the profile's
 Stage III setting, GAI at the paper's reading; with ``flywheel.enabled`` also Base₁ and GAI₁, the

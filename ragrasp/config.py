@@ -171,7 +171,7 @@ class Profile(Versioned, BaseModel):
     stage3: Stage3Config = Field(default_factory=Stage3Config)
     flywheel: FlywheelConfig = Field(default_factory=FlywheelConfig)
     execution: ExecutionConfig = Field(default_factory=ExecutionConfig)
-    # The test object set (`python -m ragrasp.bench.test` only): never trained on, retrieved from,
+    # The test object set (`python -m ragrasp.testset.read` only): never trained on, retrieved from,
     # validated or chosen on; its ids must not meet the run's (checked below).
     test_objects: ObjectSetConfig | None = None
 

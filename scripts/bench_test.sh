@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Read a finished run's test set against a local Prefect server (started and stopped here):
-#   bash scripts/bench_test.sh PROFILE [--ledger PATH]     (= python -m ragrasp.bench.test --profile PROFILE)
+#   bash scripts/bench_test.sh PROFILE [--ledger PATH]     (= python -m ragrasp.testset.read --profile PROFILE)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/env.sh
-with_local_server "$VENV/bin/python" -m ragrasp.bench.test --profile "$1" "${@:2}"
+with_local_server "$VENV/bin/python" -m ragrasp.testset.read --profile "$1" "${@:2}"

@@ -26,7 +26,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from ragrasp.reports import benchmark_records, benchmarks, docs_sync
+from ragrasp.docs_render import benchmark_records, benchmarks
+from ragrasp.docs_render import sync as docs_sync
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -63,7 +64,7 @@ def _help_argv(argv: list[str]) -> list[str]:
 
 
 def test_committed_docs_are_in_sync_with_the_committed_reports():
-    assert docs_sync.check() == [], "run python -m ragrasp.reports.docs_sync"
+    assert docs_sync.check() == [], "run python -m ragrasp.docs_render.sync"
 
 
 def test_docs_sync_notices_a_changed_report(tmp_path):
@@ -79,7 +80,7 @@ def test_docs_sync_notices_a_changed_report(tmp_path):
 
 
 def _test_figures(gai: float) -> dict:
-    """A test reader's figures line (the keys `ragrasp.bench.test.figures` writes)."""
+    """A test reader's figures line (the keys `ragrasp.testset.read.figures` writes)."""
     f = {"gai_label": "GAI (3 retrieved + jittered fill, σ 0.25)", "paper_gai_label": "paper GAI (100 retrieved)",
          "n_test_objects": 23, "n_test_scenes": 46, "gain_rel": gai / 20.0, "selectors": {}}
     for k, g in (("base", 20.0), ("base_comp", 22.0), ("gt_ret", 24.0), ("gai", gai), ("paper_gai", 21.0)):
@@ -194,7 +195,7 @@ def test_record_appends_a_dated_record_at_head_and_rerenders(tmp_path):
                         (["--record", "nope", "--command", "c", "--conditions", "q"], out),
                         (["--record", "synthesis", "--command", "c", "--conditions", "q"], '[1, 2]\n'),
                         (["--record", "stage1", "--command", "c", "--conditions", "q", "--target", "speedup=>1"], out)):
-        res = subprocess.run([sys.executable, "-m", "ragrasp.reports.docs_sync", *argv, "--root", str(root)],
+        res = subprocess.run([sys.executable, "-m", "ragrasp.docs_render.sync", *argv, "--root", str(root)],
                              input=stdin, capture_output=True, text=True)  # fmt: skip
         assert res.returncode == 2 and "error:" in res.stderr.strip().splitlines()[-1], (argv, res.stderr)
         assert (root / benchmark_records.BENCHMARKS).read_text() == after, argv

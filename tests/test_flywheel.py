@@ -168,10 +168,10 @@ def test_flywheel_round_in_a_flow(prefect_harness, tiny_profile_yaml):
     from flows.flywheel import round1_dir
     from flows.learning import COMP_METHOD
     from flows.testset import testset_stage
-    from ragrasp.bench.test import figures
     from ragrasp.models.checkpoints import load_checkpoint
     from ragrasp.models.sampling import parse_scene_id
     from ragrasp.objects.ids import object_ids
+    from ragrasp.testset.read import figures
     from tests.chain import run_to_stage3, task_runs
     from tests.test_stage_flows import OVERRIDES
 

@@ -140,7 +140,7 @@ def test_unlabelled_dgb_grasps_get_the_declared_type(tmp_path):
 
 
 def test_make_fixture_writes_meshes_and_dgb_files_a_tiny_import_profile_reads(tmp_path, capsys):
-    from ragrasp.dataset.make_fixture import main as make_fixture_main
+    from ragrasp.testing.make_fixture import main as make_fixture_main
 
     prof_yaml = tmp_path / "src.yaml"
     prof_yaml.write_text(f"name: fixture_src\nstorage_root: {tmp_path / 'storage'}\nobjects:\n  n_objects: 2\n"

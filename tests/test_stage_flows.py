@@ -220,10 +220,10 @@ def test_stage0_to_stage3_in_one_flow_without_leakage(prefect_harness, stage_pro
     tau_md = (prof.run_dir / "das" / "tau_diagnostics.md").read_text()  # why the τ rows look as they do
     assert "largest logit" in tau_md and "At τ = 1.0" in tau_md
 
-    # the test set (ragrasp.bench.test): read on the finished run, every row and selector on the test scenes only, and
+    # the test set (ragrasp.testset.read): read on the finished run, every row and selector on the test scenes only, and
     # no test object among the inputs of anything the run trained, retrieved from, validated or chose on
     from flows.testset import testset_stage
-    from ragrasp.bench.test import append_ledger, figures
+    from ragrasp.testset.read import append_ledger, figures
     from ragrasp.gai.ablation import PAPER_GAI
     from ragrasp.objects.ids import object_ids
 

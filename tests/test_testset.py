@@ -104,7 +104,7 @@ def _entry(h="abc", n=1.0):
 
 
 def test_ledger_appends_one_line_per_read_and_counts_reads_per_test_set(tmp_path):
-    from ragrasp.bench.test import append_ledger, ledger_lines
+    from ragrasp.testset.read import append_ledger, ledger_lines
 
     path = tmp_path / "d" / "ledger.jsonl"
     assert append_ledger(path, _entry()) == 1
@@ -117,7 +117,7 @@ def test_ledger_appends_one_line_per_read_and_counts_reads_per_test_set(tmp_path
 
 
 def test_bench_test_refuses_bad_input_before_any_work(tmp_path, capsys):
-    from ragrasp.bench.test import main
+    from ragrasp.testset.read import main
 
     bad = tmp_path / "ledger.jsonl"
     bad.write_text('{"ok": 1}\nnot json\n')

@@ -16,14 +16,12 @@ Modules, one job each:
 - `object_match`: which profile object (mesh file) and scale a peer grasp belongs to, checked before writing.
 - `verdicts`: our evaluator's verdicts on stored grasps, written back the way Stage 0 shards hold them.
 - `source`: a profile's ``dataset: {source: import}`` (import + per-shard validation, replacing Stage 0).
-- `make_fixture`: the offline peer-format fixture of the `tiny_import` profile (meshes + DGB files).
 """
 
 from ragrasp.lazy import lazy_exports
 
 _WHERE = {
-    "export_dgb": "exporters", "export_shard_dgb": "exporters", "ImportReport": "importers",
-    "RecordFormatError": "importers", "Revalidation": "importers", "import_bodex": "importers",
+    "export_dgb": "exporters", "export_shard_dgb": "exporters", "ImportReport": "importers", "import_bodex": "importers",
     "import_dataset": "importers", "import_dexonomy": "importers", "import_dgb": "importers",
     "revalidate": "importers", "build_manifest": "manifest", "read_manifest": "manifest",
     "type_success_rates": "manifest", "SCHEMA_VERSION": "schema", "TYPE_NAMES": "schema", "parse_type": "schema",

@@ -5,7 +5,7 @@ Each line is one measurement as it was recorded (``id`` names the benchmark, ``d
 ``conditions``, ``figures`` as the benchmark printed them, optional ``targets`` such as
 ``{"speedup": ">= 1.7"}``). Numbers are read as :class:`decimal.Decimal` (`Figure`), so a figure keeps
 the digits it was recorded with (``0.90`` stays ``0.90``). The page renderers are
-`ragrasp.reports.benchmarks`.
+`ragrasp.docs_render.benchmarks`.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The benchmark figures of docs/performance.md, rendered from ``docs/results/benchmarks.jsonl``.
 
 Why: benchmark figures typed into prose drift and lose the conditions they were measured under. The
-renderers here turn the records (`ragrasp.reports.benchmark_records`) into the page's tables and
+renderers here turn the records (`ragrasp.docs_render.benchmark_records`) into the page's tables and
 sentences, and say "met" / "not met" by comparing the figures with the recorded targets, so no
 verdict is typed. A figure is shown with the digits it was recorded with.
 """
@@ -12,7 +12,7 @@ import datetime as dt
 from collections.abc import Callable
 from decimal import Decimal
 
-from ragrasp.reports.benchmark_records import OPS, Figure, parse_target
+from ragrasp.docs_render.benchmark_records import OPS, Figure, parse_target
 
 __all__ = ["RENDERERS"]
 

@@ -7,11 +7,11 @@ table is rendered from the committed demo report (``docs/results/demo/table4.par
 figures, each read from a report file in git history when the line was written). The rendered text
 sits between ``<!-- docs_sync:NAME -->`` and ``<!-- /docs_sync:NAME -->`` markers; everything else in
 those files is prose and is left alone. The benchmark figures of docs/performance.md come from
-``docs/results/benchmarks.jsonl`` (one line per recorded measurement; ``ragrasp.reports.benchmark_records``, rendered by ``ragrasp.reports.benchmarks``).
+``docs/results/benchmarks.jsonl`` (one line per recorded measurement; ``ragrasp.docs_render.benchmark_records``, rendered by ``ragrasp.docs_render.benchmarks``).
 
-    python -m ragrasp.reports.docs_sync            # rewrite the marked blocks from the committed files
-    python -m ragrasp.reports.docs_sync --check    # exit 1 naming every file whose blocks are out of date
-    python -m ragrasp.reports.docs_sync --record stage1 --command "python -m ragrasp.bench.stage1 ..." \
+    python -m ragrasp.docs_render.sync            # rewrite the marked blocks from the committed files
+    python -m ragrasp.docs_render.sync --check    # exit 1 naming every file whose blocks are out of date
+    python -m ragrasp.docs_render.sync --record stage1 --command "python -m ragrasp.bench.stage1 ..." \
         --conditions "quiet machine" --target "speedup>=1.7" < bench_output.txt
                                                    # append the benchmark's last JSON line, re-render
 
@@ -29,9 +29,9 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from ragrasp.gai.ablation import BASE1, GAI1
 from ragrasp.atomic import write_text
-from ragrasp.reports import benchmark_records, benchmarks
+from ragrasp.docs_render import benchmark_records, benchmarks
+from ragrasp.gai.ablation import BASE1, GAI1
 
 __all__ = ["BLOCKS", "check", "main", "readme_results", "readme_testset", "history_table", "record", "sync"]
 
@@ -316,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if a.check and stale:
-        print("out of date (run python -m ragrasp.reports.docs_sync): " + ", ".join(stale), file=sys.stderr)
+        print("out of date (run python -m ragrasp.docs_render.sync): " + ", ".join(stale), file=sys.stderr)
         return 1
     print(("up to date" if a.check else "rewrote: " + (", ".join(stale) or "nothing")))
     return 0

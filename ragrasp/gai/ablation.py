@@ -8,7 +8,7 @@ Rows (same held-out scenes, types and candidate budget for every row):
 the profile's Stage III setting; its tables name it for what it is, e.g. "GAI (3 retrieved + jittered
 fill, σ 0.25)" (`gai_label`), since that setting is ours, not the paper's;
 ``Base+Comp+Data+Ret (paper)`` -- the paper's reading of GAI, every candidate a retrieved latent
-(100 retrieved, random fill; `PAPER_STAGE3`), a row of the test set (`ragrasp.bench.test`);
+(100 retrieved, random fill; `PAPER_STAGE3`), a row of the test set (`ragrasp.testset.read`);
 with the flywheel on (``flywheel.enabled``, Stage I+): ``Base (round 1)`` -- "Base₁", the nflow
 retrained from scratch on Stage 0 ∪ D^succ, random latents; ``Base+Comp+Data+Ret (round 1)`` -- "GAI₁",
 the +Comp nflow retrained on Stage 0 ∪ D^succ, initialised from its own Stage I successes D^succ₁ at

@@ -62,7 +62,7 @@ stage2:
 # it, copy this file, set `flywheel: {enabled: true}` and a new `name` (its own run folder).
 flywheel:
   enabled: false
-# The test set, read only by `python -m ragrasp.bench.test --profile demo` (every read is a line of
+# The test set, read only by `python -m ragrasp.testset.read --profile demo` (every read is a line of
 # docs/results/demo/test_ledger.jsonl): 18 objects of a fresh procedural seed under 'test_s1_' ids, plus
 # five real household meshes shipped in the pybullet wheel (bunny, duck, mug, teddy, soccer ball; the
 # run trains on procedural shapes only, so none of them is a training object). Needs pybullet (dev extra).

@@ -36,7 +36,7 @@ stage3:
   bootstrap: 200
 stage2:
   selector: {max_iter: 200, val_fraction: 0.0, ckpt_every: 100, val_every: 50}
-# The test set (python -m ragrasp.bench.test --profile tiny, nothing else reads it): a fresh procedural
+# The test set (python -m ragrasp.testset.read --profile tiny, nothing else reads it): a fresh procedural
 # seed under its own ids ('test_s1_box_000', ...; the seed is in the prefix because the point-cloud
 # store is keyed by scene id, so two test seeds must never share an id), none of which the run trains on, retrieves, validates or
 # chooses on (profile validation refuses a shared id).

@@ -2,7 +2,7 @@
 # DexGraspBench files under dataset.path are imported, every grasp judged once by our evaluator, and
 # that store feeds every later stage. The files are made offline from the tiny run (no third-party
 # data): run the tiny pipeline, then
-#   python -m ragrasp.dataset.make_fixture --profile tiny --out storage/fixtures/tiny_import
+#   python -m ragrasp.testing.make_fixture --profile tiny --out storage/fixtures/tiny_import
 # Object matching: a grasp's obj_path basename ('meshes/peer_box_000' -> 'peer_box_000') is the mesh
 # file <mesh_dir>/peer_box_000.obj; its obj_scale must be one of objects.scales.
 name: tiny_import
@@ -40,7 +40,7 @@ stage3:
   bootstrap: 200
 stage2:
   selector: {max_iter: 200, val_fraction: 0.0, ckpt_every: 100, val_every: 50}
-# The test set: the same fresh procedural seed as tiny's (python -m ragrasp.bench.test --profile tiny_import;
+# The test set: the same fresh procedural seed as tiny's (python -m ragrasp.testset.read --profile tiny_import;
 # nothing else reads it). Its shapes share neither id nor origin with the imported objects (tiny's seed 0).
 test_objects:
   source: procedural

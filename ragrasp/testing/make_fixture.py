@@ -1,6 +1,6 @@
 """Peer-format fixture for the imported-dataset path (`tiny_import`), made offline from our own data.
 
-    python -m ragrasp.dataset.make_fixture --profile tiny --out storage/fixtures/tiny_import
+    python -m ragrasp.testing.make_fixture --profile tiny --out storage/fixtures/tiny_import
 
 writes ``<out>/meshes/<prefix><object_id>.obj`` (each object of the profile's set as a mesh file,
 normalised like every ragrasp object) and ``<out>/dgb/graspdata/...`` (the profile's Stage 0 grasps

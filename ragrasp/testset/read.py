@@ -1,4 +1,4 @@
-"""The test set, read once per call: `python -m ragrasp.bench.test --profile P [--ledger PATH]`.
+"""The test set, read once per call: `python -m ragrasp.testset.read --profile P [--ledger PATH]`.
 
 Why a separate test set: the in-run held-out split (`learning` split) is read by every development
 step -- Table 4, Table 2, the τ diagnostics, and formerly the Stage III tuning -- so its figures are
@@ -230,7 +230,7 @@ def run_test_flow(profile: str, manifest: Path) -> int:
     proc = subprocess.run([sys.executable, "-m", "flows.testset", "--profile", profile, "--out", str(manifest)],
                           cwd=PROJECT_ROOT, env=env)  # fmt: skip
     if proc.returncode != 0:
-        print(f"bench.test: the test-set flow failed (exit {proc.returncode})", file=sys.stderr)
+        print(f"testset.read: the test-set flow failed (exit {proc.returncode})", file=sys.stderr)
     return proc.returncode
 
 
