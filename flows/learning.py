@@ -19,7 +19,7 @@ from flows.progress import gather
 from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.dataset.store import list_shards
-from ragrasp.models.training import TrainConfig
+from ragrasp.models.train_config import TrainConfig
 from tasks.bound import stage_tasks
 from tasks.inputs import SampleSpec, TrainData
 from tasks.learning import report_table3, split

@@ -12,8 +12,10 @@ from prefect.artifacts import create_markdown_artifact, create_table_artifact
 
 from ragrasp.dataset.fingerprint import valid_grasps_fingerprint
 from ragrasp.dataset.manifest import read_manifest
+from ragrasp.models.data import split_scenes
 from ragrasp.models.evaluation import evaluate_model, write_table3
-from ragrasp.models.training import TrainConfig, split_scenes, train_model
+from ragrasp.models.train_config import TrainConfig
+from ragrasp.models.training import train_model
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.protocol import EvalProtocol
 from tasks.common import LEARNING, cached_options

@@ -10,9 +10,10 @@ from ragrasp.das import SelectorConfig, SuccessTable, train_selector
 from ragrasp.das.data import LEDGER_SCHEMA
 from ragrasp.gai.conditioning import model_and_clouds, scene_features
 from ragrasp.models.checkpoints import save_completion_checkpoint
-from ragrasp.models.completion import CompletionConfig, CompletionNet
+from ragrasp.models.nets.completion import CompletionConfig, CompletionNet
 from ragrasp.models.sampling import parse_scene_id
-from ragrasp.models.training import TrainConfig, train_model
+from ragrasp.models.train_config import TrainConfig
+from ragrasp.models.training import train_model
 from ragrasp.retrieval.index import RetrievalIndex
 from ragrasp.testing.fixtures import synthetic_fixture
 

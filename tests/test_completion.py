@@ -6,15 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from ragrasp.models.completion import (
+from ragrasp.models.checkpoints import load_completion_checkpoint
+from ragrasp.models.completion import CompletionTrainConfig, train_completion
+from ragrasp.models.nets.completion import (
     CompletionConfig,
     CompletionNet,
-    CompletionTrainConfig,
     chamfer_distance,
     complete_points,
-    load_completion_checkpoint,
     nearest_sq_dist,
-    train_completion,
 )
 from ragrasp.models.pairs import PairConfig, build_pairs, sample_complete_surface, split_object_ids
 from ragrasp.objects.config import ObjectSetConfig

@@ -1,8 +1,8 @@
 import pytest
 
 from ragrasp.config import load_profile
-from ragrasp.profiles import builtin_profiles
 from ragrasp.errors import ConfigError
+from ragrasp.profiles import builtin_profiles
 
 
 def test_builtin_profiles_validate():
@@ -64,7 +64,8 @@ def test_profile_reaches_the_synthesizer_settings():
 
 def test_train_overrides_are_typed_and_mean_what_the_dicts_meant():
     from flows.learning import train_configs
-    from ragrasp.models.train_config import PRESETS, TrainConfig
+    from ragrasp.models.train_config import TrainConfig
+    from ragrasp.models.train_settings import PRESETS
     from ragrasp.models.train_settings import PresetName
     from typing import get_args
 

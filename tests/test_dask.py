@@ -76,8 +76,9 @@ def test_gather_reports_progress_and_a_summary(prefect_harness, capsys):
 def comp_checkpoint(tmp_path_factory):
     """A small +Comp nflow (completion attached), trained briefly on a synthetic store."""
     from ragrasp.models.checkpoints import save_completion_checkpoint
-    from ragrasp.models.completion import CompletionConfig, CompletionNet
-    from ragrasp.models.training import TrainConfig, train_model
+    from ragrasp.models.nets.completion import CompletionConfig, CompletionNet
+    from ragrasp.models.train_config import TrainConfig
+    from ragrasp.models.training import train_model
     from ragrasp.testing.fixtures import synthetic_fixture
 
     root = tmp_path_factory.mktemp("ckpt")

@@ -196,7 +196,10 @@ def test_file_inputs_are_keyed_on_content_not_path(prefect_harness, tmp_path):
 
 @pytest.mark.slow
 def test_changed_dataset_does_not_block_training(tmp_path, torch_one_thread):
-    from ragrasp.models.training import TrainConfig, load_checkpoint, synthetic_fixture, training_cache_key
+    from ragrasp.models.checkpoints import load_checkpoint
+    from ragrasp.models.data import training_cache_key
+    from ragrasp.models.train_config import TrainConfig
+    from ragrasp.testing.fixtures import synthetic_fixture
     from tasks.inputs import TrainData
     from tasks.learning import train
 

@@ -64,7 +64,8 @@ def test_train_task_publishes_a_progress_artifact(prefect_harness, tmp_path, tor
     from prefect import flow
     from prefect.artifacts import Artifact
 
-    from ragrasp.models.training import TrainConfig, training_cache_key
+    from ragrasp.models.data import training_cache_key
+    from ragrasp.models.train_config import TrainConfig
     from ragrasp.testing.fixtures import synthetic_fixture
     from tasks.bound import stage_tasks
     from tasks.inputs import TrainData

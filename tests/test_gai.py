@@ -12,16 +12,16 @@ import torch
 
 from ragrasp.dataset.store import list_shards, read_shard
 from ragrasp.gai.conditioning import SceneClouds, scene_features
-from ragrasp.gai.retrieve import GraspBank, retrieve
 from ragrasp.gai.origin import origin_markdown, origin_table
+from ragrasp.gai.retrieve import GraspBank, retrieve
 from ragrasp.gai.sampler import gai_candidates, gai_sample_to_store
-from ragrasp.models.completion import CompletionConfig, CompletionNet
 from ragrasp.models.generators import build_model, model_config
+from ragrasp.models.nets.completion import CompletionConfig, CompletionNet
 from ragrasp.models.sampling import parse_scene_id
-from ragrasp.models.training import synthetic_fixture
 from ragrasp.perception.store import read_views
 from ragrasp.retrieval.index import RetrievalIndex
 from ragrasp.sim.intervals import metric_intervals, object_bootstrap, paired_difference
+from ragrasp.testing.fixtures import synthetic_fixture
 
 SMALL = {"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,
          "encoder": {"out_dim": 16, "n_centres": (8, 4), "k_neighbours": (8, 4), "sa1_widths": (16,),

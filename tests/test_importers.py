@@ -11,18 +11,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ragrasp.dataset.exporters import dgb_scale_dir, export_dgb
-from ragrasp.dataset.importers import (
-    import_bodex,
-    import_dataset,
-    import_dexonomy,
-    import_dgb,
-    object_id_from_path,
-    read_bodex_file,
-    read_dexonomy_file,
-    read_dgb_file,
-    revalidate,
-    scale_from_tag,
-)
+from ragrasp.dataset.formats._common import object_id_from_path, scale_from_tag
+from ragrasp.dataset.formats.bodex import read_bodex_file
+from ragrasp.dataset.formats.dexonomy import read_dexonomy_file
+from ragrasp.dataset.formats.dgb import read_dgb_file
+from ragrasp.dataset.importers import import_bodex, import_dataset, import_dexonomy, import_dgb, revalidate
 from ragrasp.dataset.manifest import read_manifest
 from ragrasp.dataset.store import list_shards, read_shard
 from ragrasp.errors import GraspRecordError, ImportSourceError

@@ -61,7 +61,7 @@ def test_bound_tasks_keep_the_declared_cache_key(tmp_path, tiny_profile_yaml):
 def _inputs(root: Path) -> dict[str, tuple]:
     """(task, inputs) of the tasks whose positional lists became input models, with fixed values."""
     from ragrasp.gai.config import Stage2Config, Stage3Config
-    from ragrasp.models.training import TrainConfig
+    from ragrasp.models.train_config import TrainConfig
     from ragrasp.sim.protocol import EvalProtocol
     from tasks.inputs import SampleSpec, TrainData
 

@@ -9,11 +9,12 @@ import pytest
 import torch
 
 from ragrasp.dataset.store import list_shards, read_shard
-from ragrasp.models.completion import CompletionConfig, CompletionNet
 from ragrasp.models.evaluation import PER_TYPE_COLUMNS, evaluate_model, table3, table3_markdown, write_table3
 from ragrasp.models.generators import build_model, model_config
+from ragrasp.models.nets.completion import CompletionConfig, CompletionNet
 from ragrasp.models.sampling import load_scene_points, parse_scene_id, sample_to_store
-from ragrasp.models.training import TrainConfig, train_model
+from ragrasp.models.train_config import TrainConfig
+from ragrasp.models.training import train_model
 from ragrasp.perception.partial_cloud import PartialViews
 from ragrasp.perception.store import read_views, write_views
 from ragrasp.testing.fixtures import synthetic_fixture

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from ragrasp.dataset.schema import TYPE_NAMES
 from ragrasp.hand.kinematics import joint_limits
 from ragrasp.objects.asset import ConvexPart, ObjectAsset, Primitive
 from ragrasp.sim.evaluator import evaluate_grasp_set, lookup_from
@@ -15,9 +16,7 @@ from ragrasp.synthesis.qp import solve_contact_qp
 from ragrasp.synthesis.sdf import ConvexMeshSDF, ObjectSDF, PrimitiveSDF, sample_surface
 from ragrasp.synthesis.squeeze import ROW_SUM, contact_joint_torques, squeeze_delta
 from ragrasp.synthesis.synthesizer import STAGES, synthesize_scene
-from ragrasp.synthesis.templates import (
-    AUTHORED_TYPES, BODY_GROUPS, TYPE_CLASS, TYPE_NAMES, hand_frame_contacts, templates_for,
-)  # fmt: skip
+from ragrasp.synthesis.templates import AUTHORED_TYPES, BODY_GROUPS, TYPE_CLASS, hand_frame_contacts, templates_for
 from tests.shapes import box_asset, cylinder_asset
 
 POWER = (1, 11, 26)
@@ -461,10 +460,10 @@ def test_ledger_owns_counts_rejections_and_timings():
 
 
 def test_stage_list_matches_the_ledger_stages_and_rejects_with_reasons():
+    from ragrasp.sim.protocol import EvalProtocol
+    from ragrasp.synthesis.config import SynthesisConfig
     from ragrasp.synthesis.ledger import Rejection
     from ragrasp.synthesis.stages import CANDIDATE_STAGES, Candidate, SynthesisContext, contact_groups_stage
-    from ragrasp.sim.protocol import EvalProtocol
-    from ragrasp.synthesis.synthesizer import SynthesisConfig
 
     assert STAGES == ("fit", *(n for n, _ in CANDIDATE_STAGES), "evaluator")
     ctx = SynthesisContext.build(CUBE, SynthesisConfig(), EvalProtocol(), seed=0)

@@ -9,18 +9,11 @@ import pytest
 import torch
 
 from ragrasp.errors import ConfigError
+from ragrasp.models.checkpoints import load_checkpoint, load_model
+from ragrasp.models.data import TrajectoryDataset, batch_indices, split_scenes, training_cache_key
 from ragrasp.models.generators import GraspFlowModel
-from ragrasp.models.training import (
-    TrainConfig,
-    TrajectoryDataset,
-    batch_indices,
-    load_checkpoint,
-    list_snapshots,
-    load_model,
-    split_scenes,
-    train_model,
-    training_cache_key,
-)
+from ragrasp.models.train_config import TrainConfig
+from ragrasp.models.training import list_snapshots, train_model
 from ragrasp.perception.store import read_views
 from ragrasp.testing.fixtures import synthetic_fixture
 

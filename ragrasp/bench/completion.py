@@ -44,16 +44,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ragrasp.models.completion import (
-    CompletionConfig,
-    CompletionNet,
-    CompletionTrainConfig,
-    chamfer_distance,
-    complete_points,
-    save_completion_checkpoint,
-    train_completion,
-)
+from ragrasp.models.checkpoints import save_completion_checkpoint
+from ragrasp.models.completion import CompletionTrainConfig, train_completion
 from ragrasp.models.contrastive import ContrastiveConfig, train_contrastive
+from ragrasp.models.nets.completion import CompletionConfig, CompletionNet, chamfer_distance, complete_points
 from ragrasp.models.nets.encoder import (
     EncoderConfig,
     ObjectEncoder,

@@ -5,7 +5,7 @@ latents per (object, type), the exact flow inverse (bisection + Newton per Moebi
 log-likelihood, the top-``keep`` ranking and the heads on the kept grasps -- and reports candidate
 grasps per second (every one of the ``n`` candidates is a full inverse pass with a likelihood, so
 this is the rate the issue asks for), plus the kept grasps per second. The network is the ``demo``
-preset's architecture (12 layers, K = 16; `ragrasp.models.train_config.PRESETS`) with its flow
+preset's architecture (12 layers, K = 16; `ragrasp.models.train_settings.PRESETS`) with its flow
 re-drawn far from the identity (`ConditionalSO3R3Flow.perturb_`), since an untrained flow is
 nearly the identity and its inverse would be artificially easy; weights do not change the cost.
 The spec's full-size flow (24 layers, K = 32, default encoder) is timed as well for reference.
@@ -90,7 +90,8 @@ def worst(errors: list[torch.Tensor]) -> tuple[float, int]:
 
 def train_small(preset: str, iters: int, batch: int, seed: int, workdir: Path):
     """A model of the preset's architecture trained briefly on the synthetic store: (model, clouds, types)."""
-    from ragrasp.models.training import load_model, train_model
+    from ragrasp.models.checkpoints import load_model
+    from ragrasp.models.training import train_model
     from ragrasp.perception.store import read_views
     from ragrasp.testing.fixtures import synthetic_fixture
 

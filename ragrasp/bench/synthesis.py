@@ -40,12 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ragrasp.dataset.schema import TYPE_NAMES
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.objects.library import build_object_set
 from ragrasp.synthesis.config import SynthesisConfig
 from ragrasp.synthesis.funnel import funnel, funnel_markdown
 from ragrasp.synthesis.synthesizer import STAGES, synthesize_scene
-from ragrasp.synthesis.templates import DEFAULT_TYPES, TYPE_NAMES
+from ragrasp.synthesis.templates import DEFAULT_TYPES
 from ragrasp.synthesis.yield_report import SceneYield, overlap_counts, overlap_markdown
 
 _OBJECTS = None

@@ -49,12 +49,7 @@ import numpy as np
 
 from ragrasp.dataset.formats import FORMATS as FORMAT_TABLE
 from ragrasp.dataset.formats import format_for
-from ragrasp.dataset.formats._common import (  # noqa: F401 - re-exported for callers of the old module
-    ConvertedFile, bodex_to_dgb, object_id_from_path, scale_from_tag, to_object_frame,
-)
-from ragrasp.dataset.formats.bodex import read_bodex_file  # noqa: F401 - re-exported
-from ragrasp.dataset.formats.dexonomy import read_dexonomy_file  # noqa: F401 - re-exported
-from ragrasp.dataset.formats.dgb import read_dgb_file  # noqa: F401 - re-exported
+from ragrasp.dataset.formats._common import ConvertedFile
 from ragrasp.dataset.manifest import build_manifest
 from ragrasp.dataset.object_match import check_scenes
 from ragrasp.dataset.schema import UNTYPED
@@ -341,8 +336,5 @@ def revalidate(
     return revalidate_grasps(grasps, lookup, flags, n, seed, protocol=protocol, workers=workers, verbose=verbose)
 
 
-__all__ = [
-    "FORMATS", "LIMIT_TOL", "ConvertedFile", "ImportReport", "RecordFormatError", "RejectedRecord", "Revalidation",
-    "bodex_to_dgb", "import_bodex", "import_dataset", "import_dexonomy", "import_dgb", "ingest", "object_id_from_path",
-    "read_bodex_file", "read_dexonomy_file", "read_dgb_file", "revalidate", "scale_from_tag", "to_object_frame",
-]  # fmt: skip
+__all__ = ["FORMATS", "LIMIT_TOL", "ImportReport", "RejectedRecord", "import_bodex", "import_dataset", "import_dexonomy",
+           "import_dgb", "ingest", "revalidate"]  # fmt: skip

@@ -20,7 +20,8 @@ import torch
 
 from ragrasp.atomic import write_text
 from ragrasp.gai.config import CompletionStageConfig
-from ragrasp.models.completion import CompletionConfig, CompletionNet, CompletionTrainConfig, train_completion
+from ragrasp.models.completion import CompletionTrainConfig, train_completion
+from ragrasp.models.nets.completion import CompletionConfig, CompletionNet
 from ragrasp.models.pairs import sample_complete_surface
 from ragrasp.perception.partial_cloud import derive_seed
 from ragrasp.perception.resample import resample

@@ -141,7 +141,8 @@ def stage3_settings(run: TrainedRun) -> Stage3Settings:
     """The run's own Stage III settings, read from its GAI samples store (``gai/samples_gai``; every shard
     records ``n_retr``, ``fill``, ``jitter``, ``n_candidates`` and ``keep``: `ragrasp.gai.sampler`). A run
     without Stage III samples gets `Stage3Config`'s defaults, and ``source`` says so."""
-    from ragrasp.dataset.store import list_shards, open_shard, shard_dir
+    from ragrasp.dataset.store import list_shards, shard_dir
+    from ragrasp.dataset.zarr_io import open_shard
     from ragrasp.errors import StoreError
 
     root = run.run_dir / STAGE3_SAMPLES

@@ -31,40 +31,17 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from ragrasp.models.checkpoints import (
-    COMPLETION_CHECKPOINT_VERSION as CHECKPOINT_VERSION,
-    completion_checkpoint_header,
-    load_completion_checkpoint,
-    read_completion_state,
-    save_completion_checkpoint,
-)
+from ragrasp.models.checkpoints import completion_checkpoint_header, read_completion_state
 from ragrasp.models.fit import FitConfig, TrainResult, fit
-from ragrasp.models.nets.completion import (
-    CompletionConfig,
-    CompletionNet,
-    CompletionOutput,
-    chamfer_distance,
-    complete_points,
-    nearest_sq_dist,
-)
+from ragrasp.models.nets.completion import CompletionConfig, CompletionNet
 from ragrasp.models.pairs import CompletionPairs, PairConfig, build_pairs_for
 from ragrasp.validation import Versioned
 
 __all__ = [
-    "CHECKPOINT_VERSION",
     "CompletionBatch",
     "CompletionBatches",
-    "CompletionConfig",
-    "CompletionNet",
-    "CompletionOutput",
     "CompletionRunConfig",
     "CompletionTrainConfig",
-    "TrainResult",
-    "chamfer_distance",
-    "complete_points",
-    "load_completion_checkpoint",
-    "nearest_sq_dist",
-    "save_completion_checkpoint",
     "train_completion",
     "train_completion_model",
 ]

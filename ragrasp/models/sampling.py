@@ -66,7 +66,7 @@ def resolve_model(model: GraspGenerator | str | os.PathLike, n_points: int | Non
     """(model, n_points, tag) from a model or a checkpoint path (n_points from its TrainConfig)."""
     if isinstance(model, GraspGenerator):
         return model, int(n_points or 1024), model.cfg.version_hash()
-    from ragrasp.models.training import load_model
+    from ragrasp.models.checkpoints import load_model
 
     net, cfg = load_model(model)
     return net, int(n_points or cfg.n_points), cfg.version_hash()

@@ -28,7 +28,7 @@ from ragrasp.models.generators.config import ModelConfig, NFlowConfig, model_con
 from ragrasp.models.train_settings import PRESETS, PresetName, TrainOverrides, TrainSettings
 from ragrasp.validation import deep_merge, validate_config
 
-__all__ = ["PRESETS", "PresetName", "TrainConfig", "TrainOverrides"]
+__all__ = ["TrainConfig"]
 
 
 class TrainConfig(TrainSettings):

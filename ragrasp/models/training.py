@@ -15,9 +15,6 @@ iterations and at the end an immutable copy is kept as ``<out_dir>/snapshots/ste
 (`list_snapshots`; each loads with `load_model`), e.g. for likelihood-vs-iteration curves; a resumed
 run leaves the same snapshots as an uninterrupted one. Loss curves go to ``losses.parquet`` (one
 row per iteration, plus validation rows) and ``losses.png``.
-
-This module also re-exports the names that used to live here (`TrainConfig`, `split_scenes`,
-`load_model`, ...), so old imports keep working.
 """
 
 from __future__ import annotations
@@ -32,45 +29,17 @@ import torch
 
 from ragrasp.atomic import write_text
 from ragrasp.models import fit as _fit
-from ragrasp.models.checkpoints import (
-    CHECKPOINT_NAME,
-    CHECKPOINT_VERSION,
-    grasp_checkpoint_header,
-    load_checkpoint,
-    load_model,
-    train_config_of,
-)
-from ragrasp.models.curves import LOSSES_NAME, PLOT_NAME, write_curves
-from ragrasp.models.data import (
-    GraspBatches,
-    TrajectoryDataset,
-    batch_indices,
-    split_scenes,
-    training_cache_key,
-    views_reader,
-)
+from ragrasp.models.checkpoints import CHECKPOINT_NAME, grasp_checkpoint_header, load_checkpoint, train_config_of
+from ragrasp.models.curves import LOSSES_NAME, write_curves
+from ragrasp.models.data import GraspBatches, TrajectoryDataset, split_scenes, views_reader
 from ragrasp.models.generators import build_model
-from ragrasp.models.train_config import PRESETS, TrainConfig
+from ragrasp.models.train_config import TrainConfig
 
 __all__ = [
-    "CHECKPOINT_NAME",
-    "CHECKPOINT_VERSION",
-    "LOSSES_NAME",
-    "PLOT_NAME",
-    "PRESETS",
     "SNAPSHOT_DIR",
-    "TrainConfig",
-    "TrajectoryDataset",
-    "batch_indices",
     "list_snapshots",
-    "load_checkpoint",
-    "load_model",
     "snapshot_path",
-    "split_scenes",
-    "synthetic_fixture",
     "train_model",
-    "training_cache_key",
-    "write_curves",
 ]
 
 SNAPSHOT_DIR = "snapshots"
@@ -88,14 +57,6 @@ def list_snapshots(out_dir: str | os.PathLike) -> list[tuple[int, Path]]:
     resumed run writes the same ones as an uninterrupted run (the stop of ``stop_after`` is not a
     snapshot unless it falls on one of those steps)."""
     return _fit.list_snapshots(Path(out_dir) / SNAPSHOT_DIR)
-
-
-def __getattr__(name: str):
-    if name == "synthetic_fixture":  # moved to ragrasp.testing (imported lazily: tests only)
-        from ragrasp.testing.fixtures import synthetic_fixture
-
-        return synthetic_fixture
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def train_model(

@@ -18,14 +18,14 @@ from ragrasp.errors import ConfigError, ObjectError, UnknownObjectError
 from ragrasp.objects.asset import ObjectAsset, scene_id
 from ragrasp.objects.config import ObjectSetConfig, ObjectSource
 from ragrasp.objects.decompose import STATUS_COACD, STATUS_HULL, collision_parts
-from ragrasp.objects.manifest import asset_row, bad_row, manifest_table, read_manifest, write_manifest
+from ragrasp.objects.manifest import asset_row, bad_row, manifest_table
 from ragrasp.objects.mesh_folder import mesh_folder_objects
 from ragrasp.objects.normalize import BadObject, RawObject, normalize_object
 from ragrasp.objects.procedural import procedural_objects
 from ragrasp.objects.ids import check_unique_ids
 from ragrasp.objects.pybullet_set import pybullet_data_meshes, random_urdf_objects
 
-__all__ = ["ObjectSet", "build_object_set", "raw_objects", "read_manifest", "write_manifest"]
+__all__ = ["ObjectSet", "build_object_set", "raw_objects"]
 
 log = logging.getLogger(__name__)
 

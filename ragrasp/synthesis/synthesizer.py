@@ -41,15 +41,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyarrow as pa
 
+from ragrasp.dataset.schema import TYPE_NAMES
 from ragrasp.objects.asset import ObjectAsset
 from ragrasp.sim.grasp_set import GraspSet
 from ragrasp.sim.protocol import EvalProtocol
 from ragrasp.synthesis.config import SynthesisConfig
-from ragrasp.synthesis.ledger import REJECTION_COLUMNS, Ledger
+from ragrasp.synthesis.ledger import Ledger
 from ragrasp.synthesis.stages import CANDIDATE_STAGES, Candidate, SynthesisContext, evaluate_candidates, fit_candidates
-from ragrasp.synthesis.templates import DEFAULT_TYPES, TYPE_NAMES, templates_for
+from ragrasp.synthesis.templates import DEFAULT_TYPES, templates_for
 
-__all__ = ["REJECTION_COLUMNS", "STAGES", "SynthesisConfig", "SynthesisResult", "synthesize_scene", "type_name"]
+__all__ = ["STAGES", "SynthesisResult", "synthesize_scene", "type_name"]
 
 STAGES: tuple[str, ...] = ("fit", *(name for name, _ in CANDIDATE_STAGES), "evaluator")
 

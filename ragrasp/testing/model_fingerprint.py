@@ -17,8 +17,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ragrasp.models.checkpoints import load_checkpoint, load_model
 from ragrasp.models.nets.heads import pose_to_rt
-from ragrasp.models.training import TrainConfig, load_checkpoint, load_model, synthetic_fixture, train_model
+from ragrasp.models.train_config import TrainConfig
+from ragrasp.models.training import train_model
+from ragrasp.testing.fixtures import synthetic_fixture
 
 TINY = dict(batch_size=8, n_points=64, val_every=3, val_batches=1, ckpt_every=4,
             model={"flow_layers": 2, "flow_K": 4, "flow_hidden": 16, "head_hidden": 16, "type_dim": 8,
