@@ -10,17 +10,15 @@ plan for the held-out scenes is sampled with GAI under the same 100-candidate bu
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from prefect import flow
 
-from flows.api import start
 from flows.collect import Stage1Outputs, sample_spec
+from flows.entry import entry_flow, run_cli
 from flows.gai import stage1_stage, stage3_stage, trained_run
 from flows.learning import COMP_METHOD, LearningRun
 from flows.progress import gather
-from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.das import SelectorConfig
 from ragrasp.das.validate import can_validate
@@ -86,16 +84,8 @@ def stage2_das_run(profile: str = "tiny") -> dict:
     return summary or {}
 
 
-@flow(name="stage2-das", log_prints=True)
-def stage2_das(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
-    """Deployment entry: `stage2_das_run` on the profile's execution runner."""
-    return run_stage(stage2_das_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+stage2_das = entry_flow(stage2_das_run, "stage2-das")
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description="RAGrasp Stage II: DAS and the type-conditioned evaluation")
-    ap.add_argument("--profile", default="tiny")
-    add_runner_args(ap)
-    a = ap.parse_args()
-    start("flows.das", a.profile)
-    stage2_das(a.profile, a.runner, a.dask_address)
+    run_cli("RAGrasp Stage II: DAS and the type-conditioned evaluation", stage2_das, prog="flows.das")

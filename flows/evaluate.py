@@ -6,14 +6,12 @@
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from prefect import flow
 
-from flows.api import start
+from flows.entry import entry_flow, run_cli
 from flows.progress import gather
-from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from tasks.bound import stage_tasks
 from tasks.evaluation import count_grasps, report_metrics
@@ -45,21 +43,8 @@ def evaluate_run(grasps: str, profile: str = "tiny", out_dir: str | None = None)
     return agg
 
 
-@flow(name="evaluate", log_prints=True)
-def evaluate(grasps: str, profile: str = "tiny", out_dir: str | None = None, runner: str | None = None,
-             dask_address: str | None = None) -> dict:  # fmt: skip
-    """Deployment entry: `evaluate_run` on the profile's execution runner (``runner`` /
-    ``dask_address`` override it)."""
-    return run_stage(evaluate_run, load_profile(profile), grasps, profile, out_dir, runner=runner,
-                     dask_address=dask_address)  # fmt: skip
+evaluate = entry_flow(evaluate_run, "evaluate")
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description="Evaluate a grasp file against a profile's object set")
-    ap.add_argument("--grasps", required=True)
-    ap.add_argument("--profile", default="tiny")
-    ap.add_argument("--out-dir", default=None)
-    add_runner_args(ap)
-    a = ap.parse_args()
-    start("flows.evaluate", a.profile)
-    evaluate(a.grasps, a.profile, a.out_dir, a.runner, a.dask_address)
+    run_cli("Evaluate a grasp file against a profile's object set", evaluate, prog="flows.evaluate")

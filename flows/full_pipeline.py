@@ -15,14 +15,13 @@ Stage II runs after Stage III because its oracle row reads Stage III's type-unco
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import sys
 from pathlib import Path
 
 from prefect import flow
 
-from flows.api import start
+from flows.entry import entry_flow, run_cli
 from flows.evaluate import evaluate_stage
 from flows.das import stage2_stage
 from flows.gai import stage1_stage, stage3_stage
@@ -30,7 +29,6 @@ from ragrasp.gai.ablation import GAI
 from flows.learning import COMP_METHOD, finish_learning, start_learning
 from flows.perception import chunks, submit_views
 from flows.progress import gather
-from flows.runners import add_runner_args, run_stage
 from flows.stage0 import builds_dataset, dataset_stage
 from ragrasp.config import load_profile
 from tasks.bound import stage_tasks
@@ -102,23 +100,15 @@ def full_pipeline_run(profile: str = "tiny") -> dict:
     return summary
 
 
-@flow(name="full-pipeline", log_prints=True)
-def full_pipeline(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
-    """Deployment entry: `full_pipeline_run` on the profile's execution runner (``runner`` /
-    ``dask_address`` override it, as ``--runner`` / ``--dask-address`` do on the command line)."""
-    return run_stage(full_pipeline_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+full_pipeline = entry_flow(full_pipeline_run, "full-pipeline")
 
 
 def main(argv: list[str] | None = None) -> int:
     """`python -m flows.full_pipeline`: a bad profile fails with one line and exit 2 before Prefect starts;
     then the API (`flows.api.ensure_api`: a temporary server with a start-up wait that survives a busy
     machine, unless PREFECT_API_URL names one), then the flow."""
-    ap = argparse.ArgumentParser(description="Run every ragrasp stage for one profile")
-    ap.add_argument("--profile", default="tiny", help="built-in profile name (tiny, gai, demo, full) or a path to a .yaml file")
-    add_runner_args(ap)
-    a = ap.parse_args(argv)
-    start("flows.full_pipeline", a.profile)
-    full_pipeline(a.profile, a.runner, a.dask_address)
+    run_cli("Run every ragrasp stage for one profile", full_pipeline, argv, prog="flows.full_pipeline",
+            helps={"profile": "built-in profile name (tiny, gai, demo, full) or a path to a .yaml file"})  # fmt: skip
     return 0
 
 

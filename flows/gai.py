@@ -13,18 +13,16 @@ the +Comp nflow and its completion network. With ``flywheel.enabled``, Stage III
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from prefect import flow
 
-from flows.api import start
 from flows.collect import Stage1Outputs, collect_stage, gai_dir, sample_spec
+from flows.entry import entry_flow, run_cli
 from flows.flywheel import finish_round1, flywheel_stage, start_round1
 from flows.learning import COMP_METHOD, LearningRun, learning_stage, training_views
 from flows.perception import submit_views
 from flows.progress import gather
-from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.gai.ablation import BASE, BASE_COMP, GAI, GAI1, GT_RET
 from ragrasp.models.training import list_snapshots
@@ -166,30 +164,12 @@ def stage3_sample_run(profile: str = "tiny", objects: str | None = None, evaluat
     return summary
 
 
-@flow(name="stage1-collect", log_prints=True)
-def stage1_collect(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
-    """Deployment entry: `stage1_collect_run` on the profile's execution runner."""
-    return run_stage(stage1_collect_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
-
-
-@flow(name="stage3-sample", log_prints=True)
-def stage3_sample(profile: str = "tiny", objects: str | None = None, evaluate: bool = True, runner: str | None = None,
-                  dask_address: str | None = None) -> dict:  # fmt: skip
-    """Deployment entry: `stage3_sample_run` on the profile's execution runner."""
-    return run_stage(stage3_sample_run, load_profile(profile), profile, objects, evaluate, runner=runner,
-                     dask_address=dask_address)  # fmt: skip
+stage1_collect = entry_flow(stage1_collect_run, "stage1-collect")
+stage3_sample = entry_flow(stage3_sample_run, "stage3-sample")
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description="RAGrasp Stage I (collect) or Stage III (GAI sampling + ablation)")
-    ap.add_argument("stage", choices=("stage1", "stage3"))
-    ap.add_argument("--profile", default="tiny")
-    ap.add_argument("--objects", default=None, help="stage3: sample this profile's object set instead of held-out scenes")
-    ap.add_argument("--no-evaluate", action="store_true", help="stage3 --objects: sample only")
-    add_runner_args(ap)
-    a = ap.parse_args()
-    start("flows.gai", a.profile, a.objects)
-    if a.stage == "stage1":
-        stage1_collect(a.profile, a.runner, a.dask_address)
-    else:
-        stage3_sample(a.profile, a.objects, not a.no_evaluate, a.runner, a.dask_address)
+    run_cli("RAGrasp Stage I (collect) or Stage III (GAI sampling + ablation)",
+            {"stage1": stage1_collect, "stage3": stage3_sample}, prog="flows.gai", profiles=("profile", "objects"),
+            helps={"objects": "stage3: sample this profile's object set instead of held-out scenes",
+                   "evaluate": "stage3 --objects: sample only"})  # fmt: skip

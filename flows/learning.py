@@ -5,7 +5,6 @@
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,10 +12,9 @@ from pathlib import Path
 from prefect import flow
 from prefect.futures import PrefectFuture, as_completed
 
-from flows.api import start
+from flows.entry import entry_flow, run_cli
 from flows.perception import submit_views
 from flows.progress import gather
-from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from ragrasp.dataset.store import list_shards
 from ragrasp.models.train_config import TrainConfig
@@ -135,16 +133,8 @@ def train_models_run(profile: str = "tiny") -> str | None:
     return str(run.table3) if run and run.table3 else None
 
 
-@flow(name="train-models", log_prints=True)
-def train_models(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> str | None:
-    """Deployment entry: `train_models_run` (views, then training) on the profile's execution runner."""
-    return run_stage(train_models_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+train_models = entry_flow(train_models_run, "train-models")
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description="Train and evaluate the profile's grasp models")
-    ap.add_argument("--profile", default="tiny")
-    add_runner_args(ap)
-    a = ap.parse_args()
-    start("flows.learning", a.profile)
-    train_models(a.profile, a.runner, a.dask_address)
+    run_cli("Train and evaluate the profile's grasp models", train_models, prog="flows.learning")

@@ -11,13 +11,11 @@
 
 from __future__ import annotations
 
-import argparse
 
 from prefect import flow
 
-from flows.api import start
+from flows.entry import entry_flow, run_cli
 from flows.progress import gather
-from flows.runners import add_runner_args, run_stage
 from ragrasp.config import Profile, load_profile
 from tasks.bound import stage_tasks
 from tasks.dataset_import import import_task, report_validation
@@ -57,7 +55,7 @@ def synthesis_stage(prof: Profile, scene_ids: list[str]) -> dict:
 
 
 @flow(name="stage0-synthesize-run", log_prints=True)
-def stage0_run(profile: str) -> dict:
+def stage0_run(profile: str = "tiny") -> dict:
     prof = load_profile(profile)
     _, scene_ids = stage_tasks(prof.root).build_objects(prof.objects, prof.run_dir / "objects_manifest.parquet")
     summary = dataset_stage(prof, scene_ids)
@@ -65,16 +63,8 @@ def stage0_run(profile: str) -> dict:
     return summary
 
 
-@flow(name="stage0-synthesize", log_prints=True)
-def stage0_synthesize(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
-    """Deployment entry: `stage0_run` as a sub-flow on the profile's execution runner."""
-    return run_stage(stage0_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+stage0_synthesize = entry_flow(stage0_run, "stage0-synthesize")
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description="Stage 0: synthesize (or import + validate) the training grasps")
-    ap.add_argument("--profile", default="tiny")
-    add_runner_args(ap)
-    a = ap.parse_args()
-    start("flows.stage0", a.profile)
-    stage0_synthesize(a.profile, a.runner, a.dask_address)
+    run_cli("Stage 0: synthesize (or import + validate) the training grasps", stage0_synthesize, prog="flows.stage0")

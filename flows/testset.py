@@ -20,14 +20,13 @@ from pathlib import Path
 
 from prefect import flow
 
-from flows.api import start
 from flows.collect import sample_spec
+from flows.entry import entry_flow, run_cli
 from flows.flywheel import round1_models
 from flows.gai import stage1_stage, trained_run
 from flows.learning import COMP_METHOD
 from flows.perception import chunks
 from flows.progress import gather
-from flows.runners import add_runner_args, run_stage
 from ragrasp.atomic import write_text
 from ragrasp.config import Profile, load_profile
 from ragrasp.das import SelectorConfig
@@ -130,18 +129,14 @@ def testset_run(profile: str = "tiny") -> dict:
     return testset_stage(prof)
 
 
-@flow(name="testset", log_prints=True)
-def testset(profile: str = "tiny", runner: str | None = None, dask_address: str | None = None) -> dict:
-    """Deployment-style entry: `testset_run` on the profile's execution runner."""
-    return run_stage(testset_run, load_profile(profile), profile, runner=runner, dask_address=dask_address)
+testset = entry_flow(testset_run, "testset")
+
+
+def _out_arg(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--out", required=True, help="JSON file: the result paths of every row and selector")
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description="A finished run's rows and selectors on the profile's test set")
-    ap.add_argument("--profile", default="tiny")
-    ap.add_argument("--out", required=True, help="JSON file: the result paths of every row and selector")
-    add_runner_args(ap)
-    a = ap.parse_args()
-    start("flows.testset", a.profile)
-    summary = testset(a.profile, a.runner, a.dask_address)
+    a, summary = run_cli("A finished run's rows and selectors on the profile's test set", testset, prog="flows.testset",
+                         extra=_out_arg)  # fmt: skip
     write_text(json.dumps(summary, indent=1) + "\n", Path(a.out))
