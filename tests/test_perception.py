@@ -23,7 +23,7 @@ from ragrasp.perception import backends as be_mod
 from ragrasp.perception import partial_cloud as pc_mod
 from ragrasp.perception.backends import available_backends, make_backend
 from ragrasp.perception.cameras import bounding_sphere, sample_cameras
-from ragrasp.perception.partial_cloud import derive_seed, render_partial_views
+from ragrasp.perception.partial_cloud import render_partial_views
 from ragrasp.perception.resample import center_points, resample, sample_view
 from ragrasp.perception.store import (
     ensure_views,
@@ -33,6 +33,7 @@ from ragrasp.perception.store import (
     scene_dir,
     write_views,
 )
+from ragrasp.seeds import derive_seed
 
 BACKENDS = available_backends()
 SCALES = (0.06, 0.12)

@@ -32,7 +32,7 @@ from ragrasp.dataset.shard import make_shard
 from ragrasp.dataset.store import is_complete, list_shards, read_shard, write_shard
 from ragrasp.gai.conditioning import SceneClouds
 from ragrasp.gai.config import Stage1Config
-from ragrasp.perception.partial_cloud import derive_seed
+from ragrasp.seeds import derive_seed
 from ragrasp.sim.grasp_set import GraspSet
 from ragrasp.synthesis.ledger import Ledger, Rejection
 from ragrasp.synthesis.stages import judge

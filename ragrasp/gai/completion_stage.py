@@ -23,9 +23,9 @@ from ragrasp.gai.config import CompletionStageConfig
 from ragrasp.models.completion import CompletionTrainConfig, train_completion
 from ragrasp.models.nets.completion import CompletionConfig, CompletionNet
 from ragrasp.models.pairs import sample_complete_surface
-from ragrasp.perception.partial_cloud import derive_seed
 from ragrasp.perception.resample import resample
 from ragrasp.perception.store import read_views
+from ragrasp.seeds import derive_seed
 
 __all__ = ["CHECKPOINT", "SCENES_FILE", "train_scene_completion"]
 

@@ -35,7 +35,7 @@ from ragrasp.gai.conditioning import SceneClouds
 from ragrasp.gai.retrieve import GraspBank, Retrieved, retrieve
 from ragrasp.models.nets.flow.so3 import exp_map
 from ragrasp.models.sampling import parse_scene_id, samples_shard
-from ragrasp.perception.partial_cloud import derive_seed
+from ragrasp.seeds import derive_seed
 
 __all__ = ["FILL_RULES", "Fill", "GaiReport", "gai_candidates", "gai_sample_to_store"]
 

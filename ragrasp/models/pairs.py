@@ -39,8 +39,9 @@ import trimesh
 from scipy.spatial import ConvexHull
 
 from ragrasp.objects.asset import ObjectAsset
-from ragrasp.perception.partial_cloud import derive_seed, render_partial_views
+from ragrasp.perception.partial_cloud import render_partial_views
 from ragrasp.perception.resample import resample
+from ragrasp.seeds import derive_seed
 
 __all__ = [
     "CompletionPairs",

@@ -31,7 +31,7 @@ from ragrasp.dataset.schema import type_folder
 from ragrasp.dataset.shard import ShardData, make_shard
 from ragrasp.dataset.store import is_complete, write_shard
 from ragrasp.models.generators import GraspGenerator
-from ragrasp.perception.partial_cloud import derive_seed
+from ragrasp.seeds import derive_seed
 
 __all__ = ["SampleReport", "load_scene_points", "parse_scene_id", "resolve_model", "sample_to_store", "samples_shard"]
 

@@ -16,7 +16,7 @@ from ragrasp.lazy import lazy_exports
 
 _WHERE = {
     "available_backends": "backends", "egl_available": "backends", "Camera": "cameras", "Intrinsics": "cameras",
-    "sample_cameras": "cameras", "PartialViews": "partial_cloud", "derive_seed": "partial_cloud",
+    "sample_cameras": "cameras", "PartialViews": "partial_cloud",
     "render_partial_views": "partial_cloud", "center_points": "resample",
     "sample_view": "resample", "ensure_views": "store", "is_complete": "store", "list_scenes": "store",
     "read_views": "store", "scene_dir": "store", "write_views": "store",

@@ -16,7 +16,6 @@ hit pixels agree on the selection). Only if even `MAX_GRID` gives fewer hits tha
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import time
 from dataclasses import dataclass, field
@@ -86,12 +85,6 @@ class PartialViews:
             Camera.from_extrinsic(e, Intrinsics.from_matrix(k, int(s[0]), int(s[1])))
             for e, k, s in zip(self.extrinsics, self.intrinsics, self.image_sizes)
         ]
-
-
-def derive_seed(base_seed: int, scene_id: str) -> int:
-    """A stable per-scene seed (63-bit) from a run seed and a scene id, independent of PYTHONHASHSEED."""
-    digest = hashlib.sha256(f"{int(base_seed)}:{scene_id}".encode()).digest()
-    return int.from_bytes(digest[:8], "little") >> 1
 
 
 def _cast_view(backend, camera: Camera, asset: ObjectAsset, n_points: int, grid: int):
