@@ -17,10 +17,10 @@ import pytest
 import trimesh
 
 from ragrasp.cli import main
-from ragrasp.hand.constants import JOINT_NAMES, POSE_DIM
-from ragrasp.hand.kinematics import joint_limits
-from ragrasp.objects.mesh_folder import load_mesh_parts
 from ragrasp.errors import ObjectError
+from ragrasp.hand.constants import JOINT_NAMES, POSE_DIM
+from ragrasp.hand.limits import joint_limits
+from ragrasp.objects.mesh_folder import load_mesh_parts
 from ragrasp.sim.grasp_set import GraspSet, save_grasp_set
 
 N = 3

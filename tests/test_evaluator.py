@@ -214,7 +214,7 @@ def test_bench_mixed_set_is_seeded_noise_on_heuristic_grasps():
     from types import SimpleNamespace
 
     from ragrasp.bench.evaluator import mixed_grasps
-    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.hand.limits import joint_limits
     from ragrasp.synthesis.heuristic import power_grasps
 
     objects = SimpleNamespace(assets=[CUBE])

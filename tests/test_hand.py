@@ -145,3 +145,16 @@ def test_model_compiles_to_xml_and_back():
     spec.compile()
     m2 = mujoco.MjModel.from_xml_string(spec.to_xml())
     assert m2.nu == 18 and m2.nq == 22
+
+
+def test_joint_limits_are_exactly_the_compiled_models_ranges():
+    """`ragrasp.hand.limits` reads the builder's range table instead of compiling the hand (no MuJoCo in
+    `ragrasp grasp`'s main process): the compiled model must carry exactly those ranges, in pose order."""
+    from ragrasp.hand.constants import PREFIX
+    from ragrasp.hand.kinematics import _hand_model
+
+    m = _hand_model()
+    compiled = np.array([m.joint(PREFIX + n).range for n in JOINT_NAMES])
+    lo, hi = joint_limits()
+    assert np.array_equal(compiled[:, 0], lo) and np.array_equal(compiled[:, 1], hi)
+    assert lo.dtype == hi.dtype == np.float64

@@ -44,7 +44,7 @@ def cube_peer_source(tmp_path: Path, n_far: int = 2) -> tuple[DatasetConfig, Obj
     g = {k: np.array(v) for k, v in FIXTURES["cube_power"].items() if k != "object"}
     shift = np.r_[0.5, 0.0, 0.0, np.zeros(26)]
     poses = {k: np.stack([v] + [v + shift] * n_far) for k, v in g.items()}
-    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.hand.limits import joint_limits
 
     lo, hi = joint_limits()
     for k in ("pregrasp", "grasp"):

@@ -21,7 +21,7 @@ from ragrasp.dataset.store import list_shards, read_shard
 from ragrasp.errors import GraspRecordError, ImportSourceError
 from ragrasp.hand.constants import DGB_JOINT_NAMES, JOINT_NAMES, PALM_OFFSET
 from ragrasp.hand.constants import DGB_JOINT_SIGNS
-from ragrasp.hand.kinematics import joint_limits
+from ragrasp.hand.limits import joint_limits
 from ragrasp.hand.pose import from_dgb_pose, to_dgb_pose
 from ragrasp.sim.evaluator import lookup_from
 from ragrasp.sim.grasp_set import GraspSet

@@ -16,7 +16,7 @@ from ragrasp.dataset.shard import make_shard
 from ragrasp.dataset.store import list_shards, read_shard, write_shard
 from ragrasp.dataset.verdicts import evaluate_store
 from ragrasp.errors import ImportSourceError, StoreError
-from ragrasp.hand.kinematics import joint_limits
+from ragrasp.hand.limits import joint_limits
 from ragrasp.hand.pose import to_dgb_pose
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.sim.evaluator import lookup_from

@@ -12,7 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ragrasp.hand.kinematics import joint_limits  # noqa: E402
+from ragrasp.hand.limits import joint_limits  # noqa: E402
 from ragrasp.sim.protocol import EvalProtocol  # noqa: E402
 from ragrasp.sim.render import DEFAULT_VIEWS, drop_unused_textures, render_grasp  # noqa: E402
 from ragrasp.sim.scene import GraspScene, build_scene_spec  # noqa: E402

@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from ragrasp.dataset.schema import TYPE_NAMES
-from ragrasp.hand.kinematics import joint_limits
+from ragrasp.hand.limits import joint_limits
 from ragrasp.objects.asset import ConvexPart, ObjectAsset, Primitive
 from ragrasp.sim.evaluator import evaluate_grasp_set, lookup_from
 from ragrasp.sim.scene import GraspScene

@@ -23,7 +23,7 @@ from collections import Counter
 import mujoco
 import numpy as np
 
-from ragrasp.hand.kinematics import joint_limits
+from ragrasp.hand.limits import joint_limits
 from ragrasp.objects.config import ObjectSetConfig
 from ragrasp.objects.library import build_object_set
 from ragrasp.sim.evaluator import evaluate_grasp_set, worker_pool

@@ -148,7 +148,7 @@ class _Collector:
 
 def _limits(cf: ConvertedFile, clip: bool, tol: float) -> tuple[list[str | None], np.ndarray]:
     """Per record: None if inside the limits (+- tol), else what is out; and which got clipped."""
-    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.hand.limits import joint_limits
 
     lo, hi = joint_limits()
     out: list[str | None] = []

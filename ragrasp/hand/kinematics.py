@@ -10,6 +10,7 @@ import numpy as np
 
 from ragrasp.hand.builder import HAND_BASE, hand_only_spec
 from ragrasp.hand.constants import FINGERTIP_SITES, HAND_BODIES, JOINT_NAMES, PREFIX
+from ragrasp.hand.limits import joint_limits
 from ragrasp.hand.pose import validate_poses
 
 
@@ -25,13 +26,6 @@ class HandKinematics:
 @lru_cache(maxsize=1)
 def _hand_model() -> mujoco.MjModel:
     return hand_only_spec().compile()
-
-
-def joint_limits() -> tuple[np.ndarray, np.ndarray]:
-    """(lower, upper) joint limits [rad] of the 22 joints, pose order."""
-    m = _hand_model()
-    rng = np.array([m.joint(PREFIX + n).range for n in JOINT_NAMES])
-    return rng[:, 0].copy(), rng[:, 1].copy()
 
 
 def forward_kinematics(poses: np.ndarray) -> HandKinematics:

@@ -80,10 +80,10 @@ def load_trained(run: TrainedRun) -> LoadedRun:
 
 
 def _warm_up() -> None:
-    """Pay one-off lazy costs at load time, not per object: the heads' joint limits compile the hand
-    model once. (The models broadcast shapes with numpy, not `torch.broadcast_shapes`, whose first
+    """Pay one-off lazy costs at load time, not per object: the heads' joint limits (`ragrasp.hand.limits`,
+    read from the hand's range table: this process compiles no hand model). (The models broadcast shapes with numpy, not `torch.broadcast_shapes`, whose first
     call imports sympy: 0.7 s of every `ragrasp grasp`; `tests/test_lazy_imports.py` checks.)"""
-    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.hand.limits import joint_limits
 
     joint_limits()
 

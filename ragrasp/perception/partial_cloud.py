@@ -24,7 +24,6 @@ import numpy as np
 
 from ragrasp.errors import ObjectError
 from ragrasp.objects.asset import ObjectAsset
-from ragrasp.perception.backends import AUTO_FALLBACK, make_backend
 from ragrasp.perception.cameras import (
     DEFAULT_GRID,
     MAX_GRID,
@@ -136,6 +135,8 @@ def render_partial_views(
         except ObjectError:
             raise
         except Exception as exc:  # noqa: BLE001 - a GL failure mid-render: redo all views without GL
+            from ragrasp.perception.backends import AUTO_FALLBACK
+
             log.warning("EGL rendering failed for %s (%s: %s); re-rendering with %s",
                         asset.scene_id, type(exc).__name__, exc, AUTO_FALLBACK)
             return _render(asset, n_views, n_points, seed, AUTO_FALLBACK, grid)
@@ -143,6 +144,10 @@ def render_partial_views(
 
 
 def _render(asset, n_views, n_points, seed, backend, grid) -> PartialViews:
+    # the renderers (MuJoCo, OpenGL, embree) load here, not with the module: readers of stored views
+    # (`perception.store.read_views`, `ragrasp grasp`'s main process) need PartialViews, not a renderer
+    from ragrasp.perception.backends import make_backend
+
     cameras = sample_cameras(asset, n_views, seed, grid=grid)
     _, sub_seqs = view_seed_sequences(seed, n_views)
     points = np.empty((n_views, n_points, 3), dtype=np.float32)

@@ -153,8 +153,8 @@ def _load_file(path: Path, default_ids: str | None) -> GraspSet:
 
 def _check_file_poses(path: Path, cols: dict[str, np.ndarray], rec: np.ndarray | None) -> None:
     """Near-zero/non-unit quaternions and joints far outside the limits, named by record and field."""
-    from ragrasp.hand.kinematics import joint_limits
     from ragrasp.hand.constants import JOINT_NAMES
+    from ragrasp.hand.limits import joint_limits
 
     lo, hi = joint_limits()
     name = lambda i: repr(str(rec[i])) if rec is not None else f"at row {i}"  # noqa: E731

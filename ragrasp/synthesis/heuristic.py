@@ -16,7 +16,7 @@ import numpy as np
 
 from ragrasp.hand.builder import HAND_BASE, add_floating_hand
 from ragrasp.hand.constants import JOINT_NAMES, PREFIX
-from ragrasp.hand.kinematics import joint_limits
+from ragrasp.hand.limits import joint_limits
 from ragrasp.hand.pose import joints_to_ctrl, rotation_facing
 from ragrasp.objects.asset import ObjectAsset
 from ragrasp.sim.grasp_set import GraspSet

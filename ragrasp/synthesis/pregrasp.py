@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ragrasp.hand.kinematics import joint_limits
+from ragrasp.hand.limits import joint_limits
 from ragrasp.synthesis.config import PregraspConfig
 from ragrasp.synthesis.refine import SynthesisScene
 

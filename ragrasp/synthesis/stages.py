@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pyarrow as pa
 
-from ragrasp.hand.kinematics import joint_limits
+from ragrasp.hand.limits import joint_limits
 from ragrasp.objects.asset import ObjectAsset
 from ragrasp.sim.evaluator import evaluate_grasp_set, lookup_from
 from ragrasp.sim.grasp_set import GraspSet

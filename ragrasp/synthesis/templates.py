@@ -378,7 +378,7 @@ def author_preshape(q0: np.ndarray, contacts: tuple[TemplateContact, ...], kind:
     from scipy.optimize import least_squares
     from scipy.spatial.transform import Rotation
 
-    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.hand.limits import joint_limits
     from ragrasp.objects.asset import Primitive
     from ragrasp.synthesis.sdf import PrimitiveSDF
 

@@ -36,7 +36,7 @@ def synthetic_fixture(
     """
     from ragrasp.dataset.shard import make_shard
     from ragrasp.dataset.store import write_shard
-    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.hand.limits import joint_limits
     from ragrasp.perception.partial_cloud import PartialViews
     from ragrasp.perception.store import write_views
 

@@ -145,7 +145,7 @@ class PoseHeads(nn.Module):
 
     def _joint_limits(self, like: Tensor) -> tuple[Tensor, Tensor]:
         if self._limits is None:
-            from ragrasp.hand.kinematics import joint_limits  # compiles the hand model once
+            from ragrasp.hand.limits import joint_limits
 
             lo, hi = joint_limits()
             self._limits = (torch.as_tensor(lo), torch.as_tensor(hi))
