@@ -55,3 +55,14 @@ def test_every_exported_name_resolves_to_its_module_object(package):
         assert name in dir(pkg)
     with pytest.raises(AttributeError, match="no attribute 'not_a_name'"):
         pkg.not_a_name  # noqa: B018
+
+
+def test_loading_a_run_and_reading_views_import_no_renderer():
+    """What `ragrasp grasp`'s main process runs (the companion renders): the models, GAI sampling, stored
+    views and the heads' joint limits. They imported MuJoCo and OpenGL for a seed hash
+    (`perception.partial_cloud.derive_seed`) and for joint limits (a compiled hand model)."""
+    loaded = _fresh_modules("import ragrasp.models.sampling, ragrasp.gai.sampler, ragrasp.gai.retrieve, "
+                            "ragrasp.perception.store, ragrasp.inference.pipeline\n"
+                            "from ragrasp.hand.limits import joint_limits\njoint_limits()")  # fmt: skip
+    renderers = loaded & {"mujoco", "OpenGL", "trimesh", "scipy"}
+    assert not renderers, sorted(renderers)

@@ -12,7 +12,7 @@ ragrasp.hand.constants):
   gymnasium-robotics models change sign (`DGB_JOINT_SIGNS`: FFJ4, MFJ4, THJ2, THJ1). Our hand uses
   the Menagerie joint ranges (the ones BODex, Dexonomy and DGB use), so peer grasps with e.g. J3 or
   THJ1 slightly below 0 are inside the limits.
-- Joint limits (ragrasp.hand.kinematics.joint_limits) are checked at the pre-grasp and grasp with
+- Joint limits (ragrasp.hand.limits.joint_limits) are checked at the pre-grasp and grasp with
   tolerance ``limit_tol`` (default `LIMIT_TOL` = 0.02 rad: MuJoCo's limits are soft, and simulated
   data, ours included, can sit that far past them; such records are stored unchanged, so an
   export -> import round trip is exact). Records further out are rejected with reason
