@@ -38,7 +38,7 @@ TOP_LEVEL = ("ragrasp", "tasks", "flows", "docs", "scripts", "tests", "storage",
 TOP_FILES = ("prefect.yaml", "pyproject.toml", "README.md")
 #: Generated paths under storage/ that the tiny run does not write, and what does.
 OTHER_WRITERS = {
-    "storage/runs/*/test": "python -m ragrasp.bench.test (a test-set read of the run)",
+    "storage/runs/*/test": "python -m ragrasp.testset.read (a test-set read of the run)",
     "storage/profiles": "python -m ragrasp.studies.gai_validation_run (a validation run's profile)",
     "storage/fixtures": "the tiny_import fixture maker that .ci/run calls before the tiny_import run",
     "storage/ci": ".ci/run's smoke reads of the tiny test sets",
@@ -66,7 +66,7 @@ class Snippet:
 
 def snippets(path: Path, root: Path = ROOT) -> list[Snippet]:
     """Every inline code span and every line of every fenced block, tagged with its ``#`` heading; the
-    blocks `ragrasp.reports.docs_sync` renders are left out."""
+    blocks `ragrasp.docs_render.sync` renders are left out."""
     doc, section, out, fence, rendered = str(path.relative_to(root)), "", [], None, False
     for line in path.read_text().splitlines():
         if re.match(r"<!-- /?docs_sync:\w+ -->", line.strip()):
@@ -436,7 +436,7 @@ FIGURE = re.compile(r"(?<![\w.])\d+\.\d\s?%|(?<![\w.])\d+\.\d+\s?×|(?<![\w.])[+
 
 
 def typed_figures(root: Path = ROOT) -> list[str]:
-    """Result figures typed by hand: any outside a block `ragrasp.reports.docs_sync` renders (the rendered
+    """Result figures typed by hand: any outside a block `ragrasp.docs_render.sync` renders (the rendered
     ones are re-derived from the committed reports, so only they can be kept true)."""
     out = []
     for doc in doc_files(root):

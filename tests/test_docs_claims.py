@@ -41,7 +41,7 @@ def test_a_planted_stale_flag_command_module_or_path_fails(tmp_path):
     readme.write_text(readme.read_text() + "\n## Planted\n\n```bash\n"
                       ".venv/bin/ragrasp grasps --profile tiny -o g.parquet\n"  # the old name of heuristic-grasps
                       "python -m ragrasp.bench.nothing --profile tiny\n"
-                      "python -m ragrasp.bench.test --profile tiny --no-such-flag\n"
+                      "python -m ragrasp.testset.read --profile tiny --no-such-flag\n"
                       "python -m flows.gai stage9 --profile demo\n"
                       "python -m ragrasp.bench.gai --profile demo_val.yaml\n"
                       "```\n\nSee `ragrasp/dataset/nothing.py`, `storage/shards/box_000/scale080.zarr` "
@@ -50,7 +50,7 @@ def test_a_planted_stale_flag_command_module_or_path_fails(tmp_path):
     assert "ragrasp export has no flag --only-valids" in errors, errors
     assert "has no sub-command 'grasps'" in errors
     assert "no module ragrasp.bench.nothing" in errors
-    assert "ragrasp.bench.test has no flag --no-such-flag" in errors
+    assert "ragrasp.testset.read has no flag --no-such-flag" in errors
     assert "flows.gai has no 'stage' value 'stage9'" in errors, errors
     assert "--profile demo_val.yaml is no built-in profile" in errors
     assert "ragrasp/dataset/nothing.py: no such file" in errors

@@ -44,7 +44,7 @@ def cube_peer_source(tmp_path: Path, n_far: int = 2) -> tuple[DatasetConfig, Obj
     g = {k: np.array(v) for k, v in FIXTURES["cube_power"].items() if k != "object"}
     shift = np.r_[0.5, 0.0, 0.0, np.zeros(26)]
     poses = {k: np.stack([v] + [v + shift] * n_far) for k, v in g.items()}
-    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.hand.limits import joint_limits
 
     lo, hi = joint_limits()
     for k in ("pregrasp", "grasp"):
@@ -140,7 +140,7 @@ def test_unlabelled_dgb_grasps_get_the_declared_type(tmp_path):
 
 
 def test_make_fixture_writes_meshes_and_dgb_files_a_tiny_import_profile_reads(tmp_path, capsys):
-    from ragrasp.dataset.make_fixture import main as make_fixture_main
+    from ragrasp.testing.make_fixture import main as make_fixture_main
 
     prof_yaml = tmp_path / "src.yaml"
     prof_yaml.write_text(f"name: fixture_src\nstorage_root: {tmp_path / 'storage'}\nobjects:\n  n_objects: 2\n"

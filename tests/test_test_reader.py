@@ -63,7 +63,7 @@ def _manifest(tmp_path) -> dict:
 
 
 def test_figures_add_ratio_das_and_world_breakdowns_per_scale(tmp_path, prof):
-    from ragrasp.bench.test import figures
+    from ragrasp.testset.read import figures
 
     out = tmp_path / "out"
     out.mkdir()
@@ -95,7 +95,7 @@ def test_figures_add_ratio_das_and_world_breakdowns_per_scale(tmp_path, prof):
 def test_ratio_interval_is_paired_and_tight_for_a_constant_ratio():
     """GAI exactly twice Base on every object: every resample has ratio 2 (a paired bootstrap); a ratio
     of two independently resampled GSRs would scatter around 2."""
-    from ragrasp.bench.test import gain_ratio_interval
+    from ragrasp.testset.read import gain_ratio_interval
 
     base = _results({(f"o{k}", 0.06): r for k, r in enumerate((0.1, 0.2, 0.3, 0.4, 0.15))})
     gai = _results({(f"o{k}", 0.06): 2 * r for k, r in enumerate((0.1, 0.2, 0.3, 0.4, 0.15))})
@@ -110,7 +110,7 @@ def test_ratio_interval_is_paired_and_tight_for_a_constant_ratio():
 def test_per_object_file_goes_beside_the_ledger_and_the_line_names_it(tmp_path):
     import datetime as dt
 
-    from ragrasp.bench.test import write_per_object
+    from ragrasp.testset.read import write_per_object
 
     src = tmp_path / "per_object.parquet"
     pq.write_table(pa.table({"method": ["Base"], "n_grasps": [3]}), src)
@@ -123,7 +123,7 @@ def test_per_object_file_goes_beside_the_ledger_and_the_line_names_it(tmp_path):
 
 
 def test_a_world_without_test_objects_keeps_its_keys_as_none():
-    from ragrasp.bench.test import breakdowns
+    from ragrasp.testset.read import breakdowns
 
     base = _results({("test_s1_box_000", 0.06): 0.2, ("test_s1_cylinder_001", 0.06): 0.3})
     gai = _results({("test_s1_box_000", 0.06): 0.4, ("test_s1_cylinder_001", 0.06): 0.5})

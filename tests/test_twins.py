@@ -83,7 +83,7 @@ def test_bench_test_refuses_a_measured_twin_before_any_work(tmp_path, capsys):
     past ids and origins; bench.test measures it, exits 2 naming both objects and the distance."""
     import trimesh
 
-    from ragrasp.bench.test import main
+    from ragrasp.testset.read import main
 
     box = procedural_object(0, 0, "box")
     (tmp_path / "m").mkdir()

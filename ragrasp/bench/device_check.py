@@ -33,19 +33,20 @@ CHECKS = (
 
 
 def _train(kind: str, device: str, iters: int, root: Path, data: Path, name: str):
-    from ragrasp.models.training import TrainConfig, train_model
+    from ragrasp.models.train_config import TrainConfig
+    from ragrasp.models.training import train_model
     from ragrasp.testing.model_fingerprint import TINY
 
     cfg = TrainConfig.preset_config("tiny", **{**TINY, "max_iter": iters, "device": device,
                                                "model": {**TINY["model"], "kind": kind}})  # fmt: skip
     ckpt = train_model(cfg, data / "ds", data / "pc", root / f"{kind}-{name}", progress=False)  # own folders: never a resume
-    from ragrasp.models.training import load_checkpoint
+    from ragrasp.models.checkpoints import load_checkpoint
 
     return ckpt, iters / max(load_checkpoint(ckpt)["history"][-1]["time_s"], 1e-9)  # the loop's own time
 
 
 def _losses(ckpt: Path) -> list[float]:
-    from ragrasp.models.training import load_checkpoint
+    from ragrasp.models.checkpoints import load_checkpoint
 
     return [r["loss"] for r in load_checkpoint(ckpt)["history"] if r["split"] == "train"]
 

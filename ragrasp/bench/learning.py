@@ -27,7 +27,7 @@ then on this code, and adds ``baseline_train_it_per_s``, ``train_speedup`` (ours
 and ``identical_to_baseline`` (the two checkpoints' weights and loss histories hash alike). On a
 loaded machine wall time says more about the load than the code: ``*_cpu_it_per_s`` (iterations per
 second of the process's own CPU time, one torch thread) and ``train_cpu_speedup`` compare the work. The last
-line is JSON (record it with ``python -m ragrasp.reports.docs_sync --record learning``).
+line is JSON (record it with ``python -m ragrasp.docs_render.sync --record learning``).
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def _instrument(model, timers: Timers) -> None:
 
 def _demo_train_config(iters: int, comp_ckpt: str | None):
     from ragrasp.config import load_profile
-    from ragrasp.models.training import TrainConfig
+    from ragrasp.models.train_config import TrainConfig
 
     prof = load_profile("demo")
     ov = prof.learning.train_overrides.as_dict()
@@ -126,7 +126,7 @@ def _completion_checkpoint(path: Path) -> str:
 
 
 def _digest(ckpt: Path) -> str:
-    from ragrasp.models.training import load_checkpoint
+    from ragrasp.models.checkpoints import load_checkpoint
 
     state = load_checkpoint(ckpt)
     h = hashlib.sha256()

@@ -61,7 +61,7 @@ def _provenance(run_dir: Path) -> dict:
     runs = [r for r in read_timings(run_dir) if r.get("complete")]
     setting = None
     try:
-        from ragrasp.bench.test import profile_hash
+        from ragrasp.testset.read import profile_hash
         from ragrasp.config import load_profile
         from ragrasp.profiles import builtin_profiles
 

@@ -12,7 +12,7 @@ ragrasp.hand.constants):
   gymnasium-robotics models change sign (`DGB_JOINT_SIGNS`: FFJ4, MFJ4, THJ2, THJ1). Our hand uses
   the Menagerie joint ranges (the ones BODex, Dexonomy and DGB use), so peer grasps with e.g. J3 or
   THJ1 slightly below 0 are inside the limits.
-- Joint limits (ragrasp.hand.kinematics.joint_limits) are checked at the pre-grasp and grasp with
+- Joint limits (ragrasp.hand.limits.joint_limits) are checked at the pre-grasp and grasp with
   tolerance ``limit_tol`` (default `LIMIT_TOL` = 0.02 rad: MuJoCo's limits are soft, and simulated
   data, ours included, can sit that far past them; such records are stored unchanged, so an
   export -> import round trip is exact). Records further out are rejected with reason
@@ -49,13 +49,9 @@ import numpy as np
 
 from ragrasp.dataset.formats import FORMATS as FORMAT_TABLE
 from ragrasp.dataset.formats import format_for
-from ragrasp.dataset.formats._common import (  # noqa: F401 - re-exported for callers of the old module
-    ConvertedFile, bodex_to_dgb, object_id_from_path, scale_from_tag, to_object_frame,
-)
-from ragrasp.dataset.formats.bodex import read_bodex_file  # noqa: F401 - re-exported
-from ragrasp.dataset.formats.dexonomy import read_dexonomy_file  # noqa: F401 - re-exported
-from ragrasp.dataset.formats.dgb import read_dgb_file  # noqa: F401 - re-exported
+from ragrasp.dataset.formats._common import ConvertedFile
 from ragrasp.dataset.describe import generator_info, write_description
+from ragrasp.dataset.manifest import build_manifest
 from ragrasp.dataset.object_match import check_scenes
 from ragrasp.dataset.schema import UNTYPED
 from ragrasp.dataset.shard import ShardData, make_shard
@@ -153,7 +149,7 @@ class _Collector:
 
 def _limits(cf: ConvertedFile, clip: bool, tol: float) -> tuple[list[str | None], np.ndarray]:
     """Per record: None if inside the limits (+- tol), else what is out; and which got clipped."""
-    from ragrasp.hand.kinematics import joint_limits
+    from ragrasp.hand.limits import joint_limits
 
     lo, hi = joint_limits()
     out: list[str | None] = []
@@ -342,8 +338,5 @@ def revalidate(
     return revalidate_grasps(grasps, lookup, flags, n, seed, protocol=protocol, workers=workers, verbose=verbose)
 
 
-__all__ = [
-    "FORMATS", "LIMIT_TOL", "ConvertedFile", "ImportReport", "RecordFormatError", "RejectedRecord", "Revalidation",
-    "bodex_to_dgb", "import_bodex", "import_dataset", "import_dexonomy", "import_dgb", "ingest", "object_id_from_path",
-    "read_bodex_file", "read_dexonomy_file", "read_dgb_file", "revalidate", "scale_from_tag", "to_object_frame",
-]  # fmt: skip
+__all__ = ["FORMATS", "LIMIT_TOL", "ImportReport", "RejectedRecord", "import_bodex", "import_dataset", "import_dexonomy",
+           "import_dgb", "ingest", "revalidate"]  # fmt: skip

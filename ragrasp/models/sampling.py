@@ -31,7 +31,7 @@ from ragrasp.dataset.schema import type_folder
 from ragrasp.dataset.shard import ShardData, make_shard
 from ragrasp.dataset.store import is_complete, write_shard
 from ragrasp.models.generators import GraspGenerator
-from ragrasp.perception.partial_cloud import derive_seed
+from ragrasp.seeds import derive_seed
 
 __all__ = ["SampleReport", "load_scene_points", "parse_scene_id", "resolve_model", "sample_to_store", "samples_shard"]
 
@@ -66,7 +66,7 @@ def resolve_model(model: GraspGenerator | str | os.PathLike, n_points: int | Non
     """(model, n_points, tag) from a model or a checkpoint path (n_points from its TrainConfig)."""
     if isinstance(model, GraspGenerator):
         return model, int(n_points or 1024), model.cfg.version_hash()
-    from ragrasp.models.training import load_model
+    from ragrasp.models.checkpoints import load_model
 
     net, cfg = load_model(model)
     return net, int(n_points or cfg.n_points), cfg.version_hash()

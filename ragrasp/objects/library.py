@@ -18,7 +18,7 @@ from ragrasp.errors import ConfigError, ObjectError, UnknownObjectError
 from ragrasp.objects.asset import ObjectAsset, scene_id
 from ragrasp.objects.config import ObjectSetConfig, ObjectSource
 from ragrasp.objects.decompose import STATUS_COACD, STATUS_HULL, collision_parts
-from ragrasp.objects.manifest import asset_row, bad_row, manifest_table, read_manifest, write_manifest
+from ragrasp.objects.manifest import asset_row, bad_row, manifest_table
 from ragrasp.objects.mesh_folder import mesh_folder_objects
 from ragrasp.objects.normalize import BadObject, RawObject, normalize_object
 from ragrasp.objects.procedural import procedural_objects
@@ -27,7 +27,7 @@ from ragrasp.objects.pybullet_set import pybullet_data_meshes, random_urdf_objec
 from ragrasp.objects.libero import libero_objects
 from ragrasp.objects.metaworld_set import metaworld_objects
 
-__all__ = ["ObjectSet", "build_object_set", "raw_objects", "read_manifest", "write_manifest"]
+__all__ = ["ObjectSet", "build_object_set", "raw_objects"]
 
 log = logging.getLogger(__name__)
 

@@ -187,7 +187,7 @@ def twin_problem(run_objects: Iterable[RawObject | BadObject], test_objects: Ite
 
 def set_twin_problem(run: ObjectSetConfig, test: ObjectSetConfig, threshold: float = TWIN_DISTANCE) -> str | None:
     """`twin_problem` over two configured object sets (every source, ``exclude`` applied): the
-    measured check `python -m ragrasp.bench.test` runs before a read. Profile load cannot run it (it
+    measured check `python -m ragrasp.testset.read` runs before a read. Profile load cannot run it (it
     needs every mesh, trimesh and seconds of work; reading a profile imports neither), so there only
     the exact rule holds: a kind without a shape parameter (`kinds.SINGLE_SHAPE_KINDS`) in both sets."""
     from ragrasp.objects.library import raw_objects

@@ -66,7 +66,7 @@ stage2:
 # it, copy this file, set `flywheel: {enabled: true}` and a new `name` (its own run folder).
 flywheel:
   enabled: false
-# The test set, read only by `python -m ragrasp.bench.test --profile demo` (every read is a line of
+# The test set, read only by `python -m ragrasp.testset.read --profile demo` (every read is a line of
 # docs/results/demo/test_ledger.jsonl): the objects of a fresh procedural seed under 'test_s1_' ids, plus
 # real household meshes shipped in the pybullet wheel (bunny, duck, mug, teddy). Needs pybullet (dev extra).
 # Left out (issue #32): the shape twins of training objects, measured by ragrasp/objects/twins.py (surface
