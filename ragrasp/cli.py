@@ -352,7 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     from ragrasp.inference.serve import add_parser as add_serve_parser
 
     add_serve_parser(sub)
-    from ragrasp.bundle.cli import add_parser as add_bundle_parser
+    from ragrasp.inference.bundle.cli import add_parser as add_bundle_parser
 
     add_bundle_parser(sub)
     p = add("pipeline", cmd_pipeline, "run the Prefect full pipeline")

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from ragrasp.bundle.files import FILES, MANIFEST, sha256_file
-from ragrasp.bundle.load import load_bundle, open_bundle
+from ragrasp.inference.bundle.files import FILES, MANIFEST, sha256_file
+from ragrasp.inference.bundle.load import load_bundle, open_bundle
 from ragrasp.cli import main as cli_main
 from ragrasp.inference.errors import InputError
 from ragrasp.inference.inputs import load_user_object
@@ -100,7 +100,7 @@ def test_manifest_checksums_and_inference_weights_only(made):
     assert set(manifest["files"]) == on_disk == set(FILES.values())
     for name, f in manifest["files"].items():
         assert f == {"bytes": (bundle_dir / name).stat().st_size, "sha256": sha256_file(bundle_dir / name)}
-    assert manifest["format"] == "ragrasp.bundle" and manifest["format_version"] == 1 and manifest["profile"] == "withdas"
+    assert manifest["format"] == "ragrasp.inference.bundle" and manifest["format_version"] == 1 and manifest["profile"] == "withdas"
     assert manifest["contents"]["types"] == [1, 2] and manifest["contents"]["das"] is True
     assert manifest["training_objects"]["n_objects"] == 4 and manifest["total_bytes"] < 5e6
     from safetensors import safe_open
@@ -146,7 +146,7 @@ def test_a_damaged_bundle_is_refused_in_one_line(made, mesh_file, tmp_path, caps
 
 
 def test_no_run_in_storage_uses_the_shipped_bundle(made, mesh_file, tmp_path, capsys, monkeypatch):
-    import ragrasp.bundle.load as bundle_load
+    import ragrasp.inference.bundle.load as bundle_load
 
     _, _, bundle_dir = made
     (tmp_path / "empty").mkdir()
@@ -179,7 +179,7 @@ def test_bundle_command_refuses_bad_arguments_before_writing(made, tmp_path, cap
 
 
 def test_view_codec_is_bit_exact():
-    from ragrasp.bundle.codec import pack_views, unpack_views
+    from ragrasp.inference.bundle.codec import pack_views, unpack_views
 
     v = np.random.default_rng(0).normal(0, 0.05, (3, 2, 50, 3)).astype(np.float32)
     v[0, 0, 0] = (-0.0, np.inf, 1e-42)  # signed zero, inf, a subnormal

@@ -60,7 +60,7 @@ def _sample(ckpt: Path, device: str):
     import numpy as np
     import torch
 
-    from ragrasp.models.training import load_model
+    from ragrasp.models.checkpoints import load_model
 
     model, _ = load_model(ckpt, device=device)
     pts = torch.from_numpy(np.random.default_rng(0).normal(scale=0.05, size=(2, 64, 3)).astype(np.float32))

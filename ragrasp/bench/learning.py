@@ -188,7 +188,7 @@ def measure_sampling(ckpt: str, root: Path, sids: list[str], n: int, keep: int, 
     import torch
 
     from ragrasp.models.sampling import load_scene_points
-    from ragrasp.models.training import load_model
+    from ragrasp.models.checkpoints import load_model
     from ragrasp.perception.store import read_views
 
     model, cfg = load_model(ckpt)

@@ -255,7 +255,7 @@ def load_selector(path: str | os.PathLike) -> TypeSelectorNet:
 
 def selector_from_parts(config: dict, feature_dim: int, type_ids, weights: dict) -> TypeSelectorNet:
     """The selector (eval mode) from its JSON config, feature size, type axis and weights: what a
-    checkpoint holds, and what a model bundle (`ragrasp.bundle`) stores as JSON + safetensors."""
+    checkpoint holds, and what a model bundle (`ragrasp.inference.bundle`) stores as JSON + safetensors."""
     net = TypeSelectorNet(SelectorConfig.model_validate(config), int(feature_dim), tuple(int(t) for t in type_ids))
     net.load_state_dict(weights)  # on the CPU wherever it trained: selecting is a few small matmuls
     net.eval()

@@ -8,7 +8,7 @@ The public steps, in the order the command runs them (a service calls the same f
 2. read the object: `load_user_object` (mesh or captured cloud -> `UserObject` in our frame);
    `check_table` (a tabletop above the object);
 3. the models: `resolve_source` (``--bundle``, ``--run``, the best run in storage, else the shipped
-   bundle: a `TrainedRun` or a `ragrasp.bundle` `Bundle`), `source_types` + `check_run_types`,
+   bundle: a `TrainedRun` or a `ragrasp.inference.bundle` `Bundle`), `source_types` + `check_run_types`,
    `source_settings` -> `GraspRequest.with_settings`, then `load_source` (once per process; for a run
    folder that is `resolve_run` / `run_types` / `stage3_settings` / `load_trained`);
 4. compute: `grasp_object` -> `GraspResult`;

@@ -29,7 +29,7 @@ __all__ = ["GraspResult", "LoadedRun", "grasp_object", "load_trained", "type_pla
 
 @dataclass
 class LoadedRun:
-    """A trained run (or a model bundle, `ragrasp.bundle`) in memory: +Comp model, retrieval index, D^succ
+    """A trained run (or a model bundle, `ragrasp.inference.bundle`) in memory: +Comp model, retrieval index, D^succ
     bank, ledger types, DAS net, and where the training scenes' views come from (inverting a retrieved
     grasp conditions on its training scene's view)."""
 

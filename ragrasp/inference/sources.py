@@ -2,7 +2,7 @@
 
 Order: ``--bundle DIR`` (a bundle made by `ragrasp bundle`); ``--run`` (a run folder or its +Comp
 checkpoint); neither: the most capable trained run in the storage root (`ragrasp.inference.runs`),
-and where there is none, the bundle that ships with ragrasp (`ragrasp.bundle.load.DEFAULT_BUNDLE`),
+and where there is none, the bundle that ships with ragrasp (`ragrasp.inference.bundle.load.DEFAULT_BUNDLE`),
 so a fresh clone with an empty ``storage/`` still gives grasps. A bundle's every sha256 is checked
 before it is used. The three helpers below read the same facts from either kind of source.
 """
@@ -29,7 +29,7 @@ def resolve_source(run: str | os.PathLike | None, bundle: str | os.PathLike | No
     if run is not None and bundle is not None:
         raise InputError(f"--run {run} and --bundle {bundle}: expected one of them (a run folder or a model bundle)")
     if bundle is not None:
-        from ragrasp.bundle.load import open_bundle
+        from ragrasp.inference.bundle.load import open_bundle
 
         return open_bundle(bundle)
     if run is not None:
@@ -37,7 +37,7 @@ def resolve_source(run: str | os.PathLike | None, bundle: str | os.PathLike | No
     try:
         return resolve_run(None, storage_root)
     except InputError as exc:
-        from ragrasp.bundle.load import DEFAULT_BUNDLE, open_bundle
+        from ragrasp.inference.bundle.load import DEFAULT_BUNDLE, open_bundle
 
         if not (DEFAULT_BUNDLE / "manifest.json").is_file():
             raise InputError(f"{exc}, or --bundle DIR (no shipped bundle at {DEFAULT_BUNDLE})") from None
@@ -71,7 +71,7 @@ def source_settings(source) -> Stage3Settings:
 def load_source(source):
     """The source in memory (`LoadedRun`), once per process."""
     if is_bundle(source):
-        from ragrasp.bundle.load import load_bundle
+        from ragrasp.inference.bundle.load import load_bundle
 
         return load_bundle(source)
     from ragrasp.inference.pipeline import load_trained

@@ -2,7 +2,7 @@
 
     ragrasp bundle --run storage/runs/demo -o ragrasp/pretrained/demo --max-mb 25
 
-Packs a finished run's inference models into a checksummed bundle (`ragrasp.bundle.pack`) that
+Packs a finished run's inference models into a checksummed bundle (`ragrasp.inference.bundle.pack`) that
 `ragrasp grasp --bundle DIR` / `ragrasp serve --bundle DIR` read, and prints its size and contents.
 """
 
@@ -29,7 +29,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    from ragrasp.bundle.pack import make_bundle
+    from ragrasp.inference.bundle.pack import make_bundle
 
     out, manifest = make_bundle(args.run, args.out, args.max_mb)
     c, size = manifest["contents"], manifest["total_bytes"]

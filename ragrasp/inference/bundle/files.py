@@ -18,7 +18,7 @@ from ragrasp.inference.errors import InputError
 
 __all__ = ["BundleError", "FILES", "FORMAT", "FORMAT_VERSION", "MANIFEST", "sha256_file", "verified_manifest"]
 
-FORMAT = "ragrasp.bundle"
+FORMAT = "ragrasp.inference.bundle"
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 #: Every file of a bundle (format version 1), by role; the DAS selector is the only optional one.

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ragrasp.bundle.files import FILES, BundleError, verified_manifest
+from ragrasp.inference.bundle.files import FILES, BundleError, verified_manifest
 from ragrasp.gai.retrieve import GraspBank
 
 __all__ = ["DEFAULT_BUNDLE", "Bundle", "PackedBank", "load_bundle", "open_bundle"]
@@ -116,7 +116,7 @@ def _das(bundle: Bundle):
 
 
 def _views(bundle: Bundle, path: Path) -> dict[str, np.ndarray]:
-    from ragrasp.bundle.codec import unpack_views
+    from ragrasp.inference.bundle.codec import unpack_views
 
     stack = unpack_views(path.read_bytes(), bundle.config["views"]["shape"])
     sids = bundle.config["views"]["scene_ids"]

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ragrasp.bundle.codec import pack_views
-from ragrasp.bundle.files import FILES, FORMAT, FORMAT_VERSION, MANIFEST, sha256_file
+from ragrasp.inference.bundle.codec import pack_views
+from ragrasp.inference.bundle.files import FILES, FORMAT, FORMAT_VERSION, MANIFEST, sha256_file
 from ragrasp.inference.errors import InputError
 
 __all__ = ["SOURCE_LICENCES", "make_bundle"]
@@ -182,7 +182,7 @@ def make_bundle(run_dir: str | os.PathLike, out: str | os.PathLike, max_mb: floa
         (tmp / FILES["views"]).write_bytes(pack_views(stack))
         config["views"] = {"scene_ids": with_grasps, "shape": list(stack.shape),
                            "layout": "xz of per-coordinate byte planes of (scenes, views, points, 3) float32 "
-                                     "(ragrasp.bundle.codec)"}  # fmt: skip
+                                     "(ragrasp.inference.bundle.codec)"}  # fmt: skip
         shutil.copyfile(run.ledger, tmp / FILES["ledger"])
         (tmp / FILES["config"]).write_text(json.dumps(config, indent=1))
         for p in tmp.rglob("*"):
