@@ -127,7 +127,7 @@ def module_parser(module: str) -> argparse.ArgumentParser | None:
     if origin is not None and origin.name == "__init__.py":  # `python -m PACKAGE` runs its __main__.py
         origin = origin.with_name("__main__.py")
     source = origin.read_text() if origin is not None and origin.is_file() else ""
-    if not re.search(r"argparse|parse_args|def main\(argv", source):
+    if not re.search(r"argparse|parse_args|def main\(argv|run_cli\(", source):  # run_cli: flows/entry.py
         return None  # a __main__ that reads sys.argv itself would do its work: never run it
 
     def capture(self, *a, **k):
