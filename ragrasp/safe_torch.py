@@ -16,12 +16,18 @@ from __future__ import annotations
 import os
 import pickle
 import re
+import threading
 from pathlib import Path
 from typing import Any
 
 from ragrasp.errors import RagraspError
 
 __all__ = ["UnsafeCheckpointError", "load_torch_file"]
+
+
+# torch's `safe_globals` context edits one process-wide set: two threads (Prefect tasks of one process)
+# inside it at once would let the first to leave remove the numpy allowance from under the other's load.
+_NUMPY_ALLOWANCE = threading.Lock()
 
 
 class UnsafeCheckpointError(RagraspError, ValueError):
@@ -42,7 +48,7 @@ def load_torch_file(path: str | os.PathLike, *, numpy_arrays: bool = False) -> A
     path = Path(path)
     try:
         if numpy_arrays:
-            with torch.serialization.safe_globals(_numpy_array_globals()):
+            with _NUMPY_ALLOWANCE, torch.serialization.safe_globals(_numpy_array_globals()):
                 return torch.load(path, map_location="cpu", weights_only=True)
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:

@@ -82,3 +82,17 @@ def test_numpy_rng_state_loads_only_where_allowed(tmp_path):
     assert state["numpy_rng"][0] == "MT19937" and state["numpy_rng"][1].dtype == np.uint32
     with pytest.raises(UnsafeCheckpointError, match="numpy"):
         load_torch_file(tmp_path / "c.pt")
+
+
+def test_numpy_rng_state_loads_from_many_threads_at_once(tmp_path):
+    """Prefect runs a flow's tasks in threads of one process, and torch's allowance of extra globals is one
+    process-wide set: a thread leaving it must not take the allowance from under another thread's load
+    (the flywheel's round-1 evaluation failed so, 'refused to load ... numpy')."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import numpy as np
+
+    torch.save({"numpy_rng": np.random.get_state(), "w": torch.ones(64, 64)}, tmp_path / "c.pt")
+    with ThreadPoolExecutor(8) as pool:
+        states = list(pool.map(lambda _: load_torch_file(tmp_path / "c.pt", numpy_arrays=True), range(400)))
+    assert all(s["numpy_rng"][1].dtype == np.uint32 for s in states)
