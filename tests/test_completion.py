@@ -228,10 +228,12 @@ def test_bench_smoke(capsys):
     # not 0 (a bug comparing a cloud with itself) and not metres (a units bug)
     assert 1.0 < summary["baseline_partial_chamfer_mm"] < 50.0
     assert 0.0 < summary["held_out_chamfer_mm"] < 200.0
+    # 18 procedural objects of which one sphere (a source yields every normalised sphere once: 17), half held out
+    assert summary["n_held_out_objects"] == 8 and summary["n_queries"] == 8 * 2 * 2
+    n = summary["n_queries"]
     for key in ("retrieval_same_object_rate_with_completion", "retrieval_same_object_rate_without"):
-        assert 0.0 <= summary[key] <= 1.0  # a rate over the 36 queries (printed to 4 decimals)
-        assert min(abs(summary[key] - k / 36) for k in range(37)) < 1e-4
-    assert summary["n_held_out_objects"] == 9 and summary["n_queries"] == 9 * 2 * 2
+        assert 0.0 <= summary[key] <= 1.0  # a rate over the queries (printed to 4 decimals)
+        assert min(abs(summary[key] - k / n) for k in range(n + 1)) < 1e-4
 
 
 def test_train_completion_model_uses_exactly_the_given_scenes_and_resumes(small_set, tmp_path):
