@@ -225,8 +225,10 @@ def test_readme_example_runs_without_ragrasp_api(tmp_path):
     manifest_mod.build_manifest(tmp_path)
     code = re.search(r"## Reading without ragrasp\s+```python\n(.*?)```", README.read_text(), re.S).group(1)
     assert len(code.strip().splitlines()) == 5
-    code = code.replace("storage/shards/box_000/scale080.zarr", str(shard_dir(tmp_path, "box_000/scale080")))
-    code = code.replace("storage/manifest.parquet", str(tmp_path / "manifest.parquet"))
+    # the example's paths are a tiny run's: replaced by this test's store (a stale path would read the real run)
+    assert "storage/runs/tiny/dataset/shards/box_000/scale080.zarr" in code and "storage/runs/tiny/dataset/manifest.parquet" in code
+    code = code.replace("storage/runs/tiny/dataset/shards/box_000/scale080.zarr", str(shard_dir(tmp_path, "box_000/scale080")))
+    code = code.replace("storage/runs/tiny/dataset/manifest.parquet", str(tmp_path / "manifest.parquet"))
     scope: dict = {}
     exec(compile(code, "README", "exec"), scope)
     assert scope["grasps"].shape == (6, 29) and scope["types"].tolist() == [1, 1, 2, 14, 14, 14]

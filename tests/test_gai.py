@@ -292,7 +292,7 @@ def test_validation_run_profile_excludes_the_parents_held_out_objects(tmp_path, 
     assert validation_run.main(["--profile", "demo", "--out", str(out)]) == 0
     val = load_profile(out)
     held = validation_run.parent_held_out_objects(parent)
-    assert val.name == "demo_val" and list(val.objects.exclude) == held and len(held) == 18
+    assert val.name == "demo_val" and list(val.objects.exclude) == held and len(held) == 16  # 49 objects (one sphere)
     parent_ids = {o.object_id for o in raw_objects(parent.objects)}
     assert {o.object_id for o in raw_objects(val.objects)} == parent_ids - set(held)
     assert not set(validation_run.parent_held_out_objects(val)) & set(held)  # its held-out: parent training objects
