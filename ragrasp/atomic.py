@@ -50,8 +50,10 @@ def default_file_mode() -> int:
 
 
 @contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path next to `path`; on clean exit rename it onto `path`."""
+def atomic_path(path: str | os.PathLike, *, keep_identical: bool = False) -> Iterator[Path]:
+    """Yield a temporary path next to `path`; on clean exit rename it onto `path`. `keep_identical`: an
+    existing `path` with the same bytes stays as it is (a rerun that rebuilds a file it already wrote
+    changes nothing on disk: mtime-based checks and content-keyed caches see the same file)."""
     final = Path(path)
     _ensure_dir(final.parent)
     fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.tmp-", dir=final.parent)
@@ -59,6 +61,8 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        if keep_identical and final.is_file() and tmp_path.is_file() and _same_bytes(tmp_path, final):
+            return
         if tmp_path.exists():  # writers may replace the file (e.g. a library writing by name)
             os.chmod(tmp_path, default_file_mode())
         os.replace(tmp_path, final)
@@ -67,9 +71,13 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             tmp_path.unlink()
 
 
-def write_parquet(table: pa.Table, path: str | os.PathLike) -> Path:
-    """Write `table` to `path` atomically and return the path."""
-    with atomic_path(path) as tmp:
+def _same_bytes(a: Path, b: Path) -> bool:
+    return a.stat().st_size == b.stat().st_size and a.read_bytes() == b.read_bytes()
+
+
+def write_parquet(table: pa.Table, path: str | os.PathLike, *, keep_identical: bool = False) -> Path:
+    """Write `table` to `path` atomically and return the path (`keep_identical`: see `atomic_path`)."""
+    with atomic_path(path, keep_identical=keep_identical) as tmp:
         pq.write_table(table, tmp)
     return Path(path)
 

@@ -2,6 +2,7 @@
 
 import json
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -312,3 +313,18 @@ def test_valid_grasps_fingerprint_equals_the_datasets_without_building_one(tmp_p
     write_shard(ds, make_shard("mixed", 0.06, p, p2, p, np.array([1, 1, 2, 2]), source="synth", evaluation=ev),
                 overwrite=True)  # fmt: skip
     assert valid_grasps_fingerprint(ds) != before
+
+
+def test_rebuilding_an_unchanged_manifest_leaves_its_files_as_they_were(tmp_path):
+    """Every stage's description rebuilds the manifests: a rerun over the same shards must not touch them
+    (the flywheel's served-from-cache rerun checks mtimes), while a changed store still rewrites them."""
+    build_dataset(tmp_path)
+    manifest_mod.build_manifest(tmp_path)
+    files = [tmp_path / "manifest.parquet", tmp_path / "manifest_scenes.parquet"]
+    before = [p.stat().st_mtime_ns for p in files]
+    manifest_mod.build_manifest(tmp_path)
+    assert [p.stat().st_mtime_ns for p in files] == before
+    assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]  # the unused temporary is gone
+    shutil.rmtree(shard_dir(tmp_path, "cyl_001/scale100"))
+    manifest_mod.build_manifest(tmp_path)
+    assert all(p.stat().st_mtime_ns != t for p, t in zip(files, before))

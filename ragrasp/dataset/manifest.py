@@ -121,8 +121,9 @@ def build_manifest(root: str | os.PathLike, *, write: bool = True) -> Manifest:
     meta = {"schema_version": str(SCHEMA_VERSION), "n_shards": str(len(complete)), "skipped": json.dumps(skipped)}
     out = Manifest(_table(objects, _OBJECT_SCHEMA, meta), _table(scenes, _SCENE_SCHEMA, meta), skipped)
     if write:
-        write_parquet(out.scenes, root / SCENES_FILE)
-        write_parquet(out.objects, root / MANIFEST_FILE)
+        # keep_identical: a rerun (write_description after every stage) leaves an unchanged store as it was
+        write_parquet(out.scenes, root / SCENES_FILE, keep_identical=True)
+        write_parquet(out.objects, root / MANIFEST_FILE, keep_identical=True)
     return out
 
 
