@@ -170,3 +170,13 @@ def test_serve_view_page_shows_the_users_object_and_grasps_in_3d(run_dir, object
         proc.wait(timeout=60)
         reader.join(timeout=10)
     assert missing.value.code == 404
+
+
+def test_the_inference_benchmark_times_a_real_server(run_dir, objects):
+    """`python -m ragrasp.bench.grasp` reads the server's start-up lines: a server that names its models
+    before it listens (the bundle work) broke it unseen ('ragrasp serve did not start')."""
+    from ragrasp.bench.grasp import _serve_times
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    start_s, times = _serve_times(run_dir, objects / "carton.obj", 2, 1, env)
+    assert start_s > 0 and len(times) == 1 and times[0] > 0

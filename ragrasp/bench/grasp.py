@@ -72,6 +72,8 @@ def _serve_times(run_dir: Path, mesh: Path, k: int, repeat: int, env: dict) -> t
     reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
     try:
         line = proc.stdout.readline()
+        if ": models: " in line:  # the server first names the run or bundle it loads
+            line = proc.stdout.readline()
         if "listening on " not in line:
             raise RuntimeError(f"ragrasp serve did not start: {line!r}")
         start_s = time.perf_counter() - t0
