@@ -19,6 +19,8 @@ import sys
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
+from ragrasp.errors import AssetNotFoundError
+
 __all__ = ["Candidate", "Catalogue", "CatalogueObject", "build_catalogue", "listing_main"]
 
 
@@ -103,10 +105,11 @@ def _order(name: str) -> tuple[int, str]:
 
 
 def build_catalogue(source: str, id_prefix: str, candidates: Iterable[Candidate],
-                    twin_pairs: Sequence[tuple[str, str]] = (), notes: Sequence[str] = ()) -> Catalogue:  # fmt: skip
+                    twin_pairs: Sequence[tuple[str, str]] = (), notes: Sequence[str] = (),
+                    install_hint: str = "the pinned package version") -> Catalogue:  # fmt: skip
     """Dedupe the kept candidates by digest and join twin groups; `twin_pairs` name entries
-    (any variant) whose objects are twins. A pair naming no kept entry is a ValueError: the package
-    is not the version the rules were written for."""
+    (any variant) whose objects are twins. A pair naming no kept entry is an AssetNotFoundError
+    ending in `install_hint`: the package is not the version the rules were written for."""
     cands = tuple(sorted(candidates, key=lambda c: (c.category, c.name)))
     groups: dict[str, list[Candidate]] = {}
     for c in cands:
@@ -135,7 +138,8 @@ def build_catalogue(source: str, id_prefix: str, candidates: Iterable[Candidate]
     for a, b in twin_pairs:
         missing = [x for x in (a, b) if x not in name_of]
         if missing:
-            raise ValueError(f"{source}: twin entries {missing} are not kept objects of this package version")
+            raise AssetNotFoundError(f"{source}: twin entries {missing} are not kept objects of this package version; "
+                                     f"expected {install_hint}")
         join(name_of[a], name_of[b])
     objects = []
     for d, c in sorted(canon.items(), key=lambda kv: kv[1].name):

@@ -187,10 +187,7 @@ def libero_catalogue(root: str | None = None) -> Catalogue:
              "variants: folders of identical geometry (colour variants; a uniform scale divided out)",
              "twin groups: one mesh at another (non-uniform) scale, and one packaging: "
              + ", ".join(f"{a} ~ {b}" for a, b in TWIN_PAIRS))  # fmt: skip
-    try:
-        return build_catalogue(SOURCE, ID_PREFIX, cands, TWIN_PAIRS, notes)
-    except ValueError as e:
-        raise AssetNotFoundError(f"{e}; expected {INSTALL_HINT}") from e
+    return build_catalogue(SOURCE, ID_PREFIX, cands, TWIN_PAIRS, notes, install_hint=INSTALL_HINT)
 
 
 def libero_objects(names: Sequence[str] = (), limit: int | None = None, root: str | None = None

@@ -131,10 +131,7 @@ def metaworld_catalogue(root: str | None = None) -> Catalogue:
     notes = (f"metaworld {VERSION} (files only: metaworld/assets/objects)",
              "variants: files that include the same asset and body files",
              "twin groups (one shape after normalisation): " + ", ".join(f"{a} ~ {b}" for a, b in TWIN_PAIRS))
-    try:
-        return build_catalogue(SOURCE, ID_PREFIX, cands, TWIN_PAIRS, notes)
-    except ValueError as e:
-        raise AssetNotFoundError(f"{e}; expected {INSTALL_HINT}") from e
+    return build_catalogue(SOURCE, ID_PREFIX, cands, TWIN_PAIRS, notes, install_hint=INSTALL_HINT)
 
 
 def metaworld_objects(names: Sequence[str] = (), limit: int | None = None, root: str | None = None
